@@ -1,0 +1,39 @@
+# The two commands of the README:
+#   make demo   set up .venv and run the main job (writes runs/demo/...)
+#   make test   set up .venv and run the test suite
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test lint bench setup clean
+
+setup: $(STAMP)
+
+# torch is pinned to the CPU build first: a bare "torch" requirement would pull a multi-GB CUDA build.
+# pyfuzzylite (GPL, tests only) declares numpy<2 but runs on numpy 2: installed without its deps.
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet torch==2.13.0
+	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet --no-deps 'pyfuzzylite==8.0.6'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(PY) -m sim2d --out runs/demo/sim2d
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
+
+bench: $(STAMP)
+	$(PY) benchmarks/bench_sim.py
+	$(PY) benchmarks/bench_camera.py
+
+clean:
+	rm -rf $(VENV) runs .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,1 @@
+"""Explanation reports: Jinja2 templates and matplotlib figures over plain explanation data."""

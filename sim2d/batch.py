@@ -1,0 +1,108 @@
+"""N robots in one world stepping in lockstep: physics, lidar, auxiliary sensor, failure, camera.
+
+A single robot is ``BatchSim(world, poses[None])``: there is one code path. A robot that fails
+stops (its pose freezes) and stays failed until :meth:`BatchSim.reset`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim2d.camera import Camera
+from sim2d.config import SimConfig
+from sim2d.physics import RobotSpace
+from sim2d.robot import body_velocity, wheel_speeds
+from sim2d.sensors import Failure, LidarReading, check_failure, read_aux, read_lidar
+from sim2d.world import World
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the N robots sense at their current poses."""
+
+    poses: np.ndarray  # (N, 3) x, y (m), heading (rad)
+    lidar: LidarReading
+    aux: np.ndarray  # (N, 4) SN1..SN4, m
+    failure: Failure
+    alive: np.ndarray  # (N,) still running after this observation
+    steps: np.ndarray  # (N,) control steps survived so far
+
+
+def start_poses(world: World, n: int) -> np.ndarray:
+    """``n`` poses (n, 3) cycling through the world's start poses."""
+    p = np.array([[s.x, s.y, s.theta] for s in world.start_poses])
+    return p[np.arange(n) % len(p)]
+
+
+class BatchSim:
+    """N independent robots in one world, advanced together by :meth:`step`.
+
+    Args:
+        world: the world.
+        poses: (N, 3) start poses.
+        config: robot, sensor, failure and camera settings.
+
+    >>> from sim2d.world import load_world
+    >>> w = load_world("train")
+    >>> sim = BatchSim(w, start_poses(w, 3))
+    >>> obs = sim.step(np.zeros(3))
+    >>> obs.lidar.sectors.shape, bool(obs.alive.all())
+    ((3, 8), True)
+    """
+
+    def __init__(self, world: World, poses: np.ndarray, config: SimConfig | None = None) -> None:
+        self.world = world
+        self.config = config or SimConfig()
+        self._camera: Camera | None = None
+        self.reset(poses)
+
+    @property
+    def n(self) -> int:
+        return self.space.n
+
+    @property
+    def camera(self) -> Camera:
+        """The camera renderer for this world (built on first use)."""
+        if self._camera is None:
+            self._camera = Camera(self.world, self.config.camera)
+        return self._camera
+
+    def reset(self, poses: np.ndarray) -> Observation:
+        """Put N robots at ``poses`` (N, 3) and return what they sense there."""
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        self.space = RobotSpace(self.world, poses, self.config.robot)
+        self.alive = np.ones(len(poses), dtype=bool)
+        self.steps = np.zeros(len(poses), dtype=np.int64)
+        self.poses = self.space.state()
+        self.last = self._observe(np.zeros(len(poses), dtype=bool))
+        return self.last
+
+    def _observe(self, contact: np.ndarray) -> Observation:
+        cfg = self.config
+        lidar = read_lidar(self.poses, self.world.segments, cfg.lidar)
+        aux = read_aux(self.poses, self.world.segments, cfg.aux)
+        failure = check_failure(lidar.sectors, contact, cfg.failure)
+        self.alive &= ~failure.any
+        return Observation(self.poses, lidar, aux, failure, self.alive.copy(), self.steps.copy())
+
+    def step(self, steer: np.ndarray) -> Observation:
+        """Apply one steering command per robot (yaw rate, rad/s, positive = left) for one control period.
+
+        Robots that have already failed do not move; the others count one more step survived.
+        """
+        steer = np.broadcast_to(np.asarray(steer, dtype=float), (self.n,))
+        if not np.all(np.isfinite(steer)):
+            raise ValueError("steer: every steering command must be finite")
+        left, right = wheel_speeds(steer, self.config.robot)
+        v, w = body_velocity(left, right, self.config.robot)
+        moving = self.alive
+        self.poses = self.space.step(np.where(moving, v, 0.0), np.where(moving, w, 0.0))
+        self.steps += moving
+        self.last = self._observe(self.space.contact & moving)
+        return self.last
+
+    def render(self) -> np.ndarray:
+        """Camera images of every robot at its current pose, (N, H, W, 3) uint8."""
+        return self.camera.render(self.poses)

@@ -1,0 +1,147 @@
+"""A software perspective camera: one ray per image column, walls with height falloff, a checkered floor.
+
+The camera is level (no pitch), so every image column is a vertical plane through the camera and a
+single horizontal ray per column finds the first wall it shows. For a wall at perpendicular depth
+``z`` the column shows it between rows ``cy - f (H - h) / z`` (top edge, wall height H, camera
+height h) and ``cy + f h / z`` (foot), with ``f`` the focal length in pixels and ``cy`` the
+horizon row. Below the foot the floor is drawn by inverse projection (row -> ground distance
+``f h / (row - cy)``), so the square tiles show perspective; above the top edge is the constant sky.
+Each wall face is shaded by its orientation to a fixed light (ambient plus a wrapped Lambert term),
+so faces of different orientation, and hence corners and edges, differ in grey.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim2d.config import CameraConfig
+from sim2d.raycast import cast_rays
+from sim2d.world import World
+
+
+def face_shades(normals: np.ndarray, cfg: CameraConfig) -> np.ndarray:
+    """Brightness in [ambient, 1] of wall faces with unit normals (S, 2), for the configured light.
+
+    A face looking straight at the light is 1, one looking straight away is ``ambient``; the wrapped
+    term ``(1 + cos) / 2`` keeps every orientation distinct (plain Lambert would make all faces turned
+    away from the light the same grey).
+    """
+    light = math.radians(cfg.light_azimuth_deg)
+    cos = normals[:, 0] * math.cos(light) + normals[:, 1] * math.sin(light)
+    return np.asarray(cfg.ambient + (1.0 - cfg.ambient) * 0.5 * (1.0 + cos))
+
+
+class Camera:
+    """Renders the view of N robots in one world as RGB uint8 images.
+
+    Args:
+        world: the world to draw.
+        cfg: image size, field of view, aim (yaw left of the heading), mounting height.
+
+    >>> from sim2d.world import load_world
+    >>> cam = Camera(load_world("train"), CameraConfig(width=32, height=24))
+    >>> cam.render(np.array([[1.0, 1.0, 0.0]])).shape
+    (1, 24, 32, 3)
+    """
+
+    def __init__(self, world: World, cfg: CameraConfig | None = None) -> None:
+        self.world = world
+        self.cfg = cfg = cfg or CameraConfig()
+        ss = cfg.supersample
+        self.w, self.h = cfg.width * ss, cfg.height * ss
+        self.f = cfg.focal_px * ss
+        self.cy = self.h / 2  # horizon (level camera)
+        cols = np.arange(self.w) + 0.5
+        self.col_angles = np.arctan((self.w / 2 - cols) / self.f)  # (W,) positive = left of the aim
+        self.col_cos = np.cos(self.col_angles)
+        rows = np.arange(self.h) + 0.5
+        self.row_centres = rows
+        self.n_upper = int(np.sum(rows < self.cy))
+        below = rows[self.n_upper :] - self.cy
+        # Ground distance along the optical axis seen by each floor row, (H_floor,)
+        self.floor_depth = (self.f * cfg.mount_height / below).astype(np.float64)
+        self._floor_reach_tiles = (self.floor_depth[:, None] / self.col_cos[None, :] / world.tile_size).astype(
+            np.float32
+        )
+        self.segments = world.segments
+        shade = face_shades(world.segment_normals, cfg)
+        self.wall_colors = (shade[:, None] * np.asarray(world.wall_color, dtype=float)[None, :]).astype(np.float32)
+        self.wall_top_height = world.segment_heights - cfg.mount_height  # (S,) m above the lens
+        self.floor_colors = np.asarray(world.floor_colors, dtype=np.float32)
+        self.sky = np.asarray(world.sky_color, dtype=np.float32)
+        rgb = np.clip(np.rint(self.palette), 0, 255).astype(np.uint8)
+        self._palette_rgba = np.concatenate([rgb, np.zeros((len(rgb), 1), np.uint8)], axis=1).view(np.uint32)[:, 0]
+
+    def camera_poses(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lens positions (N, 2) and aim directions (N,) for robot poses (N, 3)."""
+        poses = np.atleast_2d(np.asarray(poses, dtype=float))
+        th = poses[:, 2]
+        xy = poses[:, :2] + self.cfg.forward_offset * np.stack([np.cos(th), np.sin(th)], axis=1)
+        return xy, th + self.cfg.yaw
+
+    def wall_columns(self, poses: np.ndarray) -> dict[str, np.ndarray]:
+        """Per column: distance to the wall, its segment, and the wall's top and foot rows, each (N, W)."""
+        xy, aim = self.camera_poses(poses)
+        n = len(xy)
+        angles = (aim[:, None] + self.col_angles[None, :]).reshape(-1)
+        dist, seg = cast_rays(np.repeat(xy, self.w, axis=0), angles, self.segments)
+        dist, seg = dist.reshape(n, self.w), seg.reshape(n, self.w)
+        depth = dist * self.col_cos[None, :]  # perpendicular depth, avoids the fisheye bend
+        hit = seg >= 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            top = np.where(hit, self.cy - self.f * self.wall_top_height[seg] / depth, self.cy)
+            foot = np.where(hit, self.cy + self.f * self.cfg.mount_height / depth, self.cy)
+        return {"distance": dist, "segment": seg, "top": top, "foot": foot, "aim": aim, "xy": xy}
+
+    def palette_indices(self, poses: np.ndarray) -> np.ndarray:
+        """What each pixel shows, (N, H, W) at the supersampled size: 0 sky, 1-2 floor tiles,
+        3 + s wall segment s. Colours come from :attr:`palette`."""
+        cols = self.wall_columns(poses)
+        n = len(cols["xy"])
+        dtype = np.uint8 if len(self.segments) < 250 else np.uint16
+        idx = np.empty((n, self.h, self.w), dtype=dtype)
+        idx[:, : self.n_upper] = 0
+        # Floor by inverse projection: ground point of each floor pixel along its column ray, (N, Hf, W)
+        ray = cols["aim"][:, None] + self.col_angles[None, :]  # (N, W)
+        inv_tile = 1.0 / self.world.tile_size
+        # float32 is plenty for tile parity (1e-6 m at 10 m) and halves the cost of this, the biggest pass.
+        reach = self._floor_reach_tiles  # (Hf, W) in tiles
+        ox = (cols["xy"][:, 0] * inv_tile).astype(np.float32)[:, None, None]
+        oy = (cols["xy"][:, 1] * inv_tile).astype(np.float32)[:, None, None]
+        gx = reach * np.cos(ray).astype(np.float32)[:, None, :]
+        gx += ox
+        gy = reach * np.sin(ray).astype(np.float32)[:, None, :]
+        gy += oy
+        np.floor(gx, out=gx)
+        np.floor(gy, out=gy)
+        gx += gy
+        parity = gx.astype(np.int32) & 1
+        idx[:, self.n_upper :] = parity + 1
+        rows = self.row_centres[None, :, None]
+        wall = (rows >= cols["top"][:, None, :]) & (rows < cols["foot"][:, None, :])  # (N, H, W)
+        code = (np.maximum(cols["segment"], 0) + 3).astype(dtype)  # (N, W)
+        np.copyto(idx, np.broadcast_to(code[:, None, :], idx.shape), where=wall)
+        return idx
+
+    @property
+    def palette(self) -> np.ndarray:
+        """Colours (3 + S, 3) float32 of sky, the two floor tiles and every (shaded) wall segment."""
+        return np.concatenate([self.sky[None], self.floor_colors, self.wall_colors]).astype(np.float32)
+
+    def render(self, poses: np.ndarray) -> np.ndarray:
+        """RGB images (N, height, width, 3) uint8 of robots at poses (N, 3) (x, y m; heading rad)."""
+        idx = self.palette_indices(poses)
+        ss = self.cfg.supersample
+        if ss == 1:
+            # One 4-byte word per pixel (RGB + pad) gathers much faster than (N, H, W) rows of 3 bytes.
+            return np.take(self._palette_rgba, idx).view(np.uint8).reshape(*idx.shape, 4)[..., :3]
+        img = self.palette[idx].reshape(len(idx), self.cfg.height, ss, self.cfg.width, ss, 3).mean(axis=(2, 4))
+        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+    def always_sky_rows(self, min_depth: float) -> int:
+        """How many top rows of the output image show only sky while every wall is at least
+        ``min_depth`` metres away (perpendicular to the image plane) from the lens."""
+        top = self.cy - self.f * max(self.world.max_wall_height - self.cfg.mount_height, 0.0) / min_depth
+        return max(math.floor(top / self.cfg.supersample), 0)

@@ -1,0 +1,136 @@
+"""Physical and sensor constants of the simulated robot, defined once.
+
+Every number here serves both the single-robot and the batched path. The defaults come from
+the authors' lab controller (see ``../shared/design/PAPER.md``) where the paper is silent, and
+from this project's own choice where the paper's numbers are inconsistent (documented per field).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: The default reading of an out-of-range lidar sector (eq. 9 of the paper uses 10).
+SENTINEL = 10.0
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """A Pioneer-2-like differential-drive robot (SI units)."""
+
+    wheel_radius: float = 0.0975  # m
+    half_axle: float = 0.163  # m, half the distance between the wheels
+    base_wheel_speed: float = 4.0  # rad/s, both wheels when the steering command is 0
+    max_wheel_speed: float = 5.24  # rad/s, each wheel is clipped to +-this
+    radius: float = 0.22  # m, the body is a disc (Pioneer 2 footprint is about 0.44 m x 0.38 m)
+    mass: float = 9.0  # kg
+    control_period: float = 0.05  # s between two steering commands (20 Hz)
+    substeps: int = 1  # physics steps per control period (free motion is exact; 2.6 cm a step at top speed)
+
+    @property
+    def steer_gain(self) -> float:
+        """Wheel-speed difference per unit of steering command: half_axle / wheel_radius."""
+        return self.half_axle / self.wheel_radius
+
+    @property
+    def max_speed(self) -> float:
+        """Top forward speed in m/s."""
+        return self.max_wheel_speed * self.wheel_radius
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    """The 180-degree front lidar and its eight sectors (beam 0 is the leftmost)."""
+
+    n_beams: int = 180
+    fov: float = math.pi  # rad, spread over the front half-plane
+    max_range: float = 3.0  # m; a sector with no return closer than this is out of range
+    sentinel: float = SENTINEL  # value an out-of-range sector reads
+    # Sector boundaries in beam indices: S1..S4 on the left (S1 side-most), S5..S8 on the right.
+    sector_edges: tuple[int, ...] = (0, 20, 50, 70, 90, 110, 130, 160, 180)
+
+    @property
+    def n_sectors(self) -> int:
+        return len(self.sector_edges) - 1
+
+    @property
+    def beam_angles(self) -> np.ndarray:
+        """Beam directions relative to the heading, rad, from +fov/2 (left) down to -fov/2."""
+        step = self.fov / self.n_beams
+        return self.fov / 2 - (np.arange(self.n_beams) + 0.5) * step
+
+
+@dataclass(frozen=True)
+class AuxSensorConfig:
+    """The auxiliary training sensor SN1..SN4 (Fig. 1b): four beams on the left in mirrored pairs.
+
+    SN1/SN3 and SN2/SN4 are mirrored about the left perpendicular, so both ratios of eq. 11 are 1
+    when the robot runs parallel to a straight wall, and SN2 reads about the wall distance.
+    """
+
+    angles_deg: tuple[float, float, float, float] = (60.0, 75.0, 120.0, 105.0)
+    max_range: float = 5.0  # m; a beam with no return reads this value
+
+    @property
+    def angles(self) -> np.ndarray:
+        return np.deg2rad(np.asarray(self.angles_deg, dtype=float))
+
+
+@dataclass(frozen=True)
+class FailureConfig:
+    """When an episode fails. The paper's 0.2 m / 5 m cannot both hold for a 0.44 m robot.
+
+    Collision: the closest of all eight sectors is nearer than ``collision_distance`` (measured from
+    the robot centre, so 0.5 m leaves 0.28 m between body and wall), or the body touched a wall.
+    Lost the wall: the side sector S1 reads more than ``lost_distance`` (an out-of-range S1 reads the
+    sentinel, so it always counts as lost).
+    """
+
+    collision_distance: float = 0.5  # m (lab controller: 0.5)
+    lost_distance: float = 2.5  # m (lab: 3.5 with a longer lidar range, paper: 5)
+    max_steps: int = 2000  # control steps in one episode
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """A pinhole camera on the robot, level with the floor (no pitch, so image columns are vertical).
+
+    The default aim (45 degrees to the left, 90 degree field of view) puts the whole left quarter that
+    S1..S4 cover inside the image; ``python -m sim2d.aim`` measures the alternatives.
+    """
+
+    width: int = 64  # pixels
+    height: int = 64  # pixels
+    fov_deg: float = 90.0  # horizontal field of view
+    yaw_deg: float = 45.0  # aim relative to the heading, positive to the left
+    mount_height: float = 0.3  # m above the floor
+    forward_offset: float = 0.0  # m ahead of the robot centre
+    light_azimuth_deg: float = 30.0  # direction the light comes from, world frame
+    ambient: float = 0.3  # shade of a wall facing away from the light
+    supersample: int = 1  # render at this multiple of the size and average down (anti-aliasing)
+
+    @property
+    def fov(self) -> float:
+        return math.radians(self.fov_deg)
+
+    @property
+    def yaw(self) -> float:
+        return math.radians(self.yaw_deg)
+
+    @property
+    def focal_px(self) -> float:
+        """Focal length in pixels of the output image (square pixels)."""
+        return (self.width / 2) / math.tan(self.fov / 2)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything that defines one simulation set-up, grouped."""
+
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    aux: AuxSensorConfig = field(default_factory=AuxSensorConfig)
+    failure: FailureConfig = field(default_factory=FailureConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)

@@ -1,0 +1,112 @@
+import math
+
+import numpy as np
+import pytest
+
+from sim2d.batch import BatchSim, start_poses
+from sim2d.camera import Camera, face_shades
+from sim2d.config import CameraConfig
+from sim2d.follower import scripted_steer
+from sim2d.world import World, load_world
+
+
+def _open_world(height: float = 0.4) -> World:
+    return World.from_dict(
+        {
+            "name": "open",
+            "bounds": [0, 0, 20, 20],
+            "wall_height": height,
+            "floor": {"tile_size": 0.5, "colors": [[200, 0, 0], [0, 0, 200]]},
+            "sky_color": [0, 255, 0],
+            "start_poses": [{"x": 10, "y": 10, "heading_deg": 0}],
+        }
+    )
+
+
+@pytest.mark.parametrize("height", [0.4, 0.8])
+def test_wall_band_height_follows_projection(height):
+    world = _open_world(height)
+    cfg = CameraConfig(yaw_deg=0.0, width=64, height=64)
+    cam = Camera(world, cfg)
+    dists = np.array([0.6, 1.0, 1.5, 2.5, 4.0, 7.0])
+    poses = np.column_stack([20.0 - dists, np.full(6, 10.0), np.zeros(6)])
+    img = cam.render(poses)
+    col = img[:, :, 31].astype(int)  # centre column; floor is red/blue, sky green, walls grey
+    white = (col[..., 0] == col[..., 1]) & (col[..., 1] == col[..., 2])
+    bands = white.sum(axis=1)
+    f, cy, h = cfg.focal_px, cfg.height / 2, cfg.mount_height
+    for d, band, col in zip(dists, bands, white, strict=True):
+        z = d * math.cos(cam.col_angles[31])
+        top, foot = max(cy - f * (height - h) / z, 0), min(cy + f * h / z, cfg.height)
+        assert abs(band - (foot - top)) <= 1.0
+        rows = np.flatnonzero(col)
+        assert abs(rows[0] - math.floor(top)) <= 1 and abs(rows[-1] + 1 - math.ceil(foot)) <= 1
+    assert np.all(np.diff(bands) <= 0) and bands[0] > 2 * bands[-1]
+
+
+def test_sky_rows_are_constant_over_a_run():
+    world = load_world("train")
+    sim = BatchSim(world, start_poses(world, 4))
+    cam = sim.camera
+    obs = sim.last
+    frames = []
+    for t in range(600):
+        obs = sim.step(scripted_steer(obs.lidar.sectors))
+        if t % 10 == 0:
+            frames.append(sim.render())
+    imgs = np.concatenate(frames)
+    # While alive, every wall the camera sees is at least the collision distance away (it lies inside
+    # the lidar's front half-plane), i.e. at least 0.5 * cos(fov/2) deep.
+    k = cam.always_sky_rows(0.5 * math.cos(cam.cfg.fov / 2))
+    assert k >= 16
+    assert np.all(imgs[:, :k] == np.array(world.sky_color, dtype=np.uint8))
+    assert not np.all(imgs[:, k + 8 :] == np.array(world.sky_color, dtype=np.uint8))
+
+
+def test_floor_tiles_match_an_independent_projection():
+    world = load_world("unseen_hex")
+    cfg = CameraConfig()
+    cam = Camera(world, cfg)
+    rng = np.random.default_rng(3)
+    pts = rng.uniform([0.5, 0.5], [9.5, 6.5], (200, 2))
+    pts = pts[world.clearance(pts) > 0.4][:40]
+    poses = np.column_stack([pts, rng.uniform(-np.pi, np.pi, len(pts))])
+    img = cam.render(poses)
+    walls = cam.wall_columns(poses)
+    f, cx, cy, h = cfg.focal_px, cfg.width / 2, cfg.height / 2, cfg.mount_height
+    checked = agree = 0
+    colours = np.array(world.floor_colors, dtype=np.uint8)
+    for n, (x, y, th) in enumerate(poses):
+        aim = th + cfg.yaw
+        fwd, left = np.array([math.cos(aim), math.sin(aim)]), np.array([-math.sin(aim), math.cos(aim)])
+        for r in range(int(cy) + 1, cfg.height):
+            for c in range(cfg.width):
+                if r + 0.5 >= walls["top"][n, c] and r + 0.5 < walls["foot"][n, c]:
+                    continue  # a wall pixel
+                # camera-frame ray (forward 1, left u, down v) hits the floor at depth h / v
+                u, v = (cx - (c + 0.5)) / f, ((r + 0.5) - cy) / f
+                g = np.array([x, y]) + (h / v) * (fwd + u * left)
+                parity = (math.floor(g[0] / world.tile_size) + math.floor(g[1] / world.tile_size)) % 2
+                checked += 1
+                agree += bool(np.all(img[n, r, c] == colours[parity]))
+    assert checked > 10000
+    assert agree / checked > 0.999
+
+
+def test_faces_of_different_orientation_get_distinct_shades():
+    world = load_world("train")
+    shades = face_shades(world.segment_normals[:4], CameraConfig())
+    assert len(np.unique(shades.round(6))) == 4
+    assert shades.min() >= CameraConfig().ambient and shades.max() <= 1.0
+    img = Camera(world).render(np.array([[1.5, 2.4, 0.3]]))
+    wall_greys = {tuple(p) for p in img.reshape(-1, 3) if p[0] == p[1] == p[2] and p[0] > 60}
+    assert len(wall_greys) >= 2  # a corner of the block shows as two shades
+
+
+def test_supersampling_keeps_size_and_smooths():
+    world = load_world("train")
+    pose = np.array([[3.0, 2.4, 0.0]])
+    plain = Camera(world, CameraConfig()).render(pose)
+    smooth = Camera(world, CameraConfig(supersample=2)).render(pose)
+    assert plain.shape == smooth.shape
+    assert len(np.unique(smooth.reshape(-1, 3), axis=0)) > len(np.unique(plain.reshape(-1, 3), axis=0))

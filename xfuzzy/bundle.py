@@ -1,0 +1,417 @@
+"""Saved model bundles: a folder with ``model.json`` + ``weights.safetensors`` (+ kind-specific files).
+
+A bundle of kind ``"tsk"`` (one fuzzy controller) holds:
+
+- ``model.json``: ``schema_version``, ``kind``, ``config`` (every field of the TSK: rule and input
+  counts, names, ``membership`` = ``"gaussian"`` with its formula, the ``shoulders`` flag, the
+  label scale), ``inputs``/``output`` (name, meaning, unit), ``labels`` (the Table II rule table as
+  plain data), ``weights`` (the tensor manifest: file, names, dtypes, shapes) and ``files``;
+- ``weights.safetensors``: ``centres`` (R, n), ``widths`` (R, n), ``consequents`` (R,), float64;
+- ``rules.fll`` (FuzzyLite language, loadable by pyfuzzylite) and ``rules.fis`` (MATLAB).
+
+The weights file is the source of truth; loading checks that ``rules.fll`` says the same.
+Loading reads JSON and safetensors only: it never executes code from the bundle or unpickles.
+Every validation failure raises :class:`BundleError` naming the file and the field.
+
+Writing is atomic at the folder level: the files go to a temporary sibling folder which is then
+renamed into place (an existing bundle is moved aside first, then deleted), so a failure never
+leaves a half-written bundle. A non-empty folder that is not a bundle is only replaced with
+``force=True``.
+
+Other kinds ("cnn", "hybrid") plug in with :func:`register_kind`: a name, the model type, and a
+``write``/``read`` pair; the generic helpers :func:`write_json_atomic`, :func:`save_tensors_atomic`,
+:func:`load_tensors` and :func:`read_model_json` serve them too.
+
+>>> import tempfile
+>>> tsk = TSK(centres=[[0.6, 2.1]], widths=[[1.2, 0.5]], consequents=[-0.3])
+>>> with tempfile.TemporaryDirectory() as tmp:
+...     folder = save_bundle(tsk, Path(tmp) / "fnn")
+...     sorted(p.name for p in folder.iterdir()), load_bundle(folder) == tsk
+(['model.json', 'rules.fis', 'rules.fll', 'weights.safetensors'], True)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import uuid
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+import safetensors
+import safetensors.numpy
+
+import xfuzzy
+from xfuzzy.fuzzy.export import from_fll, to_fis, to_fll
+from xfuzzy.fuzzy.labels import LabelScale, rule_table
+from xfuzzy.fuzzy.tsk import TSK
+
+#: The model.json layout this code writes and the versions it can read.
+SCHEMA_VERSION: Final = 1
+SUPPORTED_SCHEMA_VERSIONS: Final = (1,)
+MODEL_JSON: Final = "model.json"
+WEIGHTS: Final = "weights.safetensors"
+RULES_FLL: Final = "rules.fll"
+RULES_FIS: Final = "rules.fis"
+
+#: Default meaning and unit of the TSK's named inputs and output.
+MEANINGS: Final[Mapping[str, tuple[str, str]]] = {
+    "S1": ("left lidar sector S1 (side-most): nearest return; out of range reads the sentinel", "m"),
+    "S2": ("left lidar sector S2: nearest return; out of range reads the sentinel", "m"),
+    "S3": ("left lidar sector S3: nearest return; out of range reads the sentinel", "m"),
+    "S4": (
+        "left lidar sector S4 (front-most of the left ones): nearest return; out of range reads the sentinel",
+        "m",
+    ),
+    "steer": ("steering command: yaw rate, positive turns left", "rad/s"),
+}
+
+
+class BundleError(ValueError):
+    """A bundle that cannot be read or written; the message names the file and the field."""
+
+    def __init__(self, file: Path | str, field: str | None, problem: str) -> None:
+        self.file = str(file)
+        self.field = field
+        self.problem = problem
+        where = f"{self.file}: field '{field}'" if field else self.file
+        super().__init__(f"{where}: {problem}")
+
+
+# ----------------------------------------------------------------------------------------------
+# Generic atomic helpers
+# ----------------------------------------------------------------------------------------------
+
+
+def _write_bytes_atomic(path: Path, data: bytes) -> None:
+    """Write to a temporary sibling, fsync, then rename over ``path``."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex}")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_json_atomic(path: Path | str, data: Any) -> None:
+    """Write JSON (indented, UTF-8, no NaN or inf allowed) atomically."""
+    text = json.dumps(data, indent=2, allow_nan=False, ensure_ascii=False) + "\n"
+    _write_bytes_atomic(Path(path), text.encode("utf-8"))
+
+
+def write_text_atomic(path: Path | str, text: str) -> None:
+    """Write UTF-8 text atomically."""
+    _write_bytes_atomic(Path(path), text.encode("utf-8"))
+
+
+def save_tensors_atomic(
+    path: Path | str, tensors: Mapping[str, np.ndarray], metadata: Mapping[str, str] | None = None
+) -> None:
+    """Write numpy arrays as a safetensors file atomically (data only: no pickle)."""
+    arrays = {k: np.ascontiguousarray(v) for k, v in tensors.items()}
+    _write_bytes_atomic(Path(path), safetensors.numpy.save(arrays, dict(metadata) if metadata else None))
+
+
+def load_tensors(path: Path | str) -> dict[str, np.ndarray]:
+    """Read every tensor of a safetensors file; errors become :class:`BundleError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise BundleError(path, None, "file missing")
+    try:
+        return {k: np.array(v) for k, v in safetensors.numpy.load(path.read_bytes()).items()}
+    except (safetensors.SafetensorError, ValueError, OSError) as exc:
+        raise BundleError(path, None, f"not a readable safetensors file ({exc})") from exc
+
+
+def read_model_json(folder: Path | str) -> dict[str, Any]:
+    """Read a bundle's model.json and check its header (schema_version, kind); return the dict."""
+    path = Path(folder) / MODEL_JSON
+    if not path.is_file():
+        raise BundleError(path, None, "file missing (not a bundle folder)")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise BundleError(path, None, f"not valid JSON ({exc})") from exc
+    if not isinstance(data, dict):
+        raise BundleError(path, None, "expected a JSON object at the top level")
+    _reject_non_finite(data, path, "")
+    version = _get(data, "schema_version", int, path)
+    if version not in SUPPORTED_SCHEMA_VERSIONS:
+        raise BundleError(
+            path, "schema_version", f"unknown version {version}; this code reads {SUPPORTED_SCHEMA_VERSIONS}"
+        )
+    kind = _get(data, "kind", str, path)
+    if kind not in _KINDS:
+        raise BundleError(path, "kind", f"unknown kind {kind!r}; known kinds: {sorted(_KINDS)}")
+    return data
+
+
+def _reject_non_finite(value: Any, path: Path, where: str) -> None:
+    """Raise on NaN or inf anywhere in parsed JSON (Python's json reads NaN/Infinity tokens)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise BundleError(path, where or None, f"{value} is not allowed (numbers must be finite)")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _reject_non_finite(v, path, f"{where}.{k}" if where else str(k))
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _reject_non_finite(v, path, f"{where}[{i}]")
+
+
+_TYPE_NAMES = {
+    int: "an integer",
+    str: "a string",
+    bool: "a bool (true/false)",
+    dict: "an object",
+    list: "a list",
+}
+
+
+def _get(obj: Mapping[str, Any], key: str, kind: type, path: Path, prefix: str = "") -> Any:
+    """Return obj[key] checked to be of JSON type ``kind``; BundleError naming ``prefix.key`` otherwise."""
+    name = f"{prefix}.{key}" if prefix else key
+    if key not in obj:
+        raise BundleError(path, name, "missing")
+    value = obj[key]
+    ok = isinstance(value, kind) and not (kind is int and isinstance(value, bool))
+    if not ok:
+        raise BundleError(path, name, f"expected {_TYPE_NAMES.get(kind, kind.__name__)}, got {type(value).__name__}")
+    return value
+
+
+# ----------------------------------------------------------------------------------------------
+# The registry of kinds
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BundleKind:
+    """How one kind of model is saved and loaded.
+
+    ``write(model, folder, **options)`` writes the kind's files into a (temporary) folder and returns
+    the kind-specific fields of model.json; ``read(folder, model_json)`` validates and returns the
+    model. The generic code adds ``schema_version`` and ``kind`` and writes model.json last.
+    """
+
+    name: str
+    model_type: type
+    write: Callable[..., dict[str, Any]]
+    read: Callable[[Path, Mapping[str, Any]], Any]
+
+
+_KINDS: dict[str, BundleKind] = {}
+
+
+def register_kind(kind: BundleKind) -> None:
+    """Make a kind of bundle known to :func:`save_bundle` and :func:`load_bundle`."""
+    if kind.name in _KINDS and _KINDS[kind.name] != kind:
+        raise ValueError(f"bundle kind {kind.name!r} is already registered")
+    _KINDS[kind.name] = kind
+
+
+def bundle_kinds() -> tuple[str, ...]:
+    """Return the names of the known kinds."""
+    return tuple(sorted(_KINDS))
+
+
+def is_bundle(folder: Path | str) -> bool:
+    """Whether ``folder`` holds a model.json with a schema_version and a kind (not fully validated)."""
+    path = Path(folder) / MODEL_JSON
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and "schema_version" in data and "kind" in data
+
+
+def save_bundle(model: Any, folder: Path | str, *, force: bool = False, **options: Any) -> Path:
+    """Save a model as a bundle folder, atomically; return the folder.
+
+    Arguments:
+        model: a model of a registered kind (a single :class:`TSK` for kind "tsk").
+        folder: the bundle folder; an existing bundle there is replaced.
+        force: replace ``folder`` even if it is a non-empty folder that is not a bundle.
+        options: passed to the kind's writer (for "tsk": ``meanings``, ``label_scale``,
+            ``input_range``, ``metadata``).
+    """
+    given = Path(folder)
+    folder = given.resolve()
+    kind = next((k for k in _KINDS.values() if isinstance(model, k.model_type)), None)
+    if kind is None:
+        raise TypeError(f"no bundle kind saves a {type(model).__name__}; known kinds: {bundle_kinds()}")
+    if folder.exists():
+        if not folder.is_dir():
+            raise BundleError(folder, None, "exists and is not a folder")
+        if any(folder.iterdir()) and not is_bundle(folder) and not force:
+            raise BundleError(folder, None, "is a non-empty folder that is not a bundle; pass force=True to replace it")
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = folder.with_name(f".{folder.name}.tmp-{uuid.uuid4().hex}")
+    tmp.mkdir()
+    try:
+        fields = kind.write(model, tmp, **options)
+        write_json_atomic(tmp / MODEL_JSON, {"schema_version": SCHEMA_VERSION, "kind": kind.name, **fields})
+        kind.read(tmp, read_model_json(tmp))  # never publish a bundle that does not load back
+        old = folder.with_name(f".{folder.name}.old-{uuid.uuid4().hex}")
+        if folder.exists():
+            os.replace(folder, old)
+        try:
+            os.replace(tmp, folder)
+        except OSError:
+            if old.exists():
+                os.replace(old, folder)  # put the previous bundle back
+            raise
+        shutil.rmtree(old, ignore_errors=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return given
+
+
+def load_bundle(folder: Path | str, *, kind: str | None = None) -> Any:
+    """Load and validate a bundle; ``kind`` (optional) is the kind the caller expects."""
+    folder = Path(folder)
+    data = read_model_json(folder)
+    if kind is not None and data["kind"] != kind:
+        raise BundleError(folder / MODEL_JSON, "kind", f"expected {kind!r}, got {data['kind']!r}")
+    return _KINDS[data["kind"]].read(folder, data)
+
+
+# ----------------------------------------------------------------------------------------------
+# Kind "tsk"
+# ----------------------------------------------------------------------------------------------
+
+MEMBERSHIP: Final = "gaussian"
+MEMBERSHIP_FORMULA: Final = "mu = exp(-((d - m) / s)^2)"
+_TSK_TENSORS: Final = ("centres", "widths", "consequents")
+
+
+def _variable(name: str, meanings: Mapping[str, tuple[str, str]]) -> dict[str, str]:
+    meaning, unit = meanings.get(name, ("", ""))
+    return {"name": name, "meaning": meaning, "unit": unit}
+
+
+def _write_tsk(
+    tsk: TSK,
+    folder: Path,
+    *,
+    meanings: Mapping[str, tuple[str, str]] | None = None,
+    label_scale: LabelScale | None = None,
+    input_range: tuple[float, float] | None = None,
+    metadata: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Write weights.safetensors, rules.fll and rules.fis; return model.json's fields for a TSK."""
+    if tsk.is_swarm:
+        raise ValueError("a bundle holds one controller; use tsk.controller(p) for a swarm member")
+    all_meanings = {**MEANINGS, **(meanings or {})}
+    scale = label_scale if label_scale is not None else LabelScale()
+    tensors = {"centres": tsk.centres, "widths": tsk.widths, "consequents": tsk.consequents}
+    save_tensors_atomic(folder / WEIGHTS, tensors, {"kind": "tsk", "schema_version": str(SCHEMA_VERSION)})
+    write_text_atomic(folder / RULES_FLL, to_fll(tsk, input_range=input_range))
+    write_text_atomic(folder / RULES_FIS, to_fis(tsk, input_range=input_range))
+    return {
+        "created_by": f"xfuzzy {xfuzzy.__version__}",
+        "config": {
+            "n_rules": tsk.n_rules,
+            "n_inputs": tsk.n_inputs,
+            "input_names": list(tsk.input_names),
+            "output_name": tsk.output_name,
+            "membership": MEMBERSHIP,
+            "membership_formula": MEMBERSHIP_FORMULA,
+            "shoulders": tsk.shoulders,
+            "label_scale": scale.to_dict(),
+        },
+        "inputs": [_variable(name, all_meanings) for name in tsk.input_names],
+        "output": _variable(tsk.output_name, all_meanings),
+        "labels": rule_table(tsk, scale).to_dict(),
+        "weights": {
+            "file": WEIGHTS,
+            "tensors": {k: {"dtype": "float64", "shape": list(v.shape)} for k, v in tensors.items()},
+        },
+        "files": {"weights": WEIGHTS, "rules_fll": RULES_FLL, "rules_fis": RULES_FIS},
+        "metadata": dict(metadata or {}),
+    }
+
+
+def _read_tsk(folder: Path, data: Mapping[str, Any]) -> TSK:
+    """Validate a "tsk" bundle and return its controller."""
+    path = folder / MODEL_JSON
+    config = _get(data, "config", dict, path)
+    n_rules = _get(config, "n_rules", int, path, "config")
+    n_inputs = _get(config, "n_inputs", int, path, "config")
+    for key, value in (("n_rules", n_rules), ("n_inputs", n_inputs)):
+        if value < 1:
+            raise BundleError(path, f"config.{key}", f"must be at least 1, got {value}")
+    names = _get(config, "input_names", list, path, "config")
+    if len(names) != n_inputs or not all(isinstance(n, str) for n in names):
+        raise BundleError(path, "config.input_names", f"expected {n_inputs} strings (config.n_inputs), got {names!r}")
+    output_name = _get(config, "output_name", str, path, "config")
+    membership = _get(config, "membership", str, path, "config")
+    if membership != MEMBERSHIP:
+        raise BundleError(path, "config.membership", f"expected {MEMBERSHIP!r}, got {membership!r}")
+    shoulders = _get(config, "shoulders", bool, path, "config")
+    scale = _get(config, "label_scale", dict, path, "config")
+    for key in ("short_from", "medium_from", "high_from"):
+        if not isinstance(scale.get(key), (int, float)) or isinstance(scale.get(key), bool):
+            raise BundleError(path, f"config.label_scale.{key}", "expected a number")
+    _get(data, "inputs", list, path)
+    _get(data, "output", dict, path)
+    labels = _get(data, "labels", dict, path)
+    if len(_get(labels, "rows", list, path, "labels")) != n_rules:
+        raise BundleError(path, "labels.rows", f"expected {n_rules} rows (config.n_rules)")
+
+    expected = {"centres": [n_rules, n_inputs], "widths": [n_rules, n_inputs], "consequents": [n_rules]}
+    manifest = _get(_get(data, "weights", dict, path), "tensors", dict, path, "weights")
+    for key, shape in expected.items():
+        entry = _get(manifest, key, dict, path, "weights.tensors")
+        if _get(entry, "shape", list, path, f"weights.tensors.{key}") != shape:
+            raise BundleError(
+                path, f"weights.tensors.{key}.shape", f"expected {shape} from config, got {entry['shape']}"
+            )
+        if _get(entry, "dtype", str, path, f"weights.tensors.{key}") != "float64":
+            raise BundleError(path, f"weights.tensors.{key}.dtype", f"expected 'float64', got {entry['dtype']!r}")
+
+    weights_path = folder / WEIGHTS
+    tensors = load_tensors(weights_path)
+    if set(tensors) != set(expected):
+        raise BundleError(weights_path, None, f"expected tensors {sorted(expected)}, got {sorted(tensors)}")
+    for key, shape in expected.items():
+        t = tensors[key]
+        if t.dtype != np.float64 or list(t.shape) != shape:
+            raise BundleError(weights_path, key, f"expected float64 of shape {shape}, got {t.dtype} {list(t.shape)}")
+        if not np.isfinite(t).all():
+            raise BundleError(weights_path, key, "contains NaN or inf")
+    if not (tensors["widths"] > 0).all():
+        raise BundleError(weights_path, "widths", "widths must be strictly positive")
+    try:
+        tsk = TSK(
+            tensors["centres"],
+            tensors["widths"],
+            tensors["consequents"],
+            tuple(names),
+            output_name,
+            shoulders,
+        )
+    except ValueError as exc:
+        raise BundleError(path, "config", str(exc)) from exc
+
+    fll_path = folder / RULES_FLL
+    if not fll_path.is_file():
+        raise BundleError(fll_path, None, "file missing")
+    try:
+        from_text = from_fll(fll_path.read_text(encoding="utf-8"))
+    except ValueError as exc:
+        raise BundleError(fll_path, None, str(exc)) from exc
+    if from_text != tsk:
+        raise BundleError(fll_path, None, f"does not describe the controller in {WEIGHTS} (edited by hand?)")
+    return tsk
+
+
+register_kind(BundleKind("tsk", TSK, _write_tsk, _read_tsk))

@@ -1,0 +1,395 @@
+"""Text forms of one TSK controller: FuzzyLite language (.fll, read and write) and MATLAB .fis (write).
+
+Both writers are lossless: every number is written with ``repr`` (the shortest text that reads back
+as the same float64). The engine they describe is the TSK of ``tsk`` (eqs. 2-4):
+
+- one input variable per input, one term ``r<i>`` per rule; one output variable whose term ``r<i>``
+  is a ``Constant`` holding rule i's consequent; rule i reads
+  ``if S1 is r<i> and ... and S4 is r<i> then steer is r<i>``;
+- conjunction ``AlgebraicProduct`` (eq. 4), activation ``General``, aggregation ``none``,
+  defuzzifier ``WeightedAverage TakagiSugeno`` (eq. 3); implication is unused by a TSK output.
+- FuzzyLite's Gaussian is ``exp(-(x - mean)^2 / (2 sigma^2))``, so the width s of eq. 2 is written
+  as ``sigma = s / sqrt(2)`` (MATLAB's ``gaussmf`` has the same form). Each .fll term line also
+  carries a comment ``# m=... s=...`` with the exact centre and width, which :func:`from_fll` uses so
+  that ``from_fll(to_fll(tsk)) == tsk`` bit for bit (without the comment it takes
+  ``s = sigma * sqrt(2)``, exact to a rounding).
+- Shoulders are exported *exactly* with FuzzyLite's two-sided ``GaussianProduct`` (MATLAB
+  ``gauss2mf``): mu = 1 above the centre is ``GaussianProduct m sigma inf sigma``, mu = 1 below it is
+  ``GaussianProduct -inf sigma m sigma``; the left or right half is the same Gaussian as above and
+  the other side is identically 1, which is the shoulder's definition.
+
+The comparison against pyfuzzylite's own engine lives in ``tests/xfuzzy/fuzzy/test_export.py``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from xfuzzy.fuzzy.labels import rule_table
+from xfuzzy.fuzzy.tsk import TSK, shoulder_masks
+
+#: Words FuzzyLite's rule parser treats as keywords or hedges: not usable as variable names.
+FLL_RESERVED = frozenset(
+    {"if", "is", "then", "and", "or", "with", "any", "extremely", "not", "seldom", "somewhat", "very"}
+)
+
+_SQRT2 = math.sqrt(2.0)
+
+
+def gaussian_sigma(width: float) -> float:
+    """Return FuzzyLite's/MATLAB's sigma for a width s of eq. 2: ``s / sqrt(2)``.
+
+    >>> gaussian_sigma(math.sqrt(2.0))
+    1.0
+    """
+    return float(width) / _SQRT2
+
+
+def _num(x: float) -> str:
+    """Shortest text that reads back as the same float64 (``inf``, ``-inf`` included)."""
+    return repr(float(x))
+
+
+def _term_name(rule: int) -> str:
+    return f"r{rule + 1}"
+
+
+def _check_exportable(tsk: TSK) -> None:
+    if tsk.is_swarm:
+        raise ValueError("export needs one controller; use tsk.controller(p) for a swarm member")
+    for name in (*tsk.input_names, tsk.output_name):
+        if name.lower() in FLL_RESERVED:
+            raise ValueError(f"{name!r} is a FuzzyLite keyword and cannot name a variable; rename it")
+
+
+def _ranges(tsk: TSK, input_range: tuple[float, float] | None) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Informational ranges: inputs default to the rules' span m +- 3 s; the output spans the consequents."""
+    if input_range is None:
+        input_range = (
+            float(np.min(tsk.centres - 3 * tsk.widths)),
+            float(np.max(tsk.centres + 3 * tsk.widths)),
+        )
+    lo, hi = float(np.min(tsk.consequents)), float(np.max(tsk.consequents))
+    if lo == hi:  # a range must not be empty
+        lo, hi = lo - 1.0, hi + 1.0
+    return input_range, (lo, hi)
+
+
+def _shoulder(tsk: TSK) -> np.ndarray:
+    """Per (rule, input): "" (plain), "above", "below" or "both" (one input only): shape (R, n)."""
+    out = np.full(tsk.centres.shape, "", dtype=object)
+    if tsk.shoulders:
+        above, below = shoulder_masks(tsk.centres)
+        out[above & ~below] = "above"
+        out[below & ~above] = "below"
+        out[above & below] = "both"
+    return out
+
+
+def to_fll(tsk: TSK, *, name: str = "xfuzzy_tsk", input_range: tuple[float, float] | None = None) -> str:
+    """Return one controller in the FuzzyLite language (loadable by pyfuzzylite's ``FllImporter``).
+
+    Arguments:
+        tsk: one controller (not a swarm).
+        name: the engine's name.
+        input_range: the inputs' informational ``range`` (metres); default the rules' span m +- 3 s.
+
+    >>> tsk = TSK(centres=[[0.5, 2.0]], widths=[[1.0, 0.5]], consequents=[-0.3])
+    >>> print(to_fll(tsk).splitlines()[6])
+      term: r1 Gaussian 0.5 0.7071067811865475  # m=0.5 s=1.0
+    """
+    _check_exportable(tsk)
+    (in_lo, in_hi), (out_lo, out_hi) = _ranges(tsk, input_range)
+    shoulder = _shoulder(tsk)
+    lines = [
+        f"Engine: {name}",
+        "  description: zero-order Takagi-Sugeno controller written by xfuzzy; "
+        f"mu = exp(-((x - m) / s)^2) as Gaussian m sigma with sigma = s / sqrt(2); shoulders={tsk.shoulders}",
+    ]
+    for j, var in enumerate(tsk.input_names):
+        lines += [f"InputVariable: {var}", "  enabled: true", f"  range: {_num(in_lo)} {_num(in_hi)}"]
+        lines.append("  lock-range: false")
+        for i in range(tsk.n_rules):
+            m, s = float(tsk.centres[i, j]), float(tsk.widths[i, j])
+            sigma = _num(gaussian_sigma(s))
+            params = {
+                "": f"Gaussian {_num(m)} {sigma}",
+                "above": f"GaussianProduct {_num(m)} {sigma} inf {sigma}",
+                "below": f"GaussianProduct -inf {sigma} {_num(m)} {sigma}",
+                "both": f"GaussianProduct -inf {sigma} inf {sigma}",
+            }[shoulder[i, j]]
+            lines.append(f"  term: {_term_name(i)} {params}  # m={_num(m)} s={_num(s)}")
+    lines += [
+        f"OutputVariable: {tsk.output_name}",
+        "  enabled: true",
+        f"  range: {_num(out_lo)} {_num(out_hi)}",
+        "  lock-range: false",
+        "  aggregation: none",
+        "  defuzzifier: WeightedAverage TakagiSugeno",
+        "  default: nan",
+        "  lock-previous: false",
+    ]
+    lines += [f"  term: {_term_name(i)} Constant {_num(a)}" for i, a in enumerate(tsk.consequents)]
+    lines += [
+        "RuleBlock: rules",
+        "  enabled: true",
+        "  conjunction: AlgebraicProduct",
+        "  disjunction: none",
+        "  implication: none",
+        "  activation: General",
+    ]
+    texts = rule_table(tsk).rules_text()
+    for i in range(tsk.n_rules):
+        conditions = " and ".join(f"{var} is {_term_name(i)}" for var in tsk.input_names)
+        lines.append(f"  # {texts[i]}")
+        lines.append(f"  rule: if {conditions} then {tsk.output_name} is {_term_name(i)}")
+    return "\n".join(lines) + "\n"
+
+
+def to_fis(tsk: TSK, *, name: str = "xfuzzy_tsk", input_range: tuple[float, float] | None = None) -> str:
+    """Return one controller as a MATLAB Fuzzy Logic Toolbox .fis file (Sugeno, version 2.0).
+
+    Memberships are ``gaussmf [sigma m]`` with sigma = s / sqrt(2), shoulders ``gauss2mf`` with an
+    infinite centre on the flat side; outputs are ``constant``; AND is ``prod``, defuzzification
+    ``wtaver``.
+
+    >>> tsk = TSK(centres=[[0.5, 2.0]], widths=[[1.0, 0.5]], consequents=[-0.3])
+    >>> for line in to_fis(tsk).splitlines():
+    ...     if line.startswith(("MF1", "1 ")):
+    ...         print(line)
+    MF1='r1':'gaussmf',[0.7071067811865475 0.5]
+    MF1='r1':'gaussmf',[0.35355339059327373 2.0]
+    MF1='r1':'constant',[-0.3]
+    1 1, 1 (1) : 1
+    """
+    _check_exportable(tsk)
+    (in_lo, in_hi), (out_lo, out_hi) = _ranges(tsk, input_range)
+    shoulder = _shoulder(tsk)
+
+    def fis_num(x: float) -> str:
+        return {math.inf: "Inf", -math.inf: "-Inf"}.get(float(x), _num(x))
+
+    lines = [
+        "[System]",
+        f"Name='{name}'",
+        "Type='sugeno'",
+        "Version=2.0",
+        f"NumInputs={tsk.n_inputs}",
+        "NumOutputs=1",
+        f"NumRules={tsk.n_rules}",
+        "AndMethod='prod'",
+        "OrMethod='probor'",
+        "ImpMethod='prod'",
+        "AggMethod='sum'",
+        "DefuzzMethod='wtaver'",
+    ]
+    for j, var in enumerate(tsk.input_names):
+        lines += ["", f"[Input{j + 1}]", f"Name='{var}'", f"Range=[{fis_num(in_lo)} {fis_num(in_hi)}]"]
+        lines.append(f"NumMFs={tsk.n_rules}")
+        for i in range(tsk.n_rules):
+            m, sigma = fis_num(tsk.centres[i, j]), fis_num(gaussian_sigma(tsk.widths[i, j]))
+            mf = {
+                "": f"'gaussmf',[{sigma} {m}]",
+                "above": f"'gauss2mf',[{sigma} {m} {sigma} Inf]",
+                "below": f"'gauss2mf',[{sigma} -Inf {sigma} {m}]",
+                "both": f"'gauss2mf',[{sigma} -Inf {sigma} Inf]",
+            }[shoulder[i, j]]
+            lines.append(f"MF{i + 1}='{_term_name(i)}':{mf}")
+    lines += ["", "[Output1]", f"Name='{tsk.output_name}'", f"Range=[{fis_num(out_lo)} {fis_num(out_hi)}]"]
+    lines.append(f"NumMFs={tsk.n_rules}")
+    lines += [f"MF{i + 1}='{_term_name(i)}':'constant',[{fis_num(a)}]" for i, a in enumerate(tsk.consequents)]
+    lines += ["", "[Rules]"]
+    lines += [f"{' '.join([str(i + 1)] * tsk.n_inputs)}, {i + 1} (1) : 1" for i in range(tsk.n_rules)]
+    return "\n".join(lines) + "\n"
+
+
+# ----------------------------------------------------------------------------------------------
+# Reading .fll back
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Term:
+    kind: str
+    values: list[float]
+    comment: dict[str, float]
+    line: int
+
+
+@dataclass
+class _Variable:
+    name: str
+    terms: dict[str, _Term] = field(default_factory=dict)
+
+
+def _parse_comment(comment: str) -> dict[str, float]:
+    """Read ``m=<float> s=<float>`` from a term's comment; anything else is ignored."""
+    found: dict[str, float] = {}
+    for token in comment.split():
+        key, sep, value = token.partition("=")
+        if sep and key in ("m", "s"):
+            try:
+                found[key] = float(value)
+            except ValueError:
+                continue  # a comment is free text: a token that is no number is just not ours
+    return found
+
+
+def _fll_error(line: int, message: str) -> ValueError:
+    return ValueError(f"FuzzyLite text, line {line}: {message}")
+
+
+def _antecedent(term: _Term, var: str) -> tuple[float, float, str]:
+    """Return (centre, width, shoulder) of one input term; shoulder is "", "above", "below" or "both"."""
+    v = term.values
+    if term.kind == "Gaussian" and len(v) in (2, 3) and v[2:] in ([], [1.0]):
+        m, sigma, shoulder = v[0], v[1], ""
+    elif term.kind == "GaussianProduct" and len(v) in (4, 5) and v[4:] in ([], [1.0]) and v[1] == v[3]:
+        sigma = v[1]
+        if v[0] == v[2] and math.isfinite(v[0]):
+            m, shoulder = v[0], ""
+        elif math.isfinite(v[0]) and v[2] == math.inf:
+            m, shoulder = v[0], "above"
+        elif v[0] == -math.inf and math.isfinite(v[2]):
+            m, shoulder = v[2], "below"
+        elif v[0] == -math.inf and v[2] == math.inf and "m" in term.comment:
+            m, shoulder = term.comment["m"], "both"
+        else:
+            raise _fll_error(term.line, f"GaussianProduct {v} of {var!r} is neither a Gaussian nor a shoulder")
+    else:
+        raise _fll_error(
+            term.line,
+            f"term of {var!r} must be 'Gaussian mean sigma' or a shoulder 'GaussianProduct' with height 1; "
+            f"got {term.kind} {v}",
+        )
+    if not (math.isfinite(m) and math.isfinite(sigma) and sigma > 0):
+        raise _fll_error(term.line, f"term of {var!r} needs a finite mean and a positive finite sigma")
+    s_exact = term.comment.get("s")
+    if s_exact is not None and gaussian_sigma(s_exact) == sigma and term.comment.get("m", m) == m:
+        return m, s_exact, shoulder  # the writer's exact width
+    return m, sigma * _SQRT2, shoulder
+
+
+def _parse_rule(text: str, line: int) -> tuple[dict[str, str], str, str]:
+    """Parse ``if A is t and B is t ... then Y is t [with 1.0]`` into ({input: term}, output, term)."""
+    tokens = text.split()
+    if tokens[-2:-1] == ["with"]:
+        if float(tokens[-1]) != 1.0:
+            raise _fll_error(line, "rule weights other than 1.0 are not part of the TSK")
+        tokens = tokens[:-2]
+    if len(tokens) < 8 or tokens[0] != "if" or "then" not in tokens:
+        raise _fll_error(line, f"expected 'if X is t and ... then Y is t'; got {text!r}")
+    k = tokens.index("then")
+    head, tail = tokens[1:k], tokens[k + 1 :]
+    conditions: dict[str, str] = {}
+    for c in range(0, len(head), 4):
+        part = head[c : c + 4]
+        last = c + len(part) == len(head)
+        ok = (len(part) == 3 and last) or (len(part) == 4 and part[3] == "and" and not last)
+        if not ok or part[1] != "is" or part[0] in conditions:
+            raise _fll_error(line, f"antecedent must be 'X is t' joined by 'and', each input once; got {text!r}")
+        conditions[part[0]] = part[2]
+    if len(tail) != 3 or tail[1] != "is":
+        raise _fll_error(line, f"consequent must be 'Y is t'; got {text!r}")
+    return conditions, tail[0], tail[2]
+
+
+def from_fll(text: str) -> TSK:
+    """Read a controller from FuzzyLite text of the form :func:`to_fll` writes.
+
+    Accepts one rule block of ``and``-only rules over every input, Gaussian (or shoulder
+    GaussianProduct) input terms and Constant output terms, with AlgebraicProduct conjunction,
+    General activation and a WeightedAverage defuzzifier; anything else raises ``ValueError`` naming
+    the line.
+
+    >>> tsk = TSK(centres=[[0.5, 2.0], [1.0, 3.0]], widths=[[1.0, 0.5], [0.3, 0.7]], consequents=[-0.3, 0.4])
+    >>> from_fll(to_fll(tsk)) == tsk
+    True
+    """
+    inputs: list[_Variable] = []
+    output: _Variable | None = None
+    rules: list[tuple[dict[str, str], str, str, int]] = []
+    section = ""
+    settings = {"conjunction": "", "activation": "", "defuzzifier": ""}
+    for number, raw in enumerate(text.splitlines(), start=1):
+        code, _, comment = raw.partition("#")
+        code = code.strip()
+        if not code:
+            continue
+        key, sep, value = (part.strip() for part in code.partition(":"))
+        if not sep:
+            raise _fll_error(number, f"expected 'key: value'; got {code!r}")
+        if key in ("Engine", "InputVariable", "OutputVariable", "RuleBlock"):
+            section = key
+            if key == "InputVariable":
+                inputs.append(_Variable(value))
+            elif key == "OutputVariable":
+                if output is not None:
+                    raise _fll_error(number, "a TSK controller has exactly one output variable")
+                output = _Variable(value)
+            elif key == "RuleBlock" and rules:
+                raise _fll_error(number, "expected a single rule block")
+        elif key == "term" and section in ("InputVariable", "OutputVariable"):
+            parts = value.split()
+            if len(parts) < 2:
+                raise _fll_error(number, f"expected 'term: name Kind parameters'; got {value!r}")
+            try:
+                values = [float(p) for p in parts[2:]]
+            except ValueError as exc:
+                raise _fll_error(number, f"term parameters must be numbers; got {parts[2:]}") from exc
+            var = inputs[-1] if section == "InputVariable" else output
+            assert var is not None
+            if parts[0] in var.terms:
+                raise _fll_error(number, f"term {parts[0]!r} defined twice in {var.name!r}")
+            var.terms[parts[0]] = _Term(parts[1], values, _parse_comment(comment), number)
+        elif key == "rule" and section == "RuleBlock":
+            rules.append((*_parse_rule(value, number), number))
+        elif key in settings and section in ("RuleBlock", "OutputVariable"):
+            settings[key] = value
+        elif key == "enabled" and value != "true":
+            raise _fll_error(number, "disabled components are not part of the TSK")
+        elif key == "aggregation" and value not in ("none", "UnboundedSum"):
+            raise _fll_error(number, f"aggregation must be none (or UnboundedSum) for eq. 3; got {value!r}")
+        elif key not in {
+            "description", "enabled", "range", "lock-range", "default", "lock-previous",
+            "aggregation", "disjunction", "implication",
+        }:  # fmt: skip
+            raise _fll_error(number, f"unexpected {key!r} in {section or 'the file'}")
+    expected = {
+        "conjunction": ("AlgebraicProduct",),
+        "activation": ("General",),
+        "defuzzifier": ("WeightedAverage", "WeightedAverage TakagiSugeno", "WeightedAverage Automatic"),
+    }
+    for key, allowed in expected.items():
+        if settings[key] not in allowed:
+            raise ValueError(f"FuzzyLite text: {key} must be one of {allowed} for eq. 3-4; got {settings[key]!r}")
+    if not inputs or output is None or not rules:
+        raise ValueError("FuzzyLite text: expected input variables, one output variable and rules")
+    names = [v.name for v in inputs]
+    centres = np.empty((len(rules), len(inputs)))
+    widths = np.empty_like(centres)
+    consequents = np.empty(len(rules))
+    shoulder = np.full(centres.shape, "", dtype=object)
+    for i, (conditions, out_name, out_term, line) in enumerate(rules):
+        if sorted(conditions) != sorted(names) or out_name != output.name:
+            raise _fll_error(line, f"each rule must use every input {names} once and conclude on {output.name!r}")
+        for j, var in enumerate(inputs):
+            term = var.terms.get(conditions[var.name])
+            if term is None:
+                raise _fll_error(line, f"no term {conditions[var.name]!r} in input {var.name!r}")
+            centres[i, j], widths[i, j], shoulder[i, j] = _antecedent(term, var.name)
+        constant = output.terms.get(out_term)
+        if constant is None or constant.kind != "Constant" or len(constant.values) != 1:
+            raise _fll_error(line, f"output term {out_term!r} must be a 'Constant value' term")
+        consequents[i] = constant.values[0]
+    shoulders = bool((shoulder != "").any())
+    tsk = TSK(centres, widths, consequents, tuple(names), output.name, shoulders)
+    if shoulders and not np.array_equal(shoulder, _shoulder(tsk)):
+        raise ValueError(
+            "FuzzyLite text: shoulder terms must sit, in every rule, on the input with the largest centre "
+            "(above) and the one with the smallest centre (below)"
+        )
+    return tsk

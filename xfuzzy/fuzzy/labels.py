@@ -1,0 +1,242 @@
+"""Linguistic labels of a TSK rule base and its rule table in the paper's Table II form.
+
+Each antecedent is named by its centre m (metres): ``VS`` (VeryShort) for m < 0, ``S`` (Short)
+for 0 <= m < 2, ``M`` (Medium) for 2 <= m < 4 and ``H`` (High) for m >= 4; the bounds are fields of
+:class:`LabelScale`. An antecedent prints as ``LABEL(centre, width)``; a rule prints as
+``IF S1 is S(0.60, 1.20) AND ... THEN steer = -0.30``. With shoulders (see ``tsk``), the input that
+keeps mu = 1 above its centre prints ``... or above`` and the one below its centre ``... or below``.
+
+The table is plain data (:meth:`RuleTable.to_dict` gives JSON-ready dicts and lists); rendering to
+text or Markdown is a convenience for the CLI and the reports.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Final
+
+import numpy as np
+
+from xfuzzy.fuzzy.tsk import TSK, shoulder_masks
+
+#: Short label -> full name.
+LABEL_NAMES: Final[Mapping[str, str]] = {"VS": "VeryShort", "S": "Short", "M": "Medium", "H": "High"}
+
+
+@dataclass(frozen=True)
+class LabelScale:
+    """Where the label of a centre changes (metres): VS < short_from <= S < medium_from <= M < high_from <= H.
+
+    >>> scale = LabelScale()
+    >>> [scale.label(c) for c in (-0.1, 0.0, 1.99, 2.0, 4.0, 7.5)]
+    ['VS', 'S', 'S', 'M', 'H', 'H']
+    """
+
+    short_from: float = 0.0  # m; below it a centre is VeryShort (negative distances, paper)
+    medium_from: float = 2.0  # m
+    high_from: float = 4.0  # m
+
+    def __post_init__(self) -> None:
+        values = (self.short_from, self.medium_from, self.high_from)
+        if not all(math.isfinite(v) for v in values) or not values[0] < values[1] < values[2]:
+            raise ValueError(f"LabelScale needs finite short_from < medium_from < high_from; got {values}")
+
+    def label(self, centre: float) -> str:
+        """Return the short label (VS, S, M or H) of a centre."""
+        if centre < self.short_from:
+            return "VS"
+        if centre < self.medium_from:
+            return "S"
+        if centre < self.high_from:
+            return "M"
+        return "H"
+
+    def to_dict(self) -> dict[str, float]:
+        """Return the bounds as a plain dict."""
+        return {"short_from": self.short_from, "medium_from": self.medium_from, "high_from": self.high_from}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> LabelScale:
+        """Build from :meth:`to_dict`'s output."""
+        return cls(float(data["short_from"]), float(data["medium_from"]), float(data["high_from"]))
+
+
+def _number(x: float, decimals: int) -> str:
+    """Format with fixed decimals; a value that rounds to zero prints without a minus sign."""
+    text = f"{x:.{decimals}f}"
+    return text[1:] if text.startswith("-") and float(text) == 0 else text
+
+
+@dataclass(frozen=True)
+class Antecedent:
+    """One antecedent of a rule: input name, label, centre, width, and shoulder (None, "above", "below")."""
+
+    input_name: str
+    label: str
+    centre: float  # m
+    width: float  # m
+    shoulder: str | None = None  # "above": mu = 1 above the centre; "below": below; "both"
+
+    def text(self, decimals: int = 2, full_names: bool = False) -> str:
+        """Return ``LABEL(centre, width)``, e.g. ``S(0.60, 1.20)``, plus the shoulder if any."""
+        name = LABEL_NAMES[self.label] if full_names else self.label
+        core = f"{name}({_number(self.centre, decimals)}, {_number(self.width, decimals)})"
+        suffix = {None: "", "above": " or above", "below": " or below", "both": " (always 1)"}[self.shoulder]
+        return core + suffix
+
+
+@dataclass(frozen=True)
+class RuleRow:
+    """One row of Table II: rule number (from 1), its antecedents, its consequent."""
+
+    number: int
+    antecedents: tuple[Antecedent, ...]
+    consequent: float  # the steering command of the rule
+
+    def text(self, output_name: str = "steer", decimals: int = 2, full_names: bool = False) -> str:
+        """Return the rule as ``IF S1 is S(0.60, 1.20) AND ... THEN steer = -0.30``."""
+        conditions = " AND ".join(f"{a.input_name} is {a.text(decimals, full_names)}" for a in self.antecedents)
+        return f"IF {conditions} THEN {output_name} = {_number(self.consequent, decimals)}"
+
+
+@dataclass(frozen=True)
+class RuleTable:
+    """The rule table of one controller (Table II): a row per rule, a column per input, the output.
+
+    >>> tsk = TSK(centres=[[0.6, 2.1], [-0.5, 4.0]], widths=[[1.2, 0.5], [0.3, 1.0]], consequents=[-0.3, 1.9])
+    >>> table = rule_table(tsk)
+    >>> print(table.rows[0].text())
+    IF S1 is S(0.60, 1.20) AND S2 is M(2.10, 0.50) THEN steer = -0.30
+    >>> print(table.to_markdown(decimals=1))
+    | Rule | S1 | S2 | steer |
+    | ---: | --- | --- | ---: |
+    | 1 | S(0.6, 1.2) | M(2.1, 0.5) | -0.3 |
+    | 2 | VS(-0.5, 0.3) | H(4.0, 1.0) | 1.9 |
+    """
+
+    input_names: tuple[str, ...]
+    output_name: str
+    rows: tuple[RuleRow, ...]
+    scale: LabelScale = LabelScale()
+    shoulders: bool = False
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """The column headers: ``Rule``, the inputs, the output."""
+        return ("Rule", *self.input_names, self.output_name)
+
+    def cells(self, decimals: int = 2, full_names: bool = False) -> list[list[str]]:
+        """Return the table as rows of strings (no header)."""
+        return [
+            [
+                str(r.number),
+                *(a.text(decimals, full_names) for a in r.antecedents),
+                _number(r.consequent, decimals),
+            ]
+            for r in self.rows
+        ]
+
+    def rules_text(self, decimals: int = 2, full_names: bool = False) -> list[str]:
+        """Return every rule as one line of text."""
+        return [r.text(self.output_name, decimals, full_names) for r in self.rows]
+
+    def to_text(self, decimals: int = 2, full_names: bool = False) -> str:
+        """Render as an aligned plain-text table."""
+        body = [list(self.columns), *self.cells(decimals, full_names)]
+        widths = [max(len(row[k]) for row in body) for k in range(len(self.columns))]
+        return "\n".join("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip() for row in body)
+
+    def to_markdown(self, decimals: int = 2, full_names: bool = False) -> str:
+        """Render as a Markdown table (numbers right-aligned)."""
+        align = ["---:", *(["---"] * len(self.input_names)), "---:"]
+        lines = [self.columns, align, *self.cells(decimals, full_names)]
+        return "\n".join("| " + " | ".join(row) + " |" for row in lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the table as JSON-ready plain data (dicts, lists, strings, numbers)."""
+        return {
+            "columns": list(self.columns),
+            "scale": self.scale.to_dict(),
+            "label_names": dict(LABEL_NAMES),
+            "shoulders": self.shoulders,
+            "rows": [
+                {
+                    "rule": r.number,
+                    "antecedents": [
+                        {
+                            "input": a.input_name,
+                            "label": a.label,
+                            "centre": a.centre,
+                            "width": a.width,
+                            "shoulder": a.shoulder,
+                        }
+                        for a in r.antecedents
+                    ],
+                    "consequent": r.consequent,
+                }
+                for r in self.rows
+            ],
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RuleTable:
+        """Build from :meth:`to_dict`'s output."""
+        columns: Sequence[str] = data["columns"]
+        rows = tuple(
+            RuleRow(
+                int(r["rule"]),
+                tuple(
+                    Antecedent(a["input"], a["label"], float(a["centre"]), float(a["width"]), a["shoulder"])
+                    for a in r["antecedents"]
+                ),
+                float(r["consequent"]),
+            )
+            for r in data["rows"]
+        )
+        return cls(
+            tuple(columns[1:-1]),
+            columns[-1],
+            rows,
+            LabelScale.from_dict(data["scale"]),
+            bool(data["shoulders"]),
+        )
+
+
+def rule_table(tsk: TSK, scale: LabelScale | None = None) -> RuleTable:
+    """Return the rule table (Table II) of one controller."""
+    if tsk.is_swarm:
+        raise ValueError("rule_table needs one controller; use tsk.controller(p) for a swarm member")
+    scale = scale if scale is not None else LabelScale()
+    above, below = shoulder_masks(tsk.centres)  # (R, n)
+    rows = []
+    for i in range(tsk.n_rules):
+        antecedents = []
+        for j, name in enumerate(tsk.input_names):
+            shoulder = None
+            if tsk.shoulders:
+                shoulder = {(True, True): "both", (True, False): "above", (False, True): "below"}.get(
+                    (bool(above[i, j]), bool(below[i, j]))
+                )
+            m, s = float(tsk.centres[i, j]), float(tsk.widths[i, j])
+            antecedents.append(Antecedent(name, scale.label(m), m, s, shoulder))
+        rows.append(RuleRow(i + 1, tuple(antecedents), float(tsk.consequents[i])))
+    return RuleTable(tsk.input_names, tsk.output_name, tuple(rows), scale, tsk.shoulders)
+
+
+def rules_text(tsk: TSK, scale: LabelScale | None = None, decimals: int = 2, full_names: bool = False) -> list[str]:
+    """Return every rule of one controller as a line of text.
+
+    >>> tsk = TSK(centres=[[0.6, 2.1]], widths=[[1.2, 0.5]], consequents=[-0.3])
+    >>> rules_text(tsk, full_names=True)
+    ['IF S1 is Short(0.60, 1.20) AND S2 is Medium(2.10, 0.50) THEN steer = -0.30']
+    """
+    return rule_table(tsk, scale).rules_text(decimals, full_names)
+
+
+def centre_labels(centres: Any, scale: LabelScale | None = None) -> np.ndarray:
+    """Return the short labels of an array of centres, same shape (a numpy array of str)."""
+    scale = scale if scale is not None else LabelScale()
+    c = np.asarray(centres, dtype=np.float64)
+    return np.select([c < scale.short_from, c < scale.medium_from, c < scale.high_from], ["VS", "S", "M"], default="H")

@@ -1,0 +1,547 @@
+"""The zero-order Takagi-Sugeno (TSK) fuzzy controller of the paper (eqs. 1-4, corrected).
+
+Rule i reads: IF d_1 is mu_i1 AND ... AND d_n is mu_in THEN u = a_i (a constant consequent).
+
+- Membership (eq. 2, with the square the paper's print drops): ``mu_ij(d) = exp(-((d - m_ij) / s_ij)^2)``.
+- Firing strength (eq. 4): ``Phi_i = prod_j mu_ij(d_j)``.
+- Output (eq. 3): ``y = sum_i Phi_i a_i / sum_i Phi_i``.
+
+Optional *shoulders* (the authors' lab controller, off by default): within each rule, the input
+whose centre is the largest (the last one on ties) has ``mu = 1`` for ``d`` above its centre and
+the input whose centre is the smallest (the first one on ties) has ``mu = 1`` for ``d`` below its
+centre. They are worked out per rule: nothing carries over from one rule to the next.
+
+Numerics (the underflow rule). Everything is computed in log space: ``log Phi_i = -sum_j z_ij^2``
+with ``z_ij = (d_j - m_ij) / s_ij``. The normalised firing strengths ``w_i = Phi_i / sum_k Phi_k``
+are a softmax of the log-firing strengths (each is first divided by the largest one), so eq. 3 is
+evaluated exactly even where every ``Phi_i`` underflows to 0 in float64 (for example all four
+sectors at the sentinel 10 with narrow rules): the output is then still the exact value of eq. 3,
+which for inputs far from every rule tends to the consequent of the rule with the largest
+log-firing strength. The firing strengths themselves (``exp(log Phi)``) may underflow to 0; use the
+log or the normalised ones where that matters. To keep ``sum_j z_ij^2`` finite, ``|z|`` is capped at
+``sqrt(max_float / (2 n))`` (about 4.7e153 in float64 for n = 4), which changes nothing short of
+absurd inputs (distances beyond about 1e153 m); rules that the capped (or float-rounded) log-firing
+strengths cannot tell apart share the weight equally. The output is never NaN for finite inputs
+(it is always a convex combination of the consequents), and neither is ``input_gradient``; NaN or
+infinite inputs raise ``ValueError``.
+
+One implementation serves one controller and a swarm of P controllers, in numpy (float64) and in
+torch (any floating dtype, differentiable with autograd):
+
+==========================  =================  ===================  ==============
+parameters                  inputs             outputs              normalised w
+==========================  =================  ===================  ==============
+centres (R, n)              (n,)               ()                   (R,)
+centres (R, n)              (B, n)             (B,)                 (B, R)
+centres (P, R, n) (swarm)   (P, n)             (P,)                 (P, R)
+centres (P, R, n) (swarm)   (P, B, n)          (P, B)               (P, B, R)
+==========================  =================  ===================  ==============
+
+Particle layout (MO-VBPSO): a controller is a vector of length ``R * (2n + 1)`` (90 for R = 10,
+n = 4); for each rule in turn: its n centres, then its n widths, then its consequent.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+#: Input names when none are given: lidar sectors S1..Sn (S1 the side-most).
+INPUT_PREFIX = "S"
+#: Name of the single output: the steering (yaw-rate) command, positive turns left.
+DEFAULT_OUTPUT_NAME = "steer"
+
+
+def default_input_names(n_inputs: int) -> tuple[str, ...]:
+    """Return the default input names S1..Sn.
+
+    >>> default_input_names(4)
+    ('S1', 'S2', 'S3', 'S4')
+    """
+    return tuple(f"{INPUT_PREFIX}{j + 1}" for j in range(n_inputs))
+
+
+# ----------------------------------------------------------------------------------------------
+# Particle layout and bounds
+# ----------------------------------------------------------------------------------------------
+
+
+def particle_length(n_rules: int = 10, n_inputs: int = 4) -> int:
+    """Return the length of one particle: ``n_rules * (2 * n_inputs + 1)``.
+
+    >>> particle_length(10, 4)
+    90
+    """
+    return n_rules * (2 * n_inputs + 1)
+
+
+def particles_to_parameters(particles: ArrayLike, n_inputs: int = 4) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Split particles (..., R*(2n+1)) into centres (..., R, n), widths (..., R, n), consequents (..., R).
+
+    For each rule in turn a particle holds its n centres, its n widths, then its consequent.
+
+    >>> m, s, a = particles_to_parameters(np.arange(9.0), n_inputs=4)
+    >>> m, s, a
+    (array([[0., 1., 2., 3.]]), array([[4., 5., 6., 7.]]), array([8.]))
+    """
+    x = np.asarray(particles, dtype=np.float64)
+    per_rule = 2 * n_inputs + 1
+    if x.ndim == 0 or x.shape[-1] % per_rule != 0 or x.shape[-1] == 0:
+        raise ValueError(
+            f"a particle must have R * (2 * n_inputs + 1) = R * {per_rule} entries for n_inputs="
+            f"{n_inputs}; got shape {x.shape}"
+        )
+    rules = x.reshape(*x.shape[:-1], x.shape[-1] // per_rule, per_rule)  # (..., R, 2n+1)
+    return (
+        rules[..., :n_inputs].copy(),
+        rules[..., n_inputs : 2 * n_inputs].copy(),
+        rules[..., 2 * n_inputs].copy(),
+    )
+
+
+def parameters_to_particles(centres: ArrayLike, widths: ArrayLike, consequents: ArrayLike) -> FloatArray:
+    """Join centres (..., R, n), widths (..., R, n), consequents (..., R) into particles (..., R*(2n+1)).
+
+    The inverse of :func:`particles_to_parameters`.
+
+    >>> parameters_to_particles([[0.0, 1.0]], [[2.0, 3.0]], [4.0])
+    array([0., 1., 2., 3., 4.])
+    """
+    m = np.asarray(centres, dtype=np.float64)
+    s = np.asarray(widths, dtype=np.float64)
+    a = np.asarray(consequents, dtype=np.float64)
+    if m.ndim < 2 or s.shape != m.shape or a.shape != m.shape[:-1]:
+        raise ValueError(
+            f"expected centres and widths (..., R, n) and consequents (..., R); got {m.shape}, {s.shape}, {a.shape}"
+        )
+    rules = np.concatenate([m, s, a[..., None]], axis=-1)  # (..., R, 2n+1)
+    return rules.reshape(*m.shape[:-2], -1)
+
+
+@dataclass(frozen=True)
+class ParticleBounds:
+    """Box bounds of the trainable TSK parameters (PAPER.md, "TSK bounds").
+
+    >>> lo, hi = ParticleBounds().arrays(n_rules=1, n_inputs=2)
+    >>> lo, hi
+    (array([ 0. ,  0. ,  0.3,  0.3, -3. ]), array([5., 5., 1., 1., 3.]))
+    """
+
+    centres: tuple[float, float] = (0.0, 5.0)  # m, sector distances the rules can centre on
+    widths: tuple[float, float] = (0.3, 1.0)  # m (another lab version uses (0.1, 2.0))
+    consequents: tuple[float, float] = (-3.0, 3.0)  # rad/s yaw-rate command, positive turns left
+
+    def __post_init__(self) -> None:
+        for name in ("centres", "widths", "consequents"):
+            lo, hi = getattr(self, name)
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ValueError(f"ParticleBounds.{name} must be finite with low < high; got {(lo, hi)}")
+        if self.widths[0] <= 0:
+            raise ValueError(f"ParticleBounds.widths must be positive; got {self.widths}")
+
+    def arrays(self, n_rules: int = 10, n_inputs: int = 4) -> tuple[FloatArray, FloatArray]:
+        """Return the lower and upper bounds (D,) in the particle layout."""
+        ones = np.ones((n_rules, n_inputs))
+        lower = parameters_to_particles(
+            ones * self.centres[0], ones * self.widths[0], np.full(n_rules, self.consequents[0])
+        )
+        upper = parameters_to_particles(
+            ones * self.centres[1], ones * self.widths[1], np.full(n_rules, self.consequents[1])
+        )
+        return lower, upper
+
+    def sample(self, rng: np.random.Generator, n_particles: int, n_rules: int = 10, n_inputs: int = 4) -> FloatArray:
+        """Draw particles (n_particles, D) uniformly inside the bounds."""
+        lower, upper = self.arrays(n_rules, n_inputs)
+        return rng.uniform(lower, upper, size=(n_particles, lower.size))
+
+
+# ----------------------------------------------------------------------------------------------
+# The maths, written once for numpy and torch (``xp`` is the numpy or the torch module)
+# ----------------------------------------------------------------------------------------------
+
+
+def _z_cap(xp: Any, x: Any, n_inputs: int) -> float:
+    """Largest |z| whose square summed over the inputs (times 2) stays finite in x's dtype."""
+    info = np.finfo(np.float64) if xp is np else xp.finfo(x.dtype)
+    return math.sqrt(float(info.max) / (2 * n_inputs))
+
+
+def _standardised_distances(xp: Any, x: Any, m: Any, s: Any, above: Any, below: Any) -> Any:
+    """Return z = (d - m) / s (..., R, n), 0 where a shoulder holds mu at 1, capped (see module doc)."""
+    d = x[..., None, :]  # lead + batch + (1, n)
+    if xp is np:
+        with np.errstate(over="ignore"):  # an overflow to inf is capped below
+            z = (d - m) / s  # lead + batch + (R, n)
+    else:
+        z = (d - m) / s
+    if above is not None:
+        flat = (above & (d > m)) | (below & (d < m))
+        z = xp.where(flat, 0.0, z)
+    cap = _z_cap(xp, x, m.shape[-1])
+    return xp.clip(z, -cap, cap)
+
+
+def _log_firing(z: Any) -> Any:
+    """log Phi_i = sum_j log mu_ij = -sum_j z_ij^2 (eqs. 2 and 4): (..., R)."""
+    return -(z * z).sum(-1)
+
+
+def _normalised(xp: Any, log_phi: Any) -> Any:
+    """w_i = Phi_i / sum_k Phi_k as a softmax of log Phi (exact under underflow): (..., R)."""
+    e = xp.exp(log_phi - xp.amax(log_phi, -1)[..., None])  # the largest term is exp(0) = 1
+    return e / e.sum(-1)[..., None]
+
+
+def _gradient(z: Any, s: Any, w: Any, a: Any, y: Any, cap: float) -> Any:
+    """d y / d d_j = sum_i w_i (a_i - y) d log Phi_i / d d_j, with d log Phi_i / d d_j = -2 z_ij / s_ij."""
+    dlog = -2.0 * z / s  # lead + batch + (R, n); 0 where a shoulder holds mu at 1 (z is 0 there)
+    dlog = dlog * ((z < cap) & (z > -cap))  # the cap is flat: no slope beyond it
+    coeff = w * (a - y[..., None])  # lead + batch + (R,)
+    return (coeff[..., None] * dlog).sum(-2)  # lead + batch + (n,)
+
+
+def shoulder_masks(centres: ArrayLike) -> tuple[BoolArray, BoolArray]:
+    """Return (above, below) masks (..., R, n): which input of each rule gets each shoulder.
+
+    ``above`` marks, per rule, the input with the largest centre (the last one on ties): its
+    membership is 1 for d above the centre. ``below`` marks the input with the smallest centre (the
+    first one on ties): its membership is 1 for d below the centre. Each rule is looked at on its
+    own. With one input, that input gets both (its membership is then 1 everywhere).
+
+    >>> above, below = shoulder_masks([[1.0, 3.0, 2.0], [4.0, 0.0, 4.0]])
+    >>> above.astype(int), below.astype(int)
+    (array([[0, 1, 0], [0, 0, 1]]), array([[1, 0, 0], [0, 1, 0]]))
+    """
+    m = np.asarray(centres, dtype=np.float64)
+    n = m.shape[-1]
+    last_max = n - 1 - np.argmax(m[..., ::-1], axis=-1)  # (..., R)
+    first_min = np.argmin(m, axis=-1)  # (..., R)
+    j = np.arange(n)
+    return j == last_max[..., None], j == first_min[..., None]
+
+
+# ----------------------------------------------------------------------------------------------
+# The controller
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Inference:
+    """Everything an explanation of one evaluation needs (numpy arrays or torch tensors).
+
+    ``lead + batch`` is the input's shape without its last axis (see the module's shape table).
+    """
+
+    membership_degrees: Any  # lead + batch + (R, n), eq. 2
+    log_firing_strengths: Any  # lead + batch + (R,), log of eq. 4 (never -inf for finite inputs)
+    firing_strengths: Any  # lead + batch + (R,), eq. 4 (may underflow to 0)
+    normalised_firing_strengths: Any  # lead + batch + (R,), Phi_i / sum_k Phi_k, sums to 1
+    output: Any  # lead + batch, eq. 3
+
+
+@dataclass(frozen=True, eq=False)
+class TSK:
+    """A zero-order TSK rule base with Gaussian memberships, or a swarm of P of them.
+
+    Arguments:
+        centres: m, (R, n) for one controller or (P, R, n) for a swarm; metres.
+        widths: s, same shape, strictly positive; metres.
+        consequents: a, (R,) or (P, R); the steering command of each rule (rad/s, positive = left).
+        input_names: one name per input (identifiers); default S1..Sn.
+        output_name: the output's name (an identifier); default "steer".
+        shoulders: whether the per-rule lab-style shoulders are used (module doc); default False.
+
+    The arrays are copied to read-only float64. Evaluation methods accept numpy array-likes (float64
+    results) or torch tensors (results in the tensor's dtype and device, differentiable).
+
+    A 2-rule, 1-input example: at d = 1 both rules fire exp(-1), so the output is the mean of the
+    consequents.
+
+    >>> tsk = TSK(centres=[[0.0], [2.0]], widths=[[1.0], [1.0]], consequents=[1.0, -1.0], input_names=("d",))
+    >>> float(tsk.output([1.0]))
+    0.0
+    >>> tsk.firing_strengths([1.0]).round(4)
+    array([0.3679, 0.3679])
+    >>> tsk.output([[0.0], [2.0]]).round(4)
+    array([ 0.964, -0.964])
+    """
+
+    centres: FloatArray
+    widths: FloatArray
+    consequents: FloatArray
+    input_names: tuple[str, ...] = ()
+    output_name: str = DEFAULT_OUTPUT_NAME
+    shoulders: bool = False
+    _above: BoolArray = field(init=False, repr=False)
+    _below: BoolArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        m = _readonly(self.centres, "centres")
+        s = _readonly(self.widths, "widths")
+        a = _readonly(self.consequents, "consequents")
+        if m.ndim not in (2, 3) or m.shape[-1] == 0 or m.shape[-2] == 0:
+            raise ValueError(f"centres must be (R, n) or (P, R, n) with R, n >= 1; got shape {m.shape}")
+        if s.shape != m.shape:
+            raise ValueError(f"widths must have the shape of centres {m.shape}; got {s.shape}")
+        if a.shape != m.shape[:-1]:
+            raise ValueError(f"consequents must have shape {m.shape[:-1]}; got {a.shape}")
+        if not np.all(s > 0):
+            raise ValueError(f"widths must be strictly positive; smallest is {s.min()!r}")
+        if not isinstance(self.shoulders, bool):
+            raise ValueError(f"shoulders must be a bool; got {self.shoulders!r}")
+        names = tuple(self.input_names) or default_input_names(m.shape[-1])
+        if len(names) != m.shape[-1]:
+            raise ValueError(f"expected {m.shape[-1]} input names; got {len(names)}: {names}")
+        for name in (*names, self.output_name):
+            if not (isinstance(name, str) and name.isascii() and name.isidentifier()):
+                raise ValueError(f"names must be ASCII identifiers (letters, digits, _); got {name!r}")
+        if len(set(names)) != len(names) or self.output_name in names:
+            raise ValueError(f"input and output names must be distinct; got {names} and {self.output_name!r}")
+        above, below = shoulder_masks(m)
+        for attr, value in (
+            ("centres", m),
+            ("widths", s),
+            ("consequents", a),
+            ("input_names", names),
+            ("_above", above),
+            ("_below", below),
+        ):
+            object.__setattr__(self, attr, value)
+
+    # -- shape and identity -------------------------------------------------------------------
+
+    @property
+    def n_rules(self) -> int:
+        """R, the number of rules."""
+        return int(self.centres.shape[-2])
+
+    @property
+    def n_inputs(self) -> int:
+        """n, the number of inputs."""
+        return int(self.centres.shape[-1])
+
+    @property
+    def swarm_size(self) -> int | None:
+        """P for a swarm, None for one controller."""
+        return int(self.centres.shape[0]) if self.centres.ndim == 3 else None
+
+    @property
+    def is_swarm(self) -> bool:
+        """Whether this holds P controllers."""
+        return self.centres.ndim == 3
+
+    def __repr__(self) -> str:
+        return (
+            f"TSK(n_rules={self.n_rules}, n_inputs={self.n_inputs}, swarm_size={self.swarm_size}, "
+            f"input_names={self.input_names}, output_name={self.output_name!r}, shoulders={self.shoulders})"
+        )
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, TSK):
+            return NotImplemented
+        return (
+            self.input_names == other.input_names
+            and self.output_name == other.output_name
+            and self.shoulders == other.shoulders
+            and all(np.array_equal(getattr(self, k), getattr(other, k)) for k in ("centres", "widths", "consequents"))
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    # -- construction -------------------------------------------------------------------------
+
+    @classmethod
+    def from_particles(
+        cls,
+        particles: ArrayLike,
+        n_inputs: int = 4,
+        *,
+        input_names: Sequence[str] = (),
+        output_name: str = DEFAULT_OUTPUT_NAME,
+        shoulders: bool = False,
+    ) -> TSK:
+        """Build one controller from a particle (D,) or a swarm from a particle matrix (P, D).
+
+        >>> swarm = TSK.from_particles(np.random.default_rng(0).uniform(0.3, 1.0, (50, 90)))
+        >>> swarm.swarm_size, swarm.n_rules, swarm.n_inputs
+        (50, 10, 4)
+        """
+        x = np.asarray(particles, dtype=np.float64)
+        if x.ndim not in (1, 2):
+            raise ValueError(f"particles must be (D,) or (P, D); got shape {x.shape}")
+        m, s, a = particles_to_parameters(x, n_inputs)
+        return cls(m, s, a, tuple(input_names), output_name, shoulders)
+
+    def to_particles(self) -> FloatArray:
+        """Return the particle (D,) of one controller or the particle matrix (P, D) of a swarm."""
+        return parameters_to_particles(self.centres, self.widths, self.consequents)
+
+    @classmethod
+    def uniform(
+        cls,
+        rng: np.random.Generator,
+        n_rules: int = 10,
+        n_inputs: int = 4,
+        *,
+        swarm_size: int | None = None,
+        bounds: ParticleBounds | None = None,
+        shoulders: bool = False,
+    ) -> TSK:
+        """Draw a controller (or a swarm of ``swarm_size``) uniformly inside ``bounds``."""
+        b = bounds if bounds is not None else ParticleBounds()
+        x = b.sample(rng, 1 if swarm_size is None else swarm_size, n_rules, n_inputs)
+        return cls.from_particles(x[0] if swarm_size is None else x, n_inputs, shoulders=shoulders)
+
+    def controller(self, p: int) -> TSK:
+        """Return controller p of a swarm as a TSK of its own."""
+        if not self.is_swarm:
+            raise ValueError("controller(p) needs a swarm; this TSK holds one controller")
+        return TSK(
+            self.centres[p],
+            self.widths[p],
+            self.consequents[p],
+            self.input_names,
+            self.output_name,
+            self.shoulders,
+        )
+
+    @classmethod
+    def stack(cls, controllers: Sequence[TSK]) -> TSK:
+        """Stack single controllers with the same names and shoulders into a swarm."""
+        if not controllers or any(c.is_swarm for c in controllers):
+            raise ValueError("stack needs a non-empty sequence of single controllers")
+        first = controllers[0]
+        for c in controllers:
+            if (c.input_names, c.output_name, c.shoulders) != (
+                first.input_names,
+                first.output_name,
+                first.shoulders,
+            ):
+                raise ValueError("stacked controllers must share input/output names and shoulders")
+        return cls(
+            np.stack([c.centres for c in controllers]),
+            np.stack([c.widths for c in controllers]),
+            np.stack([c.consequents for c in controllers]),
+            first.input_names,
+            first.output_name,
+            first.shoulders,
+        )
+
+    # -- evaluation ---------------------------------------------------------------------------
+
+    def membership_degrees(self, inputs: Any) -> Any:
+        """Return mu_ij(d_j) (eq. 2) with shape lead + batch + (R, n)."""
+        xp, x, m, s, _, above, below = self._prepare(inputs)
+        z = _standardised_distances(xp, x, m, s, above, below)
+        return xp.exp(-(z * z))
+
+    def log_firing_strengths(self, inputs: Any) -> Any:
+        """Return log Phi_i = -sum_j z_ij^2 (log of eq. 4), lead + batch + (R,); never -inf."""
+        xp, x, m, s, _, above, below = self._prepare(inputs)
+        return _log_firing(_standardised_distances(xp, x, m, s, above, below))
+
+    def firing_strengths(self, inputs: Any) -> Any:
+        """Return Phi_i = prod_j mu_ij (eq. 4), lead + batch + (R,); may underflow to 0."""
+        xp, x, m, s, _, above, below = self._prepare(inputs)
+        return xp.exp(_log_firing(_standardised_distances(xp, x, m, s, above, below)))
+
+    def normalised_firing_strengths(self, inputs: Any) -> Any:
+        """Return w_i = Phi_i / sum_k Phi_k, lead + batch + (R,), exact under underflow (module doc)."""
+        xp, x, m, s, _, above, below = self._prepare(inputs)
+        return _normalised(xp, _log_firing(_standardised_distances(xp, x, m, s, above, below)))
+
+    def output(self, inputs: Any) -> Any:
+        """Return the steering command y = sum_i Phi_i a_i / sum_i Phi_i (eq. 3), shape lead + batch."""
+        xp, x, m, s, a, above, below = self._prepare(inputs)
+        w = _normalised(xp, _log_firing(_standardised_distances(xp, x, m, s, above, below)))
+        return (w * a).sum(-1)
+
+    __call__ = output
+
+    def infer(self, inputs: Any) -> Inference:
+        """Evaluate once and return memberships, firing strengths (raw and normalised) and output."""
+        xp, x, m, s, a, above, below = self._prepare(inputs)
+        z = _standardised_distances(xp, x, m, s, above, below)
+        log_phi = _log_firing(z)
+        w = _normalised(xp, log_phi)
+        return Inference(
+            membership_degrees=xp.exp(-(z * z)),
+            log_firing_strengths=log_phi,
+            firing_strengths=xp.exp(log_phi),
+            normalised_firing_strengths=w,
+            output=(w * a).sum(-1),
+        )
+
+    def input_gradient(self, inputs: Any) -> Any:
+        """Return d steer / d S_j analytically, shape lead + batch + (n,) (the inputs' shape).
+
+        ``d y / d d_j = sum_i w_i (a_i - y) (-2 z_ij / s_ij)``; 0 where a shoulder holds mu at 1.
+
+        >>> tsk = TSK(centres=[[0.0], [2.0]], widths=[[1.0], [1.0]], consequents=[1.0, -1.0])
+        >>> float(tsk.input_gradient([1.0])[0])  # w = 1/2 each: -(2 * 1 + 2 * 1) / 2
+        -2.0
+        """
+        xp, x, m, s, a, above, below = self._prepare(inputs)
+        z = _standardised_distances(xp, x, m, s, above, below)
+        w = _normalised(xp, _log_firing(z))
+        y = (w * a).sum(-1)
+        return _gradient(z, s, w, a, y, _z_cap(xp, x, self.n_inputs))
+
+    # -- plumbing -----------------------------------------------------------------------------
+
+    def _prepare(self, inputs: Any) -> tuple[Any, Any, Any, Any, Any, Any, Any]:
+        """Check the inputs; return (xp, x, m, s, a, above, below) broadcast to lead + batch."""
+        torch = sys.modules.get("torch")
+        if torch is not None and isinstance(inputs, torch.Tensor):
+            xp: Any = torch
+            x = inputs if inputs.is_floating_point() else inputs.to(torch.float64)
+            finite = bool(torch.isfinite(x.detach()).all())
+        else:
+            xp = np
+            x = np.asarray(inputs, dtype=np.float64)
+            finite = bool(np.isfinite(x).all())
+        lead = self.centres.shape[:-2]  # () or (P,)
+        if x.ndim < 1 + len(lead) or x.shape[-1] != self.n_inputs or tuple(x.shape[: len(lead)]) != lead:
+            expected = "(P, n) or (P, B, n)" if lead else "(n,) or (B, n)"
+            raise ValueError(
+                f"inputs must be {expected} with P={self.swarm_size}, n={self.n_inputs}; got shape {tuple(x.shape)}"
+            )
+        if not finite:
+            bad = np.argwhere(~np.isfinite(x.detach().cpu().numpy() if xp is not np else x))
+            raise ValueError(
+                f"inputs must be finite: NaN or inf at index {tuple(int(i) for i in bad[0])} "
+                f"({len(bad)} value(s) in all)"
+            )
+        k = x.ndim - 1 - len(lead)  # number of batch axes
+        shape = lead + (1,) * k
+        m = self.centres.reshape(shape + self.centres.shape[-2:])  # lead + (1,)*k + (R, n)
+        s = self.widths.reshape(shape + self.widths.shape[-2:])
+        a = self.consequents.reshape(shape + self.consequents.shape[-1:])  # lead + (1,)*k + (R,)
+        above = self._above.reshape(m.shape) if self.shoulders else None
+        below = self._below.reshape(m.shape) if self.shoulders else None
+        if xp is not np:
+            # copies: torch refuses to share the read-only parameter arrays
+            m, s, a = (xp.from_numpy(t.copy()).to(dtype=x.dtype, device=x.device) for t in (m, s, a))
+            if above is not None and below is not None:
+                above = xp.from_numpy(above.copy()).to(device=x.device)
+                below = xp.from_numpy(below.copy()).to(device=x.device)
+        return xp, x, m, s, a, above, below
+
+
+def _readonly(values: ArrayLike, name: str) -> FloatArray:
+    """Copy to a read-only float64 array; reject NaN and inf."""
+    x = np.array(values, dtype=np.float64)
+    if not np.isfinite(x).all():
+        raise ValueError(f"{name} must be finite; got NaN or inf")
+    x.setflags(write=False)
+    return x
