@@ -79,11 +79,30 @@ class BatchSim:
         self.last = self._observe(np.zeros(len(poses), dtype=bool))
         return self.last
 
-    def _observe(self, contact: np.ndarray) -> Observation:
+    def _observe(self, contact: np.ndarray, previous: Observation | None = None) -> Observation:
+        """Sense at the current poses. Robots that had already failed keep their last readings
+        (they do not move), so only the running ones are ray cast."""
         cfg = self.config
-        lidar = read_lidar(self.poses, self.world.segments, cfg.lidar)
-        aux = read_aux(self.poses, self.world.segments, cfg.aux)
+        segs = self.world.segments
+        if previous is None or self.alive.all():
+            lidar = read_lidar(self.poses, segs, cfg.lidar)
+            aux = read_aux(self.poses, segs, cfg.aux)
+        else:
+            run = np.flatnonzero(self.alive)
+            fresh = read_lidar(self.poses[run], segs, cfg.lidar)
+            ranges, sectors = previous.lidar.ranges.copy(), previous.lidar.sectors.copy()
+            in_range = previous.lidar.in_range.copy()
+            ranges[run], sectors[run], in_range[run] = fresh.ranges, fresh.sectors, fresh.in_range
+            lidar = LidarReading(ranges, sectors, in_range)
+            aux = previous.aux.copy()
+            aux[run] = read_aux(self.poses[run], segs, cfg.aux)
         failure = check_failure(lidar.sectors, contact, cfg.failure)
+        if previous is not None:  # a failed robot stays failed for the reason it failed
+            done = ~self.alive
+            failure = Failure(
+                np.where(done, previous.failure.collision, failure.collision),
+                np.where(done, previous.failure.lost_wall, failure.lost_wall),
+            )
         self.alive &= ~failure.any
         return Observation(self.poses, lidar, aux, failure, self.alive.copy(), self.steps.copy())
 
@@ -100,7 +119,7 @@ class BatchSim:
         moving = self.alive
         self.poses = self.space.step(np.where(moving, v, 0.0), np.where(moving, w, 0.0))
         self.steps += moving
-        self.last = self._observe(self.space.contact & moving)
+        self.last = self._observe(self.space.contact & moving, self.last)
         return self.last
 
     def render(self) -> np.ndarray:

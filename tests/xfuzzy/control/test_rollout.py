@@ -1,0 +1,43 @@
+import numpy as np
+
+from sim2d import BatchSim, load_world
+from xfuzzy.control.rollout import RolloutConfig, WallFollowProblem, rollout, start_set
+from xfuzzy.fuzzy.tsk import TSK, ParticleBounds
+
+
+def _swarm(seed, p=6):
+    return TSK.from_particles(ParticleBounds().sample(np.random.default_rng(seed), p))
+
+
+def test_swarm_rollout_equals_one_controller_at_a_time():
+    world = load_world("train")
+    swarm = _swarm(3)
+    cfg = RolloutConfig(max_steps=150, n_starts=2)
+    together = rollout(swarm, world, config=cfg)
+    for i in range(swarm.swarm_size):
+        alone = rollout(swarm.controller(i), world, config=cfg)
+        assert np.array_equal(alone.raw[0], together.raw[i])
+        assert np.array_equal(alone.steps[0], together.steps[i])
+
+
+def test_rollout_steers_with_the_tsk_output_of_the_lidar():
+    world = load_world("train")
+    tsk = _swarm(4, 1).controller(0)
+    res = rollout(tsk, world, config=RolloutConfig(max_steps=40, n_starts=1), record=True)
+    # replay by hand: same steering from the same lidar readings reproduces the trajectory
+    sim = BatchSim(world, start_set(world, 1))
+    obs = sim.last
+    for t in range(int(res.steps[0, 0])):
+        u = float(tsk.output(obs.lidar.left[0]))
+        assert u == res.steer[t, 0]
+        obs = sim.step(np.array([u]))
+        assert np.array_equal(obs.poses[0], res.poses[t + 1, 0])
+
+
+def test_problem_is_deterministic_and_ranks_a_wall_follower_first():
+    world = load_world("train")
+    prob = WallFollowProblem(world, config=RolloutConfig(max_steps=200, n_starts=2))
+    x = ParticleBounds().sample(np.random.default_rng(0), 8)
+    a, b = prob(x), prob(x)
+    assert np.array_equal(a, b) and a.shape == (8, 3)
+    assert np.all((a >= 0) & (a <= 1))

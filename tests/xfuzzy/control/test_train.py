@@ -1,0 +1,68 @@
+import json
+
+import numpy as np
+import pytest
+
+from sim2d import load_world
+from xfuzzy.bundle import load_bundle
+from xfuzzy.cli import main
+from xfuzzy.control.evaluate import EvalConfig, evaluate
+from xfuzzy.control.rollout import LidarInput, RolloutConfig
+from xfuzzy.control.train import FNNTrainConfig, rank_archive, train_fnn
+from xfuzzy.optim.movbpso import PSOConfig
+
+SMALL = FNNTrainConfig(
+    pso=PSOConfig(n_particles=16, n_generations=6),
+    rollout=RolloutConfig(max_steps=400, n_starts=2),
+    verify_steps=600,
+    verify_candidates=5,
+)
+
+
+def test_rank_archive_prefers_survival_then_quality():
+    obj = np.array([[0.5, 0.9, 0.9], [1.0, 0.1, 0.1], [1.0, 0.3, 0.2]])
+    assert rank_archive(obj).tolist() == [2, 1, 0]
+
+
+def test_small_training_run_learns_to_follow_the_wall(tmp_path):
+    world = load_world("train")
+    summary = train_fnn(world, tmp_path / "fnn", config=SMALL, seed=3)
+    tsk = load_bundle(tmp_path / "fnn" / "bundle")
+    for name in ["archive.npz", "history.json", "s_metric.png", "pareto.png", "training.json"]:
+        assert (tmp_path / "fnn" / name).exists()
+    history = json.loads((tmp_path / "fnn" / "history.json").read_text())
+    assert len(history["s_metric"]) == 7 and history["s_metric"][-1] >= history["s_metric"][0]
+    metrics, _ = evaluate(tsk, world, LidarInput(), EvalConfig(max_steps=600))
+    # the chosen controller is the one the verification found surviving every start
+    assert summary["verification"][0]["survived_all"]
+    assert metrics["survived"] == len(world.start_poses)
+    assert metrics["mean"]["distance_along_wall"] > 5.0
+
+
+def test_resume_after_a_kill_gives_the_same_controller(tmp_path):
+    world = load_world("train")
+    cfg = FNNTrainConfig(pso=PSOConfig(n_particles=8, n_generations=4), rollout=RolloutConfig(max_steps=150))
+    full = train_fnn(world, tmp_path / "a", config=cfg, seed=5)
+
+    def kill(info):
+        if info.generation == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_fnn(world, tmp_path / "b", config=cfg, seed=5, progress=kill)
+    resumed = train_fnn(world, tmp_path / "b", config=cfg, seed=5, resume=True)
+    assert load_bundle(tmp_path / "a" / "bundle") == load_bundle(tmp_path / "b" / "bundle")
+    assert full["final_s_metric"] == resumed["final_s_metric"]
+
+
+def test_cli_errors_are_one_line_with_exit_code_2(tmp_path, capsys):
+    assert main(["train-fnn", "--world", "nowhere", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "nowhere" in err
+    assert main(["evaluate", str(tmp_path), "--out", str(tmp_path / "y")]) == 2
+    assert "not a bundle" in capsys.readouterr().err
+    (tmp_path / "theirs").mkdir()
+    (tmp_path / "theirs" / "notes.txt").write_text("keep me")
+    assert main(["train-fnn", "--out", str(tmp_path / "theirs"), "--generations", "1", "--particles", "2"]) == 2
+    assert (tmp_path / "theirs" / "notes.txt").read_text() == "keep me"
+    assert main(["train-fnn", "--particles", "0", "--out", str(tmp_path / "z")]) == 2

@@ -1,0 +1,239 @@
+"""The ``xfuzzy`` command line.
+
+Every command takes ``--seed`` and ``--out``, shows progress bars on long work (not when the output
+is not a terminal, or with ``--quiet``), exits 0 on success and 2 on bad usage or input with a
+one-line reason (no traceback for user errors). The same seed on the same machine gives the same
+results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from sim2d import World, WorldError, load_world
+from xfuzzy.bundle import BundleError
+
+MARKER = ".xfuzzy"
+
+
+class UsageError(ValueError):
+    """A user error: reported as one line, exit code 2."""
+
+
+def prepare_out(path: str | Path, force: bool) -> Path:
+    """Create an output folder, refusing a non-empty folder that is not one of ours without ``force``."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+    if out.exists() and any(out.iterdir()) and not (out / MARKER).exists() and not force:
+        raise UsageError(f"--out {out}: a non-empty folder that xfuzzy did not create; pass --force to use it")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / MARKER).write_text("created by xfuzzy\n")
+    return out
+
+
+def _world(name: str) -> World:
+    return load_world(name)
+
+
+def _progress(args: argparse.Namespace, total: int, desc: str) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, disable=args.quiet or not sys.stderr.isatty(), leave=False)
+
+
+def _positive(name: str) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected an integer, got {text!r}") from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{name}: expected a positive integer, got {v}")
+        return v
+
+    return parse
+
+
+# ------------------------------------------------------------------------------------------ commands
+def cmd_train_fnn(args: argparse.Namespace) -> int:
+    from xfuzzy.control.rollout import RolloutConfig
+    from xfuzzy.control.train import FNNTrainConfig, train_fnn
+    from xfuzzy.optim.movbpso import PSOConfig
+
+    world = _world(args.world)
+    source = _input_source(args)
+    initial = _load_tsk(args.init) if args.init else None
+    out = prepare_out(args.out, args.force)
+    cfg = FNNTrainConfig(
+        pso=PSOConfig(n_particles=args.particles, n_generations=args.generations),
+        rollout=RolloutConfig(max_steps=args.steps, n_starts=args.starts),
+        verify_steps=args.verify_steps,
+    )
+    bar = _progress(args, args.generations + 1, f"train-fnn ({source.name})")
+
+    def tick(info: Any) -> None:
+        bar.update(1)
+        bar.set_postfix(s_metric=f"{info.history.s_metric[-1]:.4f}", archive=len(info.archive))
+
+    summary = train_fnn(
+        world, out, config=cfg, source=source, seed=args.seed, resume=args.resume, initial=initial, progress=tick
+    )
+    bar.close()
+    ok = sum(c["survived_all"] for c in summary["verification"])
+    chosen = summary["chosen"]["archive_index"]
+    steps = next(c["steps"] for c in summary["verification"] if c["archive_index"] == chosen)
+    print(
+        f"trained {source.name} FNN in '{world.name}' in {summary['train_seconds']:.1f} s: "
+        f"s-metric {summary['final_s_metric']:.4f}, {ok}/{len(summary['verification'])} verified candidates "
+        f"survive every start; chosen survives {min(steps)}..{max(steps)} of {cfg.verify_steps} steps"
+    )
+    print(f"wrote {out / 'bundle'} and {out / 'training.json'}")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from xfuzzy.control.evaluate import EvalConfig, evaluate, write_evaluation
+
+    world = _world(args.world)
+    controller, source, label = _load_controller(args.bundle)
+    out = prepare_out(args.out, args.force)
+    summary, res = evaluate(controller, world, source, EvalConfig(max_steps=args.steps, n_starts=args.starts))
+    write_evaluation(summary, res, world, out, label)
+    m = summary["mean"]
+    print(
+        f"{label} in '{world.name}': survived {summary['survived']}/{summary['starts']} starts "
+        f"(collisions {summary['collisions']}, lost the wall {summary['lost_wall']}); mean steps {m['steps']:.0f}, "
+        f"wall distance {m['wall_distance_mean']:.2f} +- {m['wall_distance_std']:.2f} m, "
+        f"{m['distance_along_wall']:.1f} m along the wall, {m['laps']:+.2f} laps"
+    )
+    print(f"wrote {out / 'metrics.json'}, {out / 'trajectory.json'}, {out / 'trajectory.png'}")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from xfuzzy.fuzzy.export import to_fis, to_fll
+    from xfuzzy.fuzzy.labels import rule_table
+
+    tsk = _load_tsk(args.bundle)
+    out = prepare_out(args.out, args.force)
+    (out / "rules.fll").write_text(to_fll(tsk, input_range=(0.0, 10.0)))
+    (out / "rules.fis").write_text(to_fis(tsk, input_range=(0.0, 10.0)))
+    table = rule_table(tsk)
+    (out / "rules.md").write_text(table.to_markdown() + "\n")
+    print(table.to_text())
+    print(f"wrote {out / 'rules.fll'}, {out / 'rules.fis'}, {out / 'rules.md'}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------ loading
+def _bundle_folder(path: str | Path) -> Path:
+    """A bundle folder, or a training folder that holds one in ``bundle/``."""
+    p = Path(path)
+    if (p / "model.json").exists():
+        return p
+    if (p / "bundle" / "model.json").exists():
+        return p / "bundle"
+    raise UsageError(f"{p}: not a bundle (no model.json) and no bundle/ inside")
+
+
+def _load_tsk(path: str | Path) -> Any:
+    from xfuzzy.bundle import load_bundle
+
+    folder = _bundle_folder(path)
+    _refuse_pickle(folder)
+    return load_bundle(folder, kind="tsk")
+
+
+def _load_controller(path: str | Path) -> tuple[Any, Any, str]:
+    """(controller, input source, label) of a saved controller bundle."""
+    from xfuzzy.bundle import read_model_json
+    from xfuzzy.control.rollout import LidarInput
+
+    folder = _bundle_folder(path)
+    data = read_model_json(folder)
+    if data["kind"] == "tsk":
+        inputs = data.get("metadata", {}).get("inputs", "lidar")
+        if inputs != "lidar":
+            raise UsageError(f"{folder}: a TSK trained on '{inputs}' inputs needs its hybrid bundle")
+        return _load_tsk(folder), LidarInput(), "lidar FNN"
+    raise UsageError(f"{folder}: bundle kind '{data['kind']}' is not a controller")
+
+
+def _input_source(args: argparse.Namespace) -> Any:
+    from xfuzzy.control.rollout import LidarInput
+
+    if args.inputs == "lidar":
+        return LidarInput()
+    raise UsageError("--inputs cnn: the hybrid controller is not available in this version")
+
+
+def _refuse_pickle(path: Path) -> None:
+    if path.is_file() and path.suffix in {".pt", ".pth", ".pkl", ".pickle", ".ckpt"}:
+        raise UsageError(f"{path}: pickle files are never loaded (they can run code); use a bundle folder")
+
+
+# ------------------------------------------------------------------------------------------ parser
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="xfuzzy", description="Explainable hybrid CNN + fuzzy wall-following robot.")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND")
+
+    def common(p: argparse.ArgumentParser, out: str | None) -> None:
+        p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+        p.add_argument("--out", default=out, required=out is None, help="output folder")
+        p.add_argument("--quiet", action="store_true", help="no progress bars")
+        p.add_argument("--force", action="store_true", help="write into a non-empty folder xfuzzy did not create")
+
+    p = sub.add_parser("train-fnn", help="train the fuzzy controller with MO-VBPSO")
+    common(p, None)
+    p.add_argument("--inputs", choices=["lidar", "cnn"], default="lidar", help="where S1..S4 come from")
+    p.add_argument("--world", default="train", help="world name or file (default train)")
+    p.add_argument("--particles", type=_positive("--particles"), default=50)
+    p.add_argument("--generations", type=_positive("--generations"), default=200)
+    p.add_argument("--steps", type=_positive("--steps"), default=2000, help="steps per training episode")
+    p.add_argument("--starts", type=_positive("--starts"), default=1, help="start poses per particle")
+    p.add_argument("--verify-steps", type=_positive("--verify-steps"), default=2000)
+    p.add_argument("--init", help="a pretrained controller bundle to start from")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
+    p.set_defaults(func=cmd_train_fnn)
+
+    p = sub.add_parser("evaluate", help="drive a saved controller in a world and measure it")
+    common(p, None)
+    p.add_argument("bundle", help="controller bundle (or a training folder with bundle/)")
+    p.add_argument("--world", default="train")
+    p.add_argument("--steps", type=_positive("--steps"), default=2000)
+    p.add_argument("--starts", type=int, default=0, help="start poses (0: all of the world's)")
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("export", help="write a controller's rules as FuzzyLite .fll, MATLAB .fis and a table")
+    common(p, None)
+    p.add_argument("bundle")
+    p.set_defaults(func=cmd_export)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # argparse already printed the reason
+        return int(e.code) if isinstance(e.code, int) else 2
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args))
+    except (UsageError, WorldError, BundleError, FileNotFoundError) as e:
+        print(f"xfuzzy {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"xfuzzy {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,122 @@
+"""Evaluating a trained controller in a world: survival, f1..f3, wall distance, progress along the wall."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sim2d import World
+from sim2d.plots import trajectory_figure
+from xfuzzy.bundle import write_json_atomic
+from xfuzzy.control.rollout import InputSource, RolloutConfig, RolloutResult, rollout, start_set
+from xfuzzy.fuzzy.tsk import TSK
+
+#: A robot within this distance (m) of a wall counts as following it.
+FOLLOWING_DISTANCE = 1.5
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """How a controller is evaluated."""
+
+    max_steps: int = 2000
+    n_starts: int = 0  # 0: every start pose of the world
+    rollout: RolloutConfig = field(default_factory=RolloutConfig)
+
+
+def trajectory_metrics(world: World, poses: np.ndarray, steps: int) -> dict[str, float]:
+    """Wall distance and progress of one trajectory (T + 1, 3), cut at the steps it survived."""
+    xy = np.asarray(poses)[: steps + 1, :2]
+    wall = world.clearance(xy)
+    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+    near = (wall[1:] <= FOLLOWING_DISTANCE) & (wall[:-1] <= FOLLOWING_DISTANCE)
+    c = world.obstacle_centroid
+    ang = np.unwrap(np.arctan2(xy[:, 1] - c[1], xy[:, 0] - c[0]))
+    return {
+        "wall_distance_mean": float(wall.mean()),
+        "wall_distance_std": float(wall.std()),
+        "distance_travelled": float(seg.sum()),
+        "distance_along_wall": float(seg[near].sum()),
+        "laps": float((ang[-1] - ang[0]) / (2 * np.pi)) if len(ang) > 1 else 0.0,
+    }
+
+
+def evaluate(
+    controller: TSK,
+    world: World,
+    source: InputSource,
+    config: EvalConfig | None = None,
+) -> tuple[dict[str, Any], RolloutResult]:
+    """Drive one controller from the world's start poses; return metrics and the recorded rollout."""
+    cfg = config or EvalConfig()
+    n = cfg.n_starts or len(world.start_poses)
+    starts = start_set(world, n)
+    rc = RolloutConfig(max_steps=cfg.max_steps, n_starts=n, objectives=cfg.rollout.objectives, sim=cfg.rollout.sim)
+    res = rollout(controller, world, source, rc, starts=starts, record=True)
+    assert res.poses is not None
+    runs = []
+    for k in range(n):
+        steps = int(res.steps[0, k])
+        runs.append(
+            {
+                "start": starts[k].tolist(),
+                "steps": steps,
+                "survived": steps >= cfg.max_steps,
+                "collision": bool(res.collision[0, k]),
+                "lost_wall": bool(res.lost_wall[0, k]),
+                "f": res.raw[0, k].tolist(),
+                "f_normalised": res.normalised[0, k].tolist(),
+                **trajectory_metrics(world, res.poses[:, k], steps),
+            }
+        )
+    keys = ["steps", "wall_distance_mean", "wall_distance_std", "distance_along_wall", "laps"]
+    summary = {
+        "world": world.name,
+        "inputs": source.name,
+        "max_steps": cfg.max_steps,
+        "starts": n,
+        "survived": sum(r["survived"] for r in runs),
+        "collisions": sum(r["collision"] for r in runs),
+        "lost_wall": sum(r["lost_wall"] for r in runs),
+        "mean": {k: float(np.mean([r[k] for r in runs])) for k in keys},
+        "f_normalised_mean": np.mean([r["f_normalised"] for r in runs], axis=0).tolist(),
+        "runs": runs,
+    }
+    if res.inputs is not None and res.truth is not None and source.name != "lidar":
+        mask = np.arange(len(res.inputs))[:, None] < res.steps[0][None, :]
+        err = np.abs(res.inputs - res.truth)[mask]
+        summary["input_mae_vs_lidar"] = err.mean(axis=0).tolist() if len(err) else None
+    return summary, res
+
+
+def write_evaluation(summary: dict[str, Any], res: RolloutResult, world: World, out: str | Path, label: str) -> Path:
+    """Write metrics.json, trajectory.json and a top-view PNG for one controller in one world."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    assert res.poses is not None and res.inputs is not None and res.steer is not None and res.truth is not None
+    write_json_atomic(out / "metrics.json", summary)
+    traj = {
+        "world": world.name,
+        "label": label,
+        "runs": [
+            {
+                "steps": int(res.steps[0, k]),
+                "poses": np.round(res.poses[: int(res.steps[0, k]) + 1, k], 5).tolist(),
+                "inputs": np.round(res.inputs[: int(res.steps[0, k]), k], 5).tolist(),
+                "lidar": np.round(res.truth[: int(res.steps[0, k]), k], 5).tolist(),
+                "steer": np.round(res.steer[: int(res.steps[0, k]), k], 5).tolist(),
+            }
+            for k in range(res.steps.shape[1])
+        ],
+    }
+    write_json_atomic(out / "trajectory.json", traj)
+    trajectory_figure(
+        world,
+        {f"start {k}": res.poses[: int(res.steps[0, k]) + 1, k] for k in range(res.steps.shape[1])},
+        out / "trajectory.png",
+        title=f"{label} in '{world.name}'",
+    )
+    return out

@@ -1,0 +1,88 @@
+"""The three wall-following objectives of the paper (eqs. 10-12), all maximised.
+
+- f1 = Tc, the control steps survived (eq. 10);
+- f2 = sum_t Tc / |(SN1/SN3 + SN2/SN4) / 2 - 1|, large when the robot runs parallel to the wall (eq. 11);
+- f3 = sum_t Tc / |SN2 - target|, large when it keeps close to the wall (eq. 12).
+
+SN1..SN4 come from the auxiliary training sensor. Both sums divide by values that reach 0; the
+guarded form divides by ``max(|x|, eps)`` instead (each step then contributes at most ``Tc / eps``),
+the exact paper form (``guard=False``) divides by ``|x|`` and may be infinite. Because Tc multiplies
+every term, f2 and f3 grow like Tc squared; the normalised forms divide the guarded values by their
+largest possible value ``T_max^2 / eps``, giving numbers in [0, 1] with the same order:
+
+    f1n = Tc / T_max,   f2n = f2 * eps_smooth / T_max^2,   f3n = f3 * eps_close / T_max^2.
+
+The paper's closeness target (0.2 m) cannot hold for a robot whose collision threshold is 0.5 m
+(measured from its centre), so the target here is 0.8 m, the wall distance the sectors of a robot
+running 0.8 m from a straight wall read; every number is a parameter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ObjectiveConfig:
+    """Parameters of f1..f3."""
+
+    target: float = 0.8  # m, the SN2 reading f3 rewards (paper: 0.2, see the module docstring)
+    eps_smooth: float = 0.05  # guard of f2's denominator (a ratio error of 5% counts as perfect)
+    eps_close: float = 0.05  # m, guard of f3's denominator
+    guard: bool = True  # False: the exact paper form (division by |x|, may be infinite)
+
+
+def step_terms(aux: np.ndarray, cfg: ObjectiveConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Per-step reciprocal terms of f2 and f3 for auxiliary readings (N, 4): each (N,).
+
+    >>> a, b = step_terms(np.array([[1.0, 0.85, 1.0, 0.85]]), ObjectiveConfig())
+    >>> float(a[0]), round(float(b[0]), 6)
+    (20.0, 20.0)
+    """
+    sn1, sn2, sn3, sn4 = aux[:, 0], aux[:, 1], aux[:, 2], aux[:, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        parallel = np.abs(0.5 * (sn1 / sn3 + sn2 / sn4) - 1.0)
+        close = np.abs(sn2 - cfg.target)
+        if cfg.guard:
+            return 1.0 / np.maximum(parallel, cfg.eps_smooth), 1.0 / np.maximum(close, cfg.eps_close)
+        return 1.0 / parallel, 1.0 / close
+
+
+class ObjectiveAccumulator:
+    """Adds up f1..f3 of N robots step by step (a robot's terms stop when it fails).
+
+    Args:
+        n: number of robots.
+        cfg: objective parameters.
+    """
+
+    def __init__(self, n: int, cfg: ObjectiveConfig | None = None) -> None:
+        self.cfg = cfg or ObjectiveConfig()
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.sum_parallel = np.zeros(n)
+        self.sum_close = np.zeros(n)
+
+    def add(self, aux: np.ndarray, running: np.ndarray) -> None:
+        """Count one step for the robots ``running`` (N,) bool, with their readings ``aux`` (N, 4)."""
+        a, b = step_terms(aux, self.cfg)
+        self.steps += running
+        self.sum_parallel += np.where(running, a, 0.0)
+        self.sum_close += np.where(running, b, 0.0)
+
+    def raw(self) -> np.ndarray:
+        """(N, 3): f1 = Tc, f2 = Tc * sum 1/|...|, f3 = Tc * sum 1/|SN2 - target| (eqs. 10-12)."""
+        tc = self.steps.astype(float)
+        return np.stack([tc, tc * self.sum_parallel, tc * self.sum_close], axis=1)
+
+    def normalised(self, max_steps: int) -> np.ndarray:
+        """(N, 3) in [0, 1] for the guarded form (see the module docstring)."""
+        return normalise(self.raw(), max_steps, self.cfg)
+
+
+def normalise(raw: np.ndarray, max_steps: int, cfg: ObjectiveConfig) -> np.ndarray:
+    """Map raw guarded objectives (N, 3) to [0, 1]: divide by their largest possible values."""
+    t2 = float(max_steps) ** 2
+    scale = np.array([1.0 / max_steps, cfg.eps_smooth / t2, cfg.eps_close / t2])
+    return np.asarray(raw) * scale

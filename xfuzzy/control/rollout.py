@@ -1,0 +1,175 @@
+"""Rollouts: a swarm of TSK controllers driving one batch of robots, and the wall-following problem.
+
+P controllers x K start poses run as P * K robots of one :class:`sim2d.BatchSim` in lockstep: every
+control step reads the inputs of all running robots at once (the lidar here, the CNN for the hybrid
+controller: the input source is pluggable), evaluates the whole swarm's rule bases as one array
+operation, and steps the simulation. A rollout ends when every robot has failed or after
+``max_steps``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from sim2d import BatchSim, Observation, SimConfig, World
+from xfuzzy.control.objectives import ObjectiveAccumulator, ObjectiveConfig, normalise
+from xfuzzy.fuzzy.tsk import TSK
+
+
+class InputSource(Protocol):
+    """Where the controller's four inputs S1..S4 come from."""
+
+    name: str
+
+    def __call__(self, sim: BatchSim, obs: Observation, running: np.ndarray) -> np.ndarray:
+        """Inputs (N, 4) in metres for the N robots of ``sim`` (rows of robots not ``running`` may be anything)."""
+        ...
+
+
+class LidarInput:
+    """The lidar's left sectors S1..S4 (the baseline controller)."""
+
+    name = "lidar"
+
+    def __call__(self, sim: BatchSim, obs: Observation, running: np.ndarray) -> np.ndarray:
+        return np.asarray(obs.lidar.left)
+
+
+@dataclass(frozen=True)
+class RolloutConfig:
+    """How each controller is tried."""
+
+    max_steps: int = 2000  # control steps of an episode
+    n_starts: int = 1  # start poses per controller, taken in order from the world's list (cycling)
+    objectives: ObjectiveConfig = field(default_factory=ObjectiveConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+
+
+@dataclass
+class RolloutResult:
+    """Outcome of P controllers x K starts.
+
+    Attributes:
+        raw: (P, K, 3) f1, f2, f3 of eqs. 10-12 (guarded unless the config says otherwise).
+        normalised: (P, K, 3) in [0, 1].
+        steps: (P, K) steps survived.
+        collision, lost_wall: (P, K) why each robot failed (both False: survived).
+        poses: (T + 1, P * K, 3) trajectories, when recorded.
+        inputs: (T, P * K, 4) controller inputs, when recorded.
+        truth: (T, P * K, 4) the lidar's S1..S4 at the same steps, when recorded.
+        steer: (T, P * K) steering commands, when recorded.
+    """
+
+    raw: np.ndarray
+    normalised: np.ndarray
+    steps: np.ndarray
+    collision: np.ndarray
+    lost_wall: np.ndarray
+    poses: np.ndarray | None = None
+    inputs: np.ndarray | None = None
+    truth: np.ndarray | None = None
+    steer: np.ndarray | None = None
+
+    @property
+    def mean_normalised(self) -> np.ndarray:
+        """(P, 3) objectives averaged over the start poses."""
+        return np.asarray(self.normalised.mean(axis=1))
+
+
+def start_set(world: World, n_starts: int) -> np.ndarray:
+    """The first ``n_starts`` start poses of a world (cycling), (K, 3)."""
+    if n_starts < 1:
+        raise ValueError(f"n_starts: expected at least 1, got {n_starts}")
+    p = np.array([[s.x, s.y, s.theta] for s in world.start_poses])
+    return p[np.arange(n_starts) % len(p)]
+
+
+def rollout(
+    controllers: TSK,
+    world: World,
+    source: InputSource | None = None,
+    config: RolloutConfig | None = None,
+    *,
+    starts: np.ndarray | None = None,
+    record: bool = False,
+) -> RolloutResult:
+    """Run every controller of a swarm (or one controller) from every start pose.
+
+    Args:
+        controllers: a TSK swarm (P rule bases) or a single TSK (P = 1).
+        world: the world to drive in.
+        source: the input source, default :class:`LidarInput`.
+        config: episode length, start poses, objective and simulation settings.
+        starts: explicit start poses (K, 3), instead of the world's first ``config.n_starts``.
+        record: keep trajectories, inputs and steering of every step.
+    """
+    cfg = config or RolloutConfig()
+    source = source or LidarInput()
+    swarm = controllers if controllers.is_swarm else TSK.stack([controllers])
+    p = swarm.swarm_size or 1
+    k_starts = start_set(world, cfg.n_starts) if starts is None else np.asarray(starts, dtype=float).reshape(-1, 3)
+    k = len(k_starts)
+    sim = BatchSim(world, np.tile(k_starts, (p, 1)), cfg.sim)  # robot i runs controller i // K
+    acc = ObjectiveAccumulator(p * k, cfg.objectives)
+    obs = sim.last
+    traj, ins, truth, steers = [obs.poses.copy()], [], [], []
+    for _ in range(cfg.max_steps):
+        running = obs.alive
+        if not running.any():
+            break
+        x = source(sim, obs, running)  # (P*K, 4)
+        if not np.all(np.isfinite(x[running])):
+            raise ValueError(f"input source '{source.name}' returned non-finite distances")
+        x = np.where(running[:, None], x, 0.0)
+        steer = np.asarray(swarm.output(x.reshape(p, k, -1))).reshape(p * k)
+        obs = sim.step(np.where(running, steer, 0.0))
+        acc.add(obs.aux, obs.alive)  # a step counts when the robot is still running after it
+        if record:
+            traj.append(obs.poses.copy())
+            ins.append(x)
+            truth.append(obs.lidar.left.copy())
+            steers.append(steer)
+    raw = acc.raw().reshape(p, k, 3)
+    res = RolloutResult(
+        raw=raw,
+        normalised=normalise(raw, cfg.max_steps, cfg.objectives),
+        steps=acc.steps.reshape(p, k),
+        collision=obs.failure.collision.reshape(p, k),
+        lost_wall=obs.failure.lost_wall.reshape(p, k),
+    )
+    if record:
+        res.poses = np.array(traj)
+        res.inputs = np.array(ins).reshape(-1, p * k, 4)
+        res.truth = np.array(truth).reshape(-1, p * k, 4)
+        res.steer = np.array(steers).reshape(-1, p * k)
+    return res
+
+
+class WallFollowProblem:
+    """The objective function MO-VBPSO maximises: particles (P, 90) -> normalised f1..f3 (P, 3).
+
+    Each particle is a 10-rule TSK (layout of :meth:`TSK.from_particles`); its objectives are the
+    mean over the configured start poses. Deterministic: the same particles give the same values.
+    """
+
+    def __init__(
+        self,
+        world: World,
+        source: InputSource | None = None,
+        config: RolloutConfig | None = None,
+        shoulders: bool = False,
+    ) -> None:
+        self.world = world
+        self.source = source or LidarInput()
+        self.config = config or RolloutConfig()
+        self.shoulders = shoulders
+        self.evaluations = 0
+
+    def __call__(self, particles: np.ndarray) -> np.ndarray:
+        swarm = TSK.from_particles(np.atleast_2d(particles), shoulders=self.shoulders)
+        res = rollout(swarm, self.world, self.source, self.config)
+        self.evaluations += len(particles) * self.config.n_starts
+        return res.mean_normalised

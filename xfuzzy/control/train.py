@@ -1,0 +1,179 @@
+"""Training a TSK wall follower with MO-VBPSO, from the lidar or from any other input source.
+
+Writes, in the output folder:
+
+- ``bundle/``: the chosen controller (model.json, weights.safetensors, rules.fll, rules.fis);
+- ``archive.npz``: the final archive (positions (K, 90), normalised objectives (K, 3));
+- ``history.json``: per generation the s-metric, archive size, best objectives, evaluations;
+- ``s_metric.png``, ``pareto.png``: figures;
+- ``training.json``: every parameter, the seed, the selection and its verification;
+- ``checkpoint.npz`` while running (``resume=True`` continues from it).
+
+**Picking one controller from the Pareto front.** Archive members are ranked by survival (f1), then by
+f2n + f3n (smooth and close). The top candidates are driven again for a full episode from every start
+pose of the world; the chosen controller is the first that survives them all, or the one surviving
+longest on average if none does. The s-metric is the hypervolume of the normalised objectives
+(bounds [0, 1], reference point 1.1 after the conversion to minimisation; ``xfuzzy.optim.indicators``).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reports.figures import pareto_figure, s_metric_figure
+from sim2d import World
+from xfuzzy.bundle import save_bundle, write_json_atomic
+from xfuzzy.control.rollout import InputSource, LidarInput, RolloutConfig, WallFollowProblem, rollout, start_set
+from xfuzzy.fuzzy.tsk import TSK, ParticleBounds
+from xfuzzy.optim.indicators import Normalization
+from xfuzzy.optim.movbpso import MOVBPSO, GenerationInfo, PSOConfig, write_npz_atomically
+
+OBJECTIVE_NAMES = ("f1n survival", "f2n smoothness", "f3n closeness")
+#: The fixed normalisation of the s-metric: every normalised objective lies in [0, 1].
+UNIT_NORMALIZATION = Normalization([0.0, 0.0, 0.0], [1.0, 1.0, 1.0])
+
+
+@dataclass(frozen=True)
+class FNNTrainConfig:
+    """Everything that defines a training run of the fuzzy controller."""
+
+    pso: PSOConfig = field(default_factory=PSOConfig)
+    rollout: RolloutConfig = field(default_factory=lambda: RolloutConfig(max_steps=2000, n_starts=1))
+    bounds: ParticleBounds = field(default_factory=ParticleBounds)
+    shoulders: bool = False
+    verify_steps: int = 2000  # episode length of the verification of candidates
+    verify_candidates: int = 10  # how many top archive members are verified
+
+
+def rank_archive(objectives: np.ndarray) -> np.ndarray:
+    """Order of archive members (K, 3) by survival, then by smoothness + closeness (best first)."""
+    obj = np.asarray(objectives)
+    return np.lexsort((-(obj[:, 1] + obj[:, 2]), -obj[:, 0]))
+
+
+def select_controller(
+    positions: np.ndarray,
+    objectives: np.ndarray,
+    world: World,
+    source: InputSource,
+    config: FNNTrainConfig,
+) -> tuple[int, list[dict[str, Any]]]:
+    """Pick the archive member to keep (see the module docstring); returns its index and the checks."""
+    order = rank_archive(objectives)[: config.verify_candidates]
+    all_starts = start_set(world, len(world.start_poses))
+    verify = RolloutConfig(
+        max_steps=config.verify_steps,
+        n_starts=len(all_starts),
+        objectives=config.rollout.objectives,
+        sim=config.rollout.sim,
+    )
+    swarm = TSK.from_particles(positions[order], shoulders=config.shoulders)
+    res = rollout(swarm, world, source, verify, starts=all_starts)
+    checks = [
+        {
+            "archive_index": int(i),
+            "steps": res.steps[r].tolist(),
+            "survived_all": bool(np.all(res.steps[r] >= config.verify_steps)),
+            "normalised": res.mean_normalised[r].tolist(),
+        }
+        for r, i in enumerate(order)
+    ]
+    for c in checks:
+        if c["survived_all"]:
+            return c["archive_index"], checks
+    best = max(range(len(checks)), key=lambda r: (float(np.mean(checks[r]["steps"])), checks[r]["normalised"][2]))
+    return checks[best]["archive_index"], checks
+
+
+def train_fnn(
+    world: World,
+    out: str | Path,
+    *,
+    config: FNNTrainConfig | None = None,
+    source: InputSource | None = None,
+    seed: int = 0,
+    resume: bool = False,
+    initial: TSK | None = None,
+    progress: Callable[[GenerationInfo], object] | None = None,
+    metadata: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Train a TSK controller in ``world`` with MO-VBPSO and write the results to ``out``.
+
+    Args:
+        world: the training world.
+        out: output folder (created).
+        config: PSO, rollout and selection settings.
+        source: where the inputs come from (default the lidar).
+        seed: seed of the optimiser.
+        resume: continue from ``out/checkpoint.npz``.
+        initial: a pretrained controller given to the first particle (the paper's generalisation
+            experiment trains on in a new world from a pretrained controller).
+        progress: called after every generation.
+        metadata: extra fields stored in the bundle's model.json.
+
+    Returns the summary written to ``training.json``.
+    """
+    cfg = config or FNNTrainConfig()
+    source = source or LidarInput()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    problem = WallFollowProblem(world, source, cfg.rollout, shoulders=cfg.shoulders)
+    lower, upper = cfg.bounds.arrays()
+    init = None
+    if initial is not None:
+        init = np.clip(initial.to_particles().reshape(1, -1), lower, upper)
+    opt = MOVBPSO(problem, lower, upper, cfg.pso, seed=seed, normalization=UNIT_NORMALIZATION, initial_positions=init)
+    t0 = time.perf_counter()
+    result = opt.run(callback=progress, checkpoint=out / "checkpoint.npz", resume=resume)
+    train_seconds = time.perf_counter() - t0
+    positions, objectives = result.archive.positions, result.archive.objectives
+    chosen, checks = select_controller(positions, objectives, world, source, cfg)
+    controller = TSK.from_particles(positions[chosen : chosen + 1], shoulders=cfg.shoulders).controller(0)
+    meta = {
+        "inputs": source.name,
+        "trained_in": world.name,
+        "seed": seed,
+        "objectives": list(OBJECTIVE_NAMES),
+        "archive_objectives": objectives[chosen].tolist(),
+        **(metadata or {}),
+    }
+    save_bundle(controller, out / "bundle", metadata=meta, input_range=(0.0, 10.0))
+    write_npz_atomically(out / "archive.npz", {"positions": positions, "objectives": objectives})
+    h = result.history
+    history = {
+        "s_metric": h.s_metric.tolist(),
+        "archive_size": h.archive_size.tolist(),
+        "best_objectives": h.best_objectives.tolist(),
+        "n_evaluations": h.n_evaluations.tolist(),
+        "normalization": {"lower": [0, 0, 0], "upper": [1, 1, 1], "reference_point": 1.1},
+    }
+    write_json_atomic(out / "history.json", history)
+    s_metric_figure({f"{source.name} ({world.name})": h.s_metric.tolist()}, out / "s_metric.png")
+    pareto_figure(objectives, chosen, out / "pareto.png", OBJECTIVE_NAMES)
+    summary = {
+        "world": world.name,
+        "inputs": source.name,
+        "seed": seed,
+        "config": _jsonable(asdict(cfg)),
+        "train_seconds": round(train_seconds, 2),
+        "episode_evaluations": int(problem.evaluations),
+        "final_s_metric": float(h.s_metric[-1]),
+        "archive_size": len(objectives),
+        "chosen": {"archive_index": chosen, "objectives": objectives[chosen].tolist()},
+        "verification": checks,
+        "selection_rule": "rank by f1, then f2n + f3n; first of the top candidates that survives a full "
+        "episode from every start pose, else the longest-surviving",
+    }
+    write_json_atomic(out / "training.json", summary)
+    return summary
+
+
+def _jsonable(value: Any) -> Any:
+    return json.loads(json.dumps(value, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
