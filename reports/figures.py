@@ -49,3 +49,140 @@ def pareto_figure(objectives: np.ndarray, chosen: int | None, path: str | Path, 
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def membership_figure(
+    x: np.ndarray,
+    degrees: np.ndarray,
+    input_names: Sequence[str],
+    rule_labels: Sequence[Sequence[str]],
+    path: str | Path,
+    bands: Sequence[tuple[str, float, float]] = (),
+) -> Path:
+    """Membership functions per input: ``degrees`` (n_inputs, R, G) over the grid ``x`` (G,).
+
+    ``rule_labels[j][i]`` labels rule i's curve on input j (e.g. "R3 S(1.2, 0.5)"); ``bands`` are
+    shaded linguistic ranges (name, low, high).
+    """
+    n = len(input_names)
+    fig, axes = plt.subplots(1, n, figsize=(3.6 * n, 3.0), sharey=True, squeeze=False)
+    colours = plt.get_cmap("tab10")
+    for j, ax in enumerate(axes[0]):
+        for name, lo, hi in bands:
+            ax.axvspan(max(lo, float(x[0])), min(hi, float(x[-1])), alpha=0.06, color="k")
+            ax.text((max(lo, float(x[0])) + min(hi, float(x[-1]))) / 2, 1.04, name, ha="center", fontsize=7)
+        for i in range(degrees.shape[1]):
+            ax.plot(x, degrees[j, i], color=colours(i % 10), lw=1.1, label=rule_labels[j][i])
+        ax.set_title(input_names[j], fontsize=9)
+        ax.set_xlabel("distance (m)")
+        ax.set_ylim(0, 1.1)
+        ax.legend(fontsize=5, loc="upper right")
+    axes[0][0].set_ylabel("membership")
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
+def firing_figure(strengths: np.ndarray, steer: np.ndarray, path: str | Path, rule_names: Sequence[str]) -> Path:
+    """Heat map of normalised firing strengths (T, R) over time with the steering below."""
+    t = np.arange(len(steer))
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 4.2), sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
+    im = a1.imshow(strengths.T, aspect="auto", origin="lower", cmap="viridis", vmin=0, vmax=1, interpolation="nearest")
+    a1.set_yticks(range(len(rule_names)), rule_names, fontsize=7)
+    a1.set_ylabel("rule")
+    fig.colorbar(im, ax=a1, fraction=0.03, pad=0.01, label="normalised firing")
+    a2.plot(t, steer, lw=0.9, color="k")
+    a2.axhline(0, color="0.6", lw=0.6)
+    a2.set_ylabel("steer (rad/s)")
+    a2.set_xlabel("control step")
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
+def saliency_grid(
+    images: np.ndarray,
+    maps: np.ndarray,
+    column_titles: Sequence[str],
+    path: str | Path,
+    excluded_rows: int = 0,
+    title: str = "",
+    row_titles: Sequence[str] | None = None,
+    cmap: str = "inferno",
+) -> Path:
+    """The paper's grid (Figs. 7-9): first column the image, then one map per output column.
+
+    ``images`` (K, H, W, 3) uint8, ``maps`` (K, O, H, W) with NaN where excluded; the excluded sky rows
+    are hatched grey so that a reader sees they were left out, not cropped.
+    """
+    k, o = maps.shape[:2]
+    fig, axes = plt.subplots(k, o + 1, figsize=(1.45 * (o + 1), 1.5 * k + 0.5), squeeze=False)
+    for r in range(k):
+        axes[r][0].imshow(images[r], interpolation="nearest")
+        if row_titles is not None:
+            axes[r][0].set_ylabel(row_titles[r], fontsize=6)
+        for c in range(o):
+            m = np.asarray(maps[r, c], dtype=float)
+            ax = axes[r][c + 1]
+            ax.imshow(images[r], interpolation="nearest", alpha=0.35)
+            finite = m[np.isfinite(m)]
+            vmax = float(finite.max()) if finite.size and finite.max() > 0 else 1.0
+            vmin = float(min(finite.min(), 0.0)) if finite.size else 0.0
+            ax.imshow(np.ma.masked_invalid(m), cmap=cmap, alpha=0.75, vmin=vmin, vmax=vmax, interpolation="nearest")
+            if excluded_rows:
+                ax.axhspan(-0.5, excluded_rows - 0.5, facecolor="0.75", edgecolor="0.45", hatch="///", lw=0)
+    for c, name in enumerate(["image", *column_titles]):
+        axes[0][c].set_title(name, fontsize=7)
+    for ax in np.ravel(axes):
+        ax.set_xticks([])
+        ax.set_yticks([])
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
+def curves_figure(
+    curves: Mapping[str, tuple[Sequence[float], Sequence[float]]],
+    path: str | Path,
+    xlabel: str,
+    ylabel: str,
+    title: str,
+) -> Path:
+    """Line plot of named (x, y) curves."""
+    fig, ax = plt.subplots(figsize=(5.2, 3.4))
+    for name, (x, y) in curves.items():
+        ax.plot(x, y, lw=1.3, label=name)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
+def frame_png(image: np.ndarray, overlay: np.ndarray | None = None, scale: int = 4) -> bytes:
+    """A camera frame (H, W, 3) uint8 as PNG bytes, upscaled, optionally blended with a heat map (H, W)."""
+    import io
+
+    img = np.repeat(np.repeat(np.asarray(image, dtype=float) / 255.0, scale, axis=0), scale, axis=1)
+    if overlay is not None:
+        m = np.nan_to_num(np.asarray(overlay, dtype=float), nan=0.0)
+        top = m.max()
+        m = m / top if top > 0 else m
+        heat = plt.get_cmap("inferno")(np.repeat(np.repeat(m, scale, axis=0), scale, axis=1))[..., :3]
+        img = 0.45 * img + 0.55 * heat
+    buf = io.BytesIO()
+    plt.imsave(buf, np.clip(img, 0, 1), format="png")
+    return buf.getvalue()

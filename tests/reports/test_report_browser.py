@@ -1,0 +1,63 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim2d import load_world
+from xfuzzy.control.rollout import LidarInput
+from xfuzzy.fuzzy.tsk import TSK
+from xfuzzy.report import ReportInputs, build_report
+
+
+def _hand_controller() -> TSK:
+    # keep S1 near 0.8 m: turn left when far, right when close or when a wall is ahead
+    m = np.array([[0.4, 1.0, 1.5, 3.0], [1.6, 1.0, 1.5, 3.0], [0.8, 0.9, 0.6, 3.0]])
+    s = np.full((3, 4), 1.0)
+    s[:, 3] = 5.0
+    return TSK(centres=m, widths=s, consequents=np.array([-1.5, 1.2, -2.5]))
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("r") / "report"
+    inp = ReportInputs(
+        title="test <script>window.__pwned = 1</script> report",
+        controller=_hand_controller(),
+        source=LidarInput(),
+        world=load_world("train"),
+        label="hand-written <b>rules</b>",
+        timeline_steps=12,
+    )
+    return build_report(inp, out)
+
+
+def test_report_renders_without_errors_and_the_slider_scrubs(browser, report, tmp_path):
+    page = browser.new_page()
+    errors: list[str] = []
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    failed: list[str] = []
+    page.on("requestfailed", lambda r: failed.append(r.url))
+    page.goto(report.as_uri())
+    page.wait_for_load_state("load")
+    assert errors == [] and failed == []
+    broken = page.evaluate("Array.from(document.images).filter(i => !i.complete || i.naturalWidth === 0).length")
+    assert page.evaluate("document.images.length") >= 5 and broken == 0
+    assert page.evaluate("window.__pwned === undefined")  # the title's <script> was escaped
+    assert "<script>window.__pwned" in page.inner_text("h1")
+    first = page.get_attribute("#tl-frame", "src")
+    steer0 = page.inner_text("#tl-steer")
+    page.fill("#step", "7")
+    page.dispatch_event("#step", "input")
+    assert page.get_attribute("#tl-frame", "src") != first
+    assert page.inner_text("#step-label") == "28"
+    assert page.inner_text("#tl-steer") != steer0 or page.inner_text("#tl-distances") != ""
+    page.screenshot(path=str(tmp_path / "report.png"), full_page=True)
+    assert (tmp_path / "report.png").stat().st_size > 10_000
+
+
+def test_report_folder_is_self_contained(report):
+    html = report.read_text()
+    assert "http://" not in html and "https://" not in html
+    for src in __import__("re").findall(r'src="([^"]+)"', html):
+        assert (report.parent / src).exists(), src
