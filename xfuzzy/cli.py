@@ -18,6 +18,10 @@ from sim2d import World, WorldError, load_world
 from xfuzzy.bundle import BundleError
 
 MARKER = ".xfuzzy"
+SELECTION_RULE = (
+    "archive ranked by f1, then f2n + f3n; the first of the top candidates that survives a full episode from "
+    "every start pose of the training world, else the longest-surviving"
+)
 
 
 class UsageError(ValueError):
@@ -66,8 +70,8 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
     from xfuzzy.optim.movbpso import PSOConfig
 
     world = _world(args.world)
-    source = _input_source(args)
-    initial = _load_tsk(args.init) if args.init else None
+    source, package = _input_source(args)
+    initial = _load_init(args.init) if args.init else None
     out = prepare_out(args.out, args.force)
     cfg = FNNTrainConfig(
         pso=PSOConfig(n_particles=args.particles, n_generations=args.generations),
@@ -81,7 +85,15 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
         bar.set_postfix(s_metric=f"{info.history.s_metric[-1]:.4f}", archive=len(info.archive))
 
     summary = train_fnn(
-        world, out, config=cfg, source=source, seed=args.seed, resume=args.resume, initial=initial, progress=tick
+        world,
+        out,
+        config=cfg,
+        source=source,
+        seed=args.seed,
+        resume=args.resume,
+        initial=initial,
+        progress=tick,
+        package=package,
     )
     bar.close()
     ok = sum(c["survived_all"] for c in summary["verification"])
@@ -161,15 +173,61 @@ def _load_controller(path: str | Path) -> tuple[Any, Any, str]:
         if inputs != "lidar":
             raise UsageError(f"{folder}: a TSK trained on '{inputs}' inputs needs its hybrid bundle")
         return _load_tsk(folder), LidarInput(), "lidar FNN"
+    if data["kind"] == "hybrid":
+        from xfuzzy.bundle import load_bundle
+
+        hybrid = load_bundle(folder, kind="hybrid")
+        source = hybrid.source(_estimator(hybrid.cnn))
+        return hybrid.fnn, source, f"hybrid FNN ({source.name})"
     raise UsageError(f"{folder}: bundle kind '{data['kind']}' is not a controller")
 
 
-def _input_source(args: argparse.Namespace) -> Any:
+def _load_init(path: str | Path) -> Any:
+    """The TSK of a controller bundle (lidar or hybrid), to start training from."""
+    from xfuzzy.bundle import load_bundle, read_model_json
+
+    folder = _bundle_folder(path)
+    kind = read_model_json(folder)["kind"]
+    if kind == "hybrid":
+        return load_bundle(folder, kind="hybrid").fnn
+    return _load_tsk(folder)
+
+
+def _estimator(net: Any) -> Any:
+    from xfuzzy.control.hybrid import torch_estimator
+
+    return torch_estimator(net)
+
+
+def _load_cnn(path: str | Path) -> Any:
+    from xfuzzy.bundle import load_bundle
+
+    folder = _bundle_folder(path)
+    return load_bundle(folder, kind="cnn")
+
+
+def _input_source(args: argparse.Namespace) -> tuple[Any, Any]:
+    """(input source, packaging of the trained TSK) for --inputs."""
     from xfuzzy.control.rollout import LidarInput
 
     if args.inputs == "lidar":
-        return LidarInput()
-    raise UsageError("--inputs cnn: the hybrid controller is not available in this version")
+        if args.cnn:
+            raise UsageError("--cnn is only used with --inputs cnn")
+        return LidarInput(), None
+    if not args.cnn:
+        raise UsageError("--inputs cnn needs --cnn CNN_BUNDLE (from xfuzzy train-cnn)")
+    from sim2d import CameraConfig
+    from xfuzzy.control.hybrid import HybridController
+
+    cnn = _load_cnn(args.cnn)
+    camera = cnn.camera or CameraConfig()
+    probe = HybridController(cnn=cnn, fnn=None, camera=camera)  # type: ignore[arg-type]
+    source = probe.source(_estimator(cnn))
+
+    def package(tsk: Any) -> Any:
+        return HybridController(cnn=cnn, fnn=tsk, camera=camera, selection=SELECTION_RULE)
+
+    return source, package
 
 
 def _refuse_pickle(path: Path) -> None:
@@ -197,6 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=_positive("--steps"), default=2000, help="steps per training episode")
     p.add_argument("--starts", type=_positive("--starts"), default=1, help="start poses per particle")
     p.add_argument("--verify-steps", type=_positive("--verify-steps"), default=2000)
+    p.add_argument("--cnn", help="CNN bundle for --inputs cnn")
     p.add_argument("--init", help="a pretrained controller bundle to start from")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
     p.set_defaults(func=cmd_train_fnn)

@@ -103,6 +103,7 @@ def train_fnn(
     initial: TSK | None = None,
     progress: Callable[[GenerationInfo], object] | None = None,
     metadata: dict[str, Any] | None = None,
+    package: Callable[[TSK], Any] | None = None,
 ) -> dict[str, Any]:
     """Train a TSK controller in ``world`` with MO-VBPSO and write the results to ``out``.
 
@@ -117,6 +118,8 @@ def train_fnn(
             experiment trains on in a new world from a pretrained controller).
         progress: called after every generation.
         metadata: extra fields stored in the bundle's model.json.
+        package: turns the chosen TSK into the model saved in ``bundle/`` (the hybrid controller
+            wraps it with its CNN); default: the TSK itself.
 
     Returns the summary written to ``training.json``.
     """
@@ -144,7 +147,10 @@ def train_fnn(
         "archive_objectives": objectives[chosen].tolist(),
         **(metadata or {}),
     }
-    save_bundle(controller, out / "bundle", metadata=meta, input_range=(0.0, 10.0))
+    if package is None:
+        save_bundle(controller, out / "bundle", metadata=meta, input_range=(0.0, 10.0))
+    else:
+        save_bundle(package(controller), out / "bundle", metadata=meta)
     write_npz_atomically(out / "archive.npz", {"positions": positions, "objectives": objectives})
     h = result.history
     history = {
