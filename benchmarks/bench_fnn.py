@@ -65,8 +65,10 @@ def compare(args: argparse.Namespace) -> None:
             results[name].append(front_hv(-np.atleast_2d(out.F)))
         print(f"  seed {seed}: " + ", ".join(f"{k} {v[-1]:.4f}" for k, v in results.items()), flush=True)
     med = {k: float(np.median(v)) for k, v in results.items()}
-    print(f"wall following, {evals} episode evaluations each ({args.particles} x {args.generations + 1}), "
-          f"{args.steps} steps x {args.starts} starts, median of {args.seeds} seeds:")
+    print(
+        f"wall following, {evals} episode evaluations each ({args.particles} x {args.generations + 1}), "
+        f"{args.steps} steps x {args.starts} starts, median of {args.seeds} seeds:"
+    )
     for k, v in med.items():
         print(f"  {k:9s} hypervolume {v:.4f}")
     print(f"  ratio MO-VBPSO / NSGA-II  = {med['MO-VBPSO'] / med['NSGA-II']:.3f}  (target >= 1.0)")

@@ -201,6 +201,12 @@ def load_world(name_or_path: str | Path) -> World:
 
 
 # --- validation --------------------------------------------------------------------------------
+def _short(value: Any) -> str:
+    """A value for an error message, cut to a readable length."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def _fail(source: str, field: str, why: str) -> WorldError:
     return WorldError(f"{source}: field '{field}': {why}")
 
@@ -210,9 +216,9 @@ def _number(source: str, field: str, value: Any, *, positive: bool = False) -> f
         raise _fail(source, field, f"expected a number, got {type(value).__name__}")
     v = float(value)
     if not math.isfinite(v) or abs(v) > _MAX_COORD:
-        raise _fail(source, field, f"expected a finite number of magnitude at most {_MAX_COORD:g}, got {value}")
+        raise _fail(source, field, f"expected a finite number of magnitude at most {_MAX_COORD:g}, got {_short(value)}")
     if positive and v <= 0:
-        raise _fail(source, field, f"expected a positive number, got {value}")
+        raise _fail(source, field, f"expected a positive number, got {_short(value)}")
     return v
 
 
@@ -222,7 +228,7 @@ def _color(source: str, field: str, value: Any) -> tuple[int, int, int]:
     out = []
     for i, c in enumerate(value):
         if isinstance(c, bool) or not isinstance(c, int) or not 0 <= c <= 255:
-            raise _fail(source, f"{field}[{i}]", f"expected an integer 0..255, got {c!r}")
+            raise _fail(source, f"{field}[{i}]", f"expected an integer 0..255, got {_short(c)}")
         out.append(c)
     return (out[0], out[1], out[2])
 

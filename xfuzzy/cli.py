@@ -16,6 +16,7 @@ from typing import Any
 
 from sim2d import World, WorldError, load_world
 from xfuzzy.bundle import BundleError
+from xfuzzy.vision.dataset import DatasetError
 
 MARKER = ".xfuzzy"
 SELECTION_RULE = (
@@ -127,6 +128,92 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_collect(args: argparse.Namespace) -> int:
+    from xfuzzy.vision.dataset import collect_dataset
+
+    world = _world(args.world)
+    out = prepare_out(args.out, args.force)
+    manifest = collect_dataset(
+        world, args.n, out, seed=args.seed, resume=args.resume, overwrite=True, progress=_bars(args)
+    )
+    counts = manifest.get("counts", {})
+    print(f"collected {manifest.get('frames', args.n)} frames in '{world.name}' ({counts}); wrote {out}")
+    return 0
+
+
+def cmd_train_cnn(args: argparse.Namespace) -> int:
+    from xfuzzy.vision.inference import configure_allocator
+    from xfuzzy.vision.train import describe, train_cnn
+
+    configure_allocator()
+    _refuse_pickle(args.dataset)
+    if not (Path(args.dataset) / "manifest.json").exists():
+        raise UsageError(f"--dataset {args.dataset}: no manifest.json (make one with xfuzzy collect)")
+    out = prepare_out(args.out, args.force)
+    res = train_cnn(
+        args.dataset,
+        args.kind,
+        out,
+        seed=args.seed,
+        epochs=args.epochs,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        resume=args.resume,
+        progress=_bars(args),
+    )
+    print(describe(res.metrics))
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_explain(args: argparse.Namespace) -> int:
+    from xfuzzy.explain_report import explain
+    from xfuzzy.vision.inference import configure_allocator
+
+    configure_allocator()
+    target = Path(args.target)
+    _refuse_pickle(target)
+    if not target.exists():
+        raise UsageError(f"{target}: no such bundle or run folder")
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()) and not (out / "index.html").exists() and not args.force:
+        raise UsageError(f"--out {out}: a non-empty folder that is not a report; pass --force to replace it")
+    try:
+        index = explain(
+            target,
+            out,
+            world=args.world,
+            n_images=args.images,
+            stride=args.stride,
+            timeline_steps=args.timeline_steps,
+            seed=args.seed,
+        )
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    print(f"wrote {index}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from xfuzzy.pipeline import evaluation_markdown, preset_by_name, run_demo
+
+    try:
+        preset = preset_by_name(args.preset)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    out = prepare_out(args.out, args.force)
+    summary = run_demo(out, preset, seed=args.seed, progress=_bars(args), log=lambda m: print(m, flush=True))
+    print()
+    print(evaluation_markdown(summary["evaluation"]))
+    print(f"stages (s): {summary['timings_s']}")
+    print(f"total {summary['total_s']:.0f} s; report: {summary['report']}")
+    return 0
+
+
+def _bars(args: argparse.Namespace) -> bool:
+    return not args.quiet and sys.stderr.isatty()
+
+
 def cmd_export(args: argparse.Namespace) -> int:
     from xfuzzy.fuzzy.export import to_fis, to_fll
     from xfuzzy.fuzzy.labels import rule_table
@@ -145,6 +232,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------------------ loading
 def _bundle_folder(path: str | Path) -> Path:
     """A bundle folder, or a training folder that holds one in ``bundle/``."""
+    _refuse_pickle(path)
     p = Path(path)
     if (p / "model.json").exists():
         return p
@@ -230,9 +318,19 @@ def _input_source(args: argparse.Namespace) -> tuple[Any, Any]:
     return source, package
 
 
-def _refuse_pickle(path: Path) -> None:
-    if path.is_file() and path.suffix in {".pt", ".pth", ".pkl", ".pickle", ".ckpt"}:
-        raise UsageError(f"{path}: pickle files are never loaded (they can run code); use a bundle folder")
+PICKLE_SUFFIXES = {".pt", ".pth", ".pkl", ".pickle", ".ckpt", ".bin", ".joblib"}
+
+
+def _refuse_pickle(path: str | Path) -> None:
+    """Refuse a pickle (or torch.save zip) handed where a bundle or data folder is expected; it is never opened
+    as anything but bytes."""
+    p = Path(path)
+    if not p.is_file():
+        return
+    with p.open("rb") as f:
+        head = f.read(4)
+    if p.suffix.lower() in PICKLE_SUFFIXES or head[:1] == b"\x80" or head == b"PK\x03\x04":
+        raise UsageError(f"{p}: pickle files are never loaded (they can run code); give a bundle folder")
 
 
 # ------------------------------------------------------------------------------------------ parser
@@ -268,6 +366,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--starts", type=int, default=0, help="start poses (0: all of the world's)")
     p.set_defaults(func=cmd_evaluate)
 
+    p = sub.add_parser("demo", help="the whole pipeline on small defaults, ending in an HTML report")
+    common(p, "runs/demo")
+    p.add_argument("--preset", default="default", help="quick (about 2 min), default (about 10 min) or paper")
+    p.add_argument("--quick", dest="preset", action="store_const", const="quick", help="same as --preset quick")
+    p.add_argument("--paper", dest="preset", action="store_const", const="paper", help="same as --preset paper")
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("collect", help="record a camera data set with lidar distances and in-range labels")
+    common(p, None)
+    p.add_argument("--world", default="train")
+    p.add_argument("--n", type=_positive("--n"), default=20000, help="frames (default 20000)")
+    p.add_argument("--resume", action="store_true", help="reuse the parts a killed collection left")
+    p.set_defaults(func=cmd_collect)
+
+    p = sub.add_parser("train-cnn", help="train the distance CNN (multi-task or regression)")
+    common(p, None)
+    p.add_argument("--dataset", required=True, help="a data set folder from xfuzzy collect")
+    p.add_argument("--kind", choices=["multitask", "regression"], default="multitask")
+    p.add_argument("--epochs", type=_positive("--epochs"), default=20)
+    p.add_argument("--batch-size", type=_positive("--batch-size"), default=64)
+    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint in OUT")
+    p.set_defaults(func=cmd_train_cnn)
+
+    p = sub.add_parser("explain", help="the HTML explanation report of a saved controller or a run folder")
+    common(p, None)
+    p.add_argument("target", help="a controller bundle, a training folder with bundle/, or a run folder")
+    p.add_argument("--world", default=None, help="world to explain in (default: the training world)")
+    p.add_argument("--images", type=_positive("--images"), default=5, help="frames in the saliency grids")
+    p.add_argument("--stride", type=_positive("--stride"), default=4, help="occlusion stride in pixels (1..4)")
+    p.add_argument("--timeline-steps", type=_positive("--timeline-steps"), default=50)
+    p.set_defaults(func=cmd_explain)
+
     p = sub.add_parser("export", help="write a controller's rules as FuzzyLite .fll, MATLAB .fis and a table")
     common(p, None)
     p.add_argument("bundle")
@@ -286,7 +417,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args))
-    except (UsageError, WorldError, BundleError, FileNotFoundError) as e:
+    except (UsageError, WorldError, BundleError, DatasetError, FileNotFoundError) as e:
         print(f"xfuzzy {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -22,6 +22,7 @@ from sim2d import SimConfig, World
 from sim2d.plots import trajectory_figure
 from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.rollout import InputSource
+from xfuzzy.explain.rules import check_weighted_sum, firing_trace, membership_curves, rule_usage
 from xfuzzy.fuzzy.labels import LabelScale, rule_table
 from xfuzzy.fuzzy.tsk import TSK
 
@@ -47,6 +48,7 @@ class ReportInputs:
     timeline_every: int = 4
     summary_lines: list[str] = field(default_factory=list)
     sim: SimConfig = field(default_factory=SimConfig)
+    run: tuple[dict[str, Any], Any] | None = None  # (metrics, RolloutResult) of the controller, if already run
 
 
 def _fmt(x: float, d: int = 2) -> str:
@@ -56,16 +58,8 @@ def _fmt(x: float, d: int = 2) -> str:
 def rules_section(tsk: TSK, assets: dict[str, Any], tmp: Path) -> dict[str, Any]:
     """Rule table (Table II form), rules as text, membership plots."""
     table = rule_table(tsk)
-    x = np.linspace(0.0, 10.0, 401)
-    grid = np.zeros((len(x), tsk.n_inputs))
-    degrees = np.zeros((tsk.n_inputs, tsk.n_rules, len(x)))
-    for j in range(tsk.n_inputs):
-        grid[:] = 0.0
-        grid[:, j] = x
-        # membership of input j alone (the other inputs do not change mu_ij)
-        degrees[j] = np.asarray(tsk.membership_degrees(grid))[:, :, j].T
-    cells = table.cells()
-    labels = [[f"R{i + 1} {cells[i][j + 1]}" for i in range(tsk.n_rules)] for j in range(tsk.n_inputs)]
+    curves = membership_curves(tsk, x=np.linspace(0.0, 10.0, 401))
+    labels = [[f"{curves.rule_names[i]} {curves.text[i][j]}" for i in range(tsk.n_rules)] for j in range(tsk.n_inputs)]
     scale = LabelScale()
     bands = [
         ("VS", -1.0, scale.short_from),
@@ -73,14 +67,14 @@ def rules_section(tsk: TSK, assets: dict[str, Any], tmp: Path) -> dict[str, Any]
         ("M", scale.medium_from, scale.high_from),
         ("H", scale.high_from, 10.0),
     ]
-    membership_figure(x, degrees, list(tsk.input_names), labels, tmp / "membership.png", bands)
+    membership_figure(curves.x, curves.mu, list(curves.input_names), labels, tmp / "membership.png", bands)
     assets["membership.png"] = tmp / "membership.png"
     return {
         "note": "Each antecedent is LABEL(centre, width) with VS < 0 <= S < 2 <= M < 4 <= H (metres); the "
         "consequent is the steering command (rad/s, positive turns left). Membership mu = exp(-((d - m) / s)^2)"
         + (", with the lab's shoulders." if tsk.shoulders else " (no shoulders)."),
         "header": list(table.columns),
-        "rows": cells,
+        "rows": table.cells(),
         "text": table.rules_text(),
         "figures": [{"file": "membership.png", "caption": "membership functions of every rule, per input"}],
     }
@@ -88,31 +82,33 @@ def rules_section(tsk: TSK, assets: dict[str, Any], tmp: Path) -> dict[str, Any]
 
 def firing_section(tsk: TSK, inputs: np.ndarray, steer: np.ndarray, assets: dict[str, Any], tmp: Path) -> dict:
     """Firing-strength traces, rule usage and the weighted-average check along one trajectory."""
-    inf = tsk.infer(inputs)
-    w = np.asarray(inf.normalised_firing_strengths)  # (T, R)
-    recomposed = w @ tsk.consequents
-    check = float(np.max(np.abs(recomposed - np.asarray(inf.output)))) if len(w) else 0.0
-    names = [f"R{i + 1}" for i in range(tsk.n_rules)]
-    firing_figure(w, np.asarray(inf.output), tmp / "firing.png", names)
+    trace = firing_trace(tsk, inputs)
+    check = check_weighted_sum(tsk, trace)
+    usage = rule_usage(trace)
+    firing_figure(trace.normalised_firing_strengths, trace.outputs, tmp / "firing.png", list(trace.rule_names))
     assets["firing.png"] = tmp / "firing.png"
-    dominant = np.bincount(w.argmax(axis=1), minlength=tsk.n_rules) / max(len(w), 1)
-    usage = [
-        {"rule": names[i], "dominant": f"{dominant[i]:.1%}", "mean": f"{w[:, i].mean():.3f}"}
-        for i in np.argsort(-w.mean(axis=0))
+    rows = [
+        {
+            "rule": trace.rule_names[i],
+            "dominant": f"{usage.dominant_share[i]:.1%}",
+            "mean": f"{usage.mean_normalised_strength[i]:.3f}",
+        }
+        for i in np.argsort(-usage.mean_normalised_strength)
     ]
-    replay = float(np.max(np.abs(np.asarray(inf.output) - steer))) if len(steer) else 0.0
+    replay = float(np.max(np.abs(trace.outputs - steer))) if len(steer) else 0.0
     return {
-        "note": f"{len(w)} control steps of the first evaluation run. The output equals the sum of normalised "
-        f"firing strength x consequent at every step: largest difference {check:.2e}; the recorded steering "
-        f"differs from the recomputed one by at most {replay:.2e}.",
-        "usage": usage,
+        "note": f"{usage.steps} control steps of the first evaluation run. The output equals the sum of normalised "
+        f"firing strength x consequent at every step: largest difference {check.max_abs_error:.2e} "
+        f"({'passes' if check.ok else 'FAILS'} at {check.tol:g}); the steering recorded in the run differs from "
+        f"the recomputed one by at most {replay:.2e}.",
+        "usage": rows,
         "figures": [
             {
                 "file": "firing.png",
                 "caption": "normalised firing strength of each rule over time, and the steering it produced",
             }
         ],
-        "check_max_error": check,
+        "check_max_error": check.max_abs_error,
     }
 
 
@@ -126,9 +122,8 @@ def timeline_section(
 ) -> dict[str, Any]:
     """The decision timeline: per step frame, saliency of the steering, distances, memberships, firing."""
     tsk = inp.controller
-    inf = tsk.infer(inputs)
-    mu = np.asarray(inf.membership_degrees)
-    w = np.asarray(inf.normalised_firing_strengths)
+    trace = firing_trace(tsk, inputs)
+    mu, w = trace.membership_degrees, trace.normalised_firing_strengths
     overlays = inp.chain(frames) if inp.chain is not None else None
     steps = []
     for k in range(len(frames)):
@@ -215,7 +210,9 @@ def build_report(inp: ReportInputs, out: str | Path) -> Path:
     assets: dict[str, Any] = dict(inp.cnn_assets)
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
-        summary, res = evaluate(inp.controller, inp.world, inp.source, EvalConfig(max_steps=inp.sim.failure.max_steps))
+        summary, res = inp.run or evaluate(
+            inp.controller, inp.world, inp.source, EvalConfig(max_steps=inp.sim.failure.max_steps)
+        )
         assert res.poses is not None and res.inputs is not None and res.steer is not None and res.truth is not None
         n = int(res.steps[0, 0])
         inputs, lidar, steer = res.inputs[:n, 0], res.truth[:n, 0], res.steer[:n, 0]

@@ -1,0 +1,189 @@
+"""CNN saliency maps against independent references: hand loops over patches, manual SmoothGrad."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from sim2d import BatchSim, load_world, start_poses
+from sim2d.follower import scripted_steer
+from xfuzzy.explain.saliency import (
+    CNNOcclusion,
+    CNNSmoothGrad,
+    as_image_batch,
+    occlusion_patches,
+    resolve_excluded_rows,
+    sky_rows_from_camera,
+    sky_rows_from_images,
+)
+from xfuzzy.vision.models import CNNConfig, DistanceCNN
+
+SIZE = 16
+
+
+def small_net(seed: int = 1, multitask: bool = True) -> DistanceCNN:
+    net = DistanceCNN(
+        CNNConfig(image_size=SIZE, filters=8, hidden=16, multitask=multitask),
+        generator=torch.Generator().manual_seed(seed),
+    )
+    with torch.no_grad():  # larger weights: outputs that visibly depend on the patches
+        for p in net.parameters():
+            p.mul_(3.0)
+    return net
+
+
+@pytest.fixture(scope="module")
+def net() -> DistanceCNN:
+    return small_net()
+
+
+@pytest.fixture(scope="module")
+def frames() -> np.ndarray:
+    return np.random.default_rng(0).integers(0, 256, (2, SIZE, SIZE, 3), dtype=np.uint8)
+
+
+def hand_occlusion(value, x: torch.Tensor, window: int, stride: int) -> torch.Tensor:
+    """Mean over the patches covering each pixel of value(x with the patch black): (N, K, H, W)."""
+    _, _, h, w = x.shape
+    total, count = None, torch.zeros(h, w, dtype=torch.float64)
+    rows = [i * stride for i in range(math.ceil((h - window) / stride) + 1)]
+    cols = [j * stride for j in range(math.ceil((w - window) / stride) + 1)]
+    with torch.no_grad():
+        for r in rows:
+            for c in cols:
+                xp = x.clone()
+                xp[:, :, r : r + window, c : c + window] = 0.0
+                v = value(xp).double()  # (N, K)
+                patch = torch.zeros(h, w, dtype=torch.float64)
+                patch[r : r + window, c : c + window] = 1.0
+                contrib = v[:, :, None, None] * patch
+                total = contrib if total is None else total + contrib
+                count += patch
+    assert total is not None
+    return total / count
+
+
+@pytest.mark.parametrize("stride", [2, 3])
+def test_regression_occlusion_is_the_squared_change_averaged_over_patches(net, frames, stride):
+    x = as_image_batch(frames)
+    with torch.no_grad():
+        reg0, _ = net(x)
+    expected = hand_occlusion(lambda xp: (net(xp)[0] - reg0) ** 2, x, 4, stride).numpy()
+    m = CNNOcclusion(net).attribute(frames, head="regression", stride=stride)
+    assert m.outputs == ("S1", "S2", "S3", "S4", "mean")
+    np.testing.assert_allclose(m.maps[:, :4], expected, atol=1e-6, rtol=1e-5)
+    np.testing.assert_allclose(m.maps[:, 4], expected.mean(axis=1), atol=1e-6, rtol=1e-5)
+    assert expected.max() > 1e-3  # the test would be empty on a constant network
+    assert np.all(m.offset == 0)
+
+
+@pytest.mark.parametrize("stride", [2, 4])
+def test_classification_occlusion_is_the_in_range_probability_with_the_patch(net, frames, stride):
+    x = as_image_batch(frames)
+    expected = hand_occlusion(lambda xp: torch.sigmoid(net(xp)[1]), x, 4, stride).numpy()
+    m = CNNOcclusion(net).attribute(frames, head="classification", stride=stride, perturbations_per_eval=5)
+    np.testing.assert_allclose(m.maps, expected, atol=1e-6, rtol=1e-5)
+    assert np.ptp(expected) > 1e-3
+    with torch.no_grad():
+        p0 = torch.sigmoid(net(x)[1]).numpy()
+    np.testing.assert_allclose(m.offset, p0, atol=1e-7)
+    if stride == 4:  # one patch per pixel: constant on each 4x4 block
+        block = m.maps[:, :, :4, :4]
+        np.testing.assert_allclose(block, block[:, :, :1, :1] * np.ones_like(block), atol=1e-7)
+
+
+def test_fast_path_gives_the_baseline_maps(net, frames):
+    occ = CNNOcclusion(net, sky_rows=3)
+    fast = occ.attribute_all(frames, stride=1)
+    for head in ("regression", "classification"):
+        base = occ.attribute(frames, head=head, stride=1)
+        assert fast[head].outputs == base.outputs
+        np.testing.assert_allclose(fast[head].maps, base.maps, atol=1e-6, rtol=0, equal_nan=True)
+        np.testing.assert_array_equal(np.isnan(fast[head].maps), np.isnan(base.maps))
+
+
+def test_sky_rows_are_excluded_from_every_map(net, frames):
+    rows = np.zeros(SIZE, dtype=bool)
+    rows[:5] = True
+    all_maps = [
+        *CNNOcclusion(net, sky_rows=rows).attribute_all(frames, stride=4).values(),
+        CNNOcclusion(net, sky_rows=5).attribute(frames, head="regression", stride=4),
+        CNNSmoothGrad(net, sky_rows=rows).attribute(frames, head="classification"),
+        CNNSmoothGrad(net, sky_rows=rows).attribute(frames, head="regression", targets=[1]),
+    ]
+    for m in all_maps:
+        assert np.isnan(m.maps[:, :, :5]).all()
+        assert np.isfinite(m.maps[:, :, 5:]).all()
+        np.testing.assert_array_equal(m.excluded_rows, rows)
+        assert m.excluded_mask.shape == (SIZE, SIZE) and m.excluded_mask[:5].all()
+        json.dumps(m.to_dict(), allow_nan=False)
+
+
+def manual_smoothgrad(fn, x, k, n, std, seed, absolute):
+    """Captum's draw, written out: x repeated per sample, noise from torch.normal under the seed."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        noise = torch.normal(0.0, torch.full((x.shape[0] * n, *x.shape[1:]), std))
+    noisy = (x.repeat_interleave(n, dim=0) + noise).requires_grad_()
+    (g,) = torch.autograd.grad(fn(noisy)[:, k].sum(), noisy)
+    g = g.abs() if absolute else g
+    return g.reshape(x.shape[0], n, *x.shape[1:]).mean(dim=1)  # (N, C, H, W)
+
+
+@pytest.mark.parametrize(("head", "absolute"), [("classification", True), ("regression", False)])
+def test_smoothgrad_is_the_average_gradient_over_the_same_noise(net, frames, head, absolute):
+    x = as_image_batch(frames)
+    fn = (lambda z: torch.sigmoid(-net(z)[1])) if head == "classification" else (lambda z: net(z)[0])
+    m = CNNSmoothGrad(net).attribute(frames, head=head, seed=7, absolute=absolute, channels="max")
+    for k in range(4):
+        ref = manual_smoothgrad(fn, x, k, 10, math.sqrt(0.125), 7, absolute).amax(dim=1)
+        np.testing.assert_allclose(m.maps[:, k], ref.numpy(), atol=1e-6, rtol=1e-5)
+    assert m.params["nt_samples"] == 10 and m.params["stdev"] == pytest.approx(math.sqrt(0.125))
+
+
+def test_smoothgrad_is_seeded_and_leaves_the_global_generator_alone(net, frames):
+    sg = CNNSmoothGrad(net)
+    state = torch.get_rng_state()
+    a = sg.attribute(frames, targets=[0], seed=1)
+    assert torch.equal(state, torch.get_rng_state())
+    b = sg.attribute(frames, targets=[0], seed=1)
+    c = sg.attribute(frames, targets=[0], seed=2)
+    np.testing.assert_array_equal(a.maps, b.maps)
+    assert not np.allclose(a.maps, c.maps)
+    assert torch.equal(state, torch.get_rng_state())
+
+
+def test_regression_only_network_has_no_classification_maps(frames):
+    net = small_net(multitask=False)
+    maps = CNNOcclusion(net).attribute_all(frames, stride=4)
+    assert set(maps) == {"regression"}
+    with pytest.raises(ValueError, match="multi-task"):
+        CNNOcclusion(net).attribute(frames, head="classification")
+    with pytest.raises(ValueError, match="stride"):
+        CNNOcclusion(net).attribute(frames, stride=5, window=4)
+
+
+def test_sky_rows_from_the_camera_never_change_in_a_run():
+    world = load_world("train")
+    sim = BatchSim(world, start_poses(world, 3))
+    obs, frames = sim.last, []
+    for t in range(120):
+        obs = sim.step(scripted_steer(obs.lidar.sectors))
+        if t % 8 == 0:
+            frames.append(sim.render())
+    imgs = np.concatenate(frames)
+    from_camera = sky_rows_from_camera(sim.camera)
+    from_data = sky_rows_from_images(imgs)
+    assert from_camera.sum() >= 16 and from_camera[: from_camera.sum()].all()
+    assert np.all(from_data[from_camera])  # the geometry's rows are constant in the data too
+    assert not from_data[-8:].any()  # the floor changes
+
+
+def test_helpers():
+    assert occlusion_patches(16, 16, 4, 3) == 25
+    with pytest.raises(ValueError, match="sky_rows"):
+        resolve_excluded_rows(np.zeros(5, bool), 6)

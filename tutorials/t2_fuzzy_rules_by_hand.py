@@ -1,0 +1,105 @@
+# %% [markdown]
+# # 2. Fuzzy rules by hand
+#
+# The controller is a zero-order Takagi-Sugeno (TSK) rule base. Each rule says, for example:
+#
+# > IF S1 is Short AND S3 is Long THEN steer = -1.5
+#
+# "Short" is a Gaussian membership function mu(d) = exp(-((d - m) / s)^2) with a centre m and a width
+# s. A rule fires with the **product** of its memberships; the output is the firing-weighted average of
+# the rules' consequents. Here we write a 3-rule wall follower by hand, watch it drive, read it as text
+# and export it to FuzzyLite.
+
+# %%
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent) if "__file__" in globals() else "tutorials")
+import numpy as np
+from _common import out_dir, size
+
+import sim2d
+from sim2d.plots import trajectory_figure
+from xfuzzy.control.evaluate import EvalConfig, evaluate
+from xfuzzy.control.rollout import LidarInput
+from xfuzzy.fuzzy.export import to_fll
+from xfuzzy.fuzzy.labels import rule_table
+from xfuzzy.fuzzy.tsk import TSK
+
+out = out_dir("t2")
+
+# %% [markdown]
+# ## Memberships, firing, weighted average, by hand
+# One input, two rules: "d is Near (centre 0.5) -> turn right (-1)" and "d is Far (centre 1.5) -> turn
+# left (+1)". At d = 1.0 both fire equally and the output is 0.
+
+
+# %%
+def mu(d, m, s):
+    return np.exp(-(((d - m) / s) ** 2))
+
+
+d = 1.0
+phi = np.array([mu(d, 0.5, 0.5), mu(d, 1.5, 0.5)])  # firing strengths (eq. 4 with one input)
+y = (phi * np.array([-1.0, 1.0])).sum() / phi.sum()  # weighted average (eq. 3)
+tsk = TSK(centres=[[0.5], [1.5]], widths=[[0.5], [0.5]], consequents=[-1.0, 1.0], input_names=("d",))
+print("by hand:", y, " TSK:", float(tsk.output([d])))
+
+# %% [markdown]
+# ## A 3-rule wall follower
+# Inputs S1..S4. A wide width (5 m) makes an input almost irrelevant to a rule.
+#
+# 1. S1 is Short (0.4): too close to the wall -> turn right;
+# 2. S1 is Medium (1.6): too far -> turn left;
+# 3. S3 is Short (0.6): a wall ahead on the left -> turn right hard.
+
+# %%
+centres = np.array([[0.4, 1.0, 1.5, 3.0], [1.6, 1.0, 1.5, 3.0], [0.8, 0.9, 0.6, 3.0]])
+widths = np.array([[0.5, 5.0, 5.0, 5.0], [0.6, 5.0, 5.0, 5.0], [5.0, 5.0, 0.5, 5.0]])
+hand = TSK(centres=centres, widths=widths, consequents=np.array([-1.2, 1.2, -2.5]))
+inf = hand.infer(np.array([[0.8, 0.9, 2.0, 10.0]]))
+print("memberships (rules x inputs):\n", np.round(inf.membership_degrees[0], 3))
+print("normalised firing:", np.round(inf.normalised_firing_strengths[0], 3), "steer:", float(inf.output[0]))
+
+# %% [markdown]
+# ## Watch it drive
+# `evaluate` drives a controller from every start pose and measures survival, wall distance and laps.
+
+# %%
+world = sim2d.load_world("train")
+metrics, run = evaluate(hand, world, LidarInput(), EvalConfig(max_steps=size(200, 2000)))
+print(f"survived {metrics['survived']}/{metrics['starts']} starts, laps {metrics['mean']['laps']:+.2f}")
+trajectory_figure(
+    world,
+    {f"start {k}": run.poses[: int(run.steps[0, k]) + 1, k] for k in range(run.steps.shape[1])},
+    out / "hand_rules.png",
+    title="3 hand-written rules",
+)
+
+# %% [markdown]
+# ## Labels and rule text
+# The rule table names each antecedent by its centre: VS < 0 <= S < 2 <= M < 4 <= H (metres).
+
+# %%
+table = rule_table(hand)
+print(table.to_text())
+
+# %% [markdown]
+# ## Export to FuzzyLite
+# The same rules in the FuzzyLite language; FuzzyLite's Gaussian uses sigma = s / sqrt(2). If
+# pyfuzzylite is installed, it computes the same output.
+
+# %%
+fll = to_fll(hand, input_range=(0.0, 10.0))
+(out / "hand.fll").write_text(fll)
+print(fll.splitlines()[0:6])
+try:
+    import fuzzylite as fl
+
+    engine = fl.FllImporter().from_string(fll)
+    for name, v in zip(["S1", "S2", "S3", "S4"], [0.8, 0.9, 2.0, 10.0], strict=True):
+        engine.input_variable(name).value = v
+    engine.process()
+    print("pyfuzzylite:", engine.output_variable("steer").value, " ours:", float(inf.output[0]))
+except ImportError:
+    print("pyfuzzylite is not installed; skipping the cross-check")

@@ -1,0 +1,616 @@
+"""Saliency maps of the distance CNN (paper, step 7): occlusion of both heads and SmoothGrad, via Captum.
+
+Every map is plain data (:class:`SaliencyMaps`): ``maps`` (images, outputs, H, W), NaN on the
+excluded sky rows, plus what was explained and how.
+
+Occlusion (``captum.attr.Occlusion``, black ``window`` x ``window`` patch over all three channels,
+``stride`` a parameter). Captum computes, for every pixel p and forward function F,
+``A(p) = mean over the patches P that cover p of [F(x) - F(x with P black)]`` (the final patch in a
+direction may be cut off at the border; every pixel is covered by at least one patch). The paper
+defines the maps as a function of the *patched* output, so the forward handed to Captum is chosen to
+make ``A`` equal it:
+
+- regression head, output k: ``F(x') = -(f_k(x') - f_k(x))^2`` with ``f_k(x)`` the output on the
+  original image, passed to Captum as an additional forward argument (Captum repeats it alongside
+  the batched perturbations). ``F(x) = 0``, so ``A(p) = mean_P (f_k(x_P) - f_k(x))^2``: the squared
+  difference between patched and original output (paper), averaged over the patches covering p
+  (with ``stride == window`` exactly one patch covers p). The ``mean`` map is the mean of the four.
+- classification head, output k: ``F(x') = -sigma(l_k(x'))``, the negated in-range probability.
+  ``A(p) = mean_P p_k(x_P) - p_k(x)``; the map is ``A + p_k(x)`` (stored as ``offset``), i.e. the
+  in-range probability with the patch applied at that place (paper), averaged over the patches that
+  cover p.
+
+SmoothGrad (``captum.attr.NoiseTunnel`` over ``captum.attr.Saliency``, ``nt_type="smoothgrad"``,
+10 samples, noise standard deviation ``sqrt(0.125)``, i.e. variance 0.125 on pixels in [0, 1]):
+``mean over the noisy copies x + e of |d g_k / d x|`` (Captum's ``Saliency`` takes the absolute
+value per sample; ``absolute=False`` keeps the sign), reduced over the colour channels by their
+maximum (Simonyan et al.). ``g_k`` is the out-of-range probability ``1 - sigma(l_k)`` for the
+classification head (paper) and the distance ``f_k`` for the regression head. Captum draws the noise
+from torch's global generator: each call runs inside ``torch.random.fork_rng`` seeded with ``seed``
+(every output sees the same noisy copies), so the caller's random state is untouched.
+
+Speed: :meth:`CNNOcclusion.attribute` is the plain use, one Captum call per output.
+:meth:`CNNOcclusion.attribute_all` is one Captum call for all outputs of both heads: the forward
+returns the 8 values above at once (so each patched image goes through the network once, not once per
+output) and Captum batches ``perturbations_per_eval`` patches per forward pass. Both give the same
+maps (to float rounding). ``benchmarks/bench_explain.py`` measures the two.
+
+Sky rows: rows that only ever show sky carry no information; they are excluded from every map (set
+to NaN and listed in ``excluded_rows``, not cropped). Find them from the camera geometry
+(:func:`sky_rows_from_camera`) or from a data set (:func:`sky_rows_from_images`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from captum.attr import NoiseTunnel, Occlusion, Saliency
+from numpy.typing import ArrayLike, NDArray
+
+from sim2d.camera import Camera
+from sim2d.config import FailureConfig
+from xfuzzy.explain.jsonable import jsonable
+from xfuzzy.fuzzy.tsk import default_input_names
+from xfuzzy.vision.models import DistanceCNN
+
+BoolArray = NDArray[np.bool_]
+FloatArray = NDArray[np.floating[Any]]
+
+#: The two heads of the multi-task network.
+HEADS: tuple[str, ...] = ("regression", "classification")
+#: SmoothGrad defaults of the paper: 10 noisy copies, Gaussian noise of variance 0.125.
+SMOOTHGRAD_SAMPLES: int = 10
+SMOOTHGRAD_STDEV: float = math.sqrt(0.125)
+#: The occlusion patch of the paper: 4 x 4 pixels, black.
+OCCLUSION_WINDOW: int = 4
+#: Images per forward pass the batched paths aim for (perturbations x images).
+FORWARD_BATCH: int = 256
+
+# What each map measures, by (method, head).
+QUANTITIES: Mapping[tuple[str, str], str] = {
+    ("occlusion", "regression"): "squared change of the distance when the patch is black, m^2",
+    ("occlusion", "classification"): "in-range probability with the patch black",
+    ("smoothgrad", "regression"): "mean |d distance / d pixel| over noisy copies, m per unit intensity",
+    ("smoothgrad", "classification"): "mean |d out-of-range probability / d pixel| over noisy copies",
+}
+
+
+# ----------------------------------------------------------------------------------------------
+# Sky rows
+# ----------------------------------------------------------------------------------------------
+
+
+def top_rows_mask(height: int, n_rows: int) -> BoolArray:
+    """Return a (height,) mask that is True on the top ``n_rows`` rows.
+
+    >>> top_rows_mask(6, 2).tolist()
+    [True, True, False, False, False, False]
+    """
+    if not 0 <= n_rows <= height:
+        raise ValueError(f"n_rows: expected 0 <= n_rows <= height={height}, got {n_rows}")
+    return np.arange(height) < n_rows
+
+
+def sky_rows_from_camera(camera: Camera, min_depth: float | None = None) -> BoolArray:
+    """Return the (H,) mask of rows that show only sky for every pose a run can reach.
+
+    Arguments:
+        camera: the renderer (its world gives the tallest wall, its config the geometry).
+        min_depth: the smallest perpendicular depth of a visible wall, m. Default: the collision
+            distance of :class:`sim2d.FailureConfig` times ``cos(fov / 2)`` (a live robot keeps every
+            wall in its front half-plane at least the collision distance away).
+
+    >>> from sim2d import Camera, load_world
+    >>> int(sky_rows_from_camera(Camera(load_world("train"))).sum()) >= 16
+    True
+    """
+    if min_depth is None:
+        min_depth = FailureConfig().collision_distance * math.cos(camera.cfg.fov / 2)
+    if not min_depth > 0:
+        raise ValueError(f"min_depth: expected a positive depth in metres, got {min_depth}")
+    return top_rows_mask(camera.cfg.height, camera.always_sky_rows(min_depth))
+
+
+def sky_rows_from_images(images: ArrayLike) -> BoolArray:
+    """Return the (H,) mask of rows whose every pixel is the same in every image of a data set.
+
+    Arguments:
+        images: (N, H, W, 3) or (N, H, W) images, any dtype; N >= 2 for the answer to mean anything.
+
+    >>> imgs = np.zeros((3, 4, 2, 3), np.uint8); imgs[1, 2:] = 9
+    >>> sky_rows_from_images(imgs).tolist()
+    [True, True, False, False]
+    """
+    x = np.asarray(images)
+    if x.ndim not in (3, 4) or len(x) == 0:
+        raise ValueError(f"images: expected (N, H, W, 3) or (N, H, W), got shape {x.shape}")
+    first = x[:1]
+    same = x == first  # (N, H, W[, 3])
+    return same.reshape(x.shape[0], x.shape[1], -1).all(axis=(0, 2))
+
+
+def resolve_excluded_rows(sky_rows: ArrayLike | int | None, height: int) -> BoolArray:
+    """Return the (height,) exclusion mask from a mask, a number of top rows, or None (no rows).
+
+    >>> resolve_excluded_rows(1, 3).tolist(), resolve_excluded_rows(None, 2).tolist()
+    ([True, False, False], [False, False])
+    """
+    if sky_rows is None:
+        return np.zeros(height, dtype=bool)
+    if isinstance(sky_rows, int | np.integer):
+        return top_rows_mask(height, int(sky_rows))
+    mask = np.asarray(sky_rows, dtype=bool)
+    if mask.shape != (height,):
+        raise ValueError(f"sky_rows: expected a ({height},) mask for images of height {height}, got {mask.shape}")
+    return mask
+
+
+# ----------------------------------------------------------------------------------------------
+# Images and the explained functions
+# ----------------------------------------------------------------------------------------------
+
+
+def model_dtype(model: torch.nn.Module) -> tuple[torch.dtype, torch.device]:
+    """Return the dtype and device of a model's first parameter."""
+    p = next(model.parameters())
+    return p.dtype, p.device
+
+
+def as_image_batch(images: Any, model: torch.nn.Module | None = None) -> torch.Tensor:
+    """Return images as the network's input: a float tensor (N, 3, H, W) in [0, 1].
+
+    Arguments:
+        images: uint8 camera frames (N, H, W, 3) or one frame (H, W, 3) (divided by 255), or a
+            float tensor / array (N, 3, H, W) already in [0, 1] (used as is).
+        model: if given, the result gets its dtype and device.
+
+    >>> as_image_batch(np.full((2, 4, 4, 3), 255, np.uint8)).shape
+    torch.Size([2, 3, 4, 4])
+    """
+    if isinstance(images, torch.Tensor):
+        x = images
+        if not x.is_floating_point():
+            raise ValueError("images: a tensor must be float (N, 3, H, W) in [0, 1]; pass uint8 frames as numpy")
+    else:
+        a = np.asarray(images)
+        if a.dtype == np.uint8:
+            if a.ndim == 3:
+                a = a[None]
+            if a.ndim != 4 or a.shape[-1] != 3:
+                raise ValueError(f"images: expected uint8 frames (N, H, W, 3), got shape {a.shape}")
+            x = torch.from_numpy(np.ascontiguousarray(a.transpose(0, 3, 1, 2))).float().div(255.0)
+        else:
+            x = torch.as_tensor(a, dtype=torch.float32)
+    if x.ndim != 4 or x.shape[1] != 3:
+        raise ValueError(f"images: expected (N, 3, H, W), got shape {tuple(x.shape)}")
+    if model is not None:
+        dtype, device = model_dtype(model)
+        x = x.to(dtype=dtype, device=device)
+    return x
+
+
+def _check_head(model: DistanceCNN, head: str) -> None:
+    if head not in HEADS:
+        raise ValueError(f"head: expected one of {HEADS}, got {head!r}")
+    if head == "classification" and model.classifier is None:
+        raise ValueError("head: 'classification' needs a multi-task network (cfg.multitask is True)")
+
+
+def occlusion_forward(model: DistanceCNN, head: str) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
+    """Return the forward ``F(images, reference) -> (B, 4)`` whose Captum occlusion is the paper's map.
+
+    regression: ``-(f(x') - reference)^2`` with ``reference`` the outputs on the original images;
+    classification: ``-sigma(logits(x'))`` (``reference`` unused; add back the original probability).
+    See the module docstring for why these give the paper's definitions.
+    """
+    _check_head(model, head)
+
+    def forward(images: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+        regression, logits = model(images)
+        if head == "regression":
+            return -((regression - reference) ** 2)  # (B, 4)
+        assert logits is not None
+        return -torch.sigmoid(logits)  # (B, 4)
+
+    return forward
+
+
+def occlusion_forward_all(model: DistanceCNN) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
+    """Return ``F(images, reference) -> (B, 8)``: both heads' occlusion forwards from one network pass."""
+    heads = [h for h in HEADS if h == "regression" or model.classifier is not None]
+
+    def forward(images: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+        regression, logits = model(images)
+        parts = [-((regression - reference) ** 2)]  # (B, 4)
+        if "classification" in heads:
+            assert logits is not None
+            parts.append(-torch.sigmoid(logits))  # (B, 4)
+        return torch.cat(parts, dim=1)
+
+    return forward
+
+
+def smoothgrad_forward(model: DistanceCNN, head: str) -> Callable[[torch.Tensor], torch.Tensor]:
+    """Return the explained outputs ``g(images) -> (B, 4)`` of SmoothGrad for a head.
+
+    regression: the distances; classification: the out-of-range probability ``1 - sigma(logit)``.
+    """
+    _check_head(model, head)
+
+    def forward(images: torch.Tensor) -> torch.Tensor:
+        regression, logits = model(images)
+        if head == "regression":
+            return regression
+        assert logits is not None
+        return torch.sigmoid(-logits)  # = 1 - sigma(logits), the out-of-range probability
+
+    return forward
+
+
+# ----------------------------------------------------------------------------------------------
+# The result
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class SaliencyMaps:
+    """Saliency maps of N images for K outputs, as plain data.
+
+    Attributes:
+        maps: (N, K, H, W) float, NaN on the excluded rows.
+        method: ``"occlusion"``, ``"smoothgrad"`` or ``"gradient"``.
+        head: ``"regression"``, ``"classification"`` or ``"steer"`` (the whole chain).
+        outputs: K names, e.g. ``("S1", "S2", "S3", "S4", "mean")``.
+        quantity: what one map value measures, in words (with units).
+        excluded_rows: (H,) True on the rows left out of every map (the sky).
+        offset: (N, K) value added to Captum's attribution (``maps = attribution + offset``), 0
+            except for the classification occlusion (the original in-range probability).
+        params: the keyword arguments of the call that made the maps (stride, window, seed, ...).
+    """
+
+    maps: FloatArray
+    method: str
+    head: str
+    outputs: tuple[str, ...]
+    quantity: str
+    excluded_rows: BoolArray
+    offset: FloatArray
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def excluded_mask(self) -> BoolArray:
+        """(H, W) True where a map is excluded."""
+        return np.broadcast_to(self.excluded_rows[:, None], self.maps.shape[-2:]).copy()
+
+    @property
+    def attributions(self) -> FloatArray:
+        """Captum's attributions (N, K, H, W): ``maps - offset``, NaN on the excluded rows."""
+        return self.maps - self.offset[:, :, None, None]
+
+    def output_index(self, name: str) -> int:
+        """Return the index of an output by name."""
+        if name not in self.outputs:
+            raise ValueError(f"output: expected one of {self.outputs}, got {name!r}")
+        return self.outputs.index(name)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return JSON-ready data (NaN -> None)."""
+        return jsonable(self)
+
+
+def saliency_maps(
+    raw: torch.Tensor,
+    offset: torch.Tensor,
+    excluded: BoolArray,
+    *,
+    method: str,
+    head: str,
+    outputs: tuple[str, ...],
+    params: Mapping[str, Any],
+    quantity: str | None = None,
+) -> SaliencyMaps:
+    """Build :class:`SaliencyMaps` from Captum attributions (N, K, H, W): add ``offset`` (N, K), NaN the excluded rows.
+
+    ``quantity`` defaults to the description of (method, head) in :data:`QUANTITIES`.
+    """
+    maps = (raw + offset[:, :, None, None]).detach().cpu().numpy().astype(np.float64)
+    maps[:, :, excluded, :] = np.nan
+    return SaliencyMaps(
+        maps=maps,
+        method=method,
+        head=head,
+        outputs=outputs,
+        quantity=quantity if quantity is not None else QUANTITIES[(method, head)],
+        excluded_rows=excluded.copy(),
+        offset=offset.detach().cpu().numpy().astype(np.float64),
+        params=dict(params),
+    )
+
+
+def _targets(targets: Sequence[int] | None, n_outputs: int) -> list[int]:
+    chosen = list(range(n_outputs)) if targets is None else [int(t) for t in targets]
+    if not chosen or any(not 0 <= t < n_outputs for t in chosen):
+        raise ValueError(f"targets: expected indices in [0, {n_outputs}), got {targets}")
+    return chosen
+
+
+def check_window(window: int, stride: int, height: int, width: int) -> None:
+    """Raise ValueError unless 1 <= stride <= window <= min(height, width) (Captum's occlusion limits)."""
+    if not 1 <= window <= min(height, width):
+        raise ValueError(f"window: expected 1 <= window <= {min(height, width)} pixels, got {window}")
+    if not 1 <= stride <= window:
+        raise ValueError(f"stride: expected 1 <= stride <= window={window}, got {stride}")
+
+
+def occlusion_patches(height: int, width: int, window: int, stride: int) -> int:
+    """Return how many patch positions Captum's occlusion uses on an image (border patches cut off).
+
+    >>> occlusion_patches(64, 64, 4, 1), occlusion_patches(64, 64, 4, 4)
+    (3721, 256)
+    """
+    return (math.ceil((height - window) / stride) + 1) * (math.ceil((width - window) / stride) + 1)
+
+
+def batched_perturbations(n_images: int, n_patches: int, batch: int = FORWARD_BATCH) -> int:
+    """Return the patches per forward pass so that one pass holds about ``batch`` images."""
+    return max(1, min(n_patches, batch // max(n_images, 1)))
+
+
+# ----------------------------------------------------------------------------------------------
+# The explainers
+# ----------------------------------------------------------------------------------------------
+
+
+class CNNOcclusion:
+    """Occlusion maps (black square patch) of every output of both heads of a :class:`DistanceCNN`.
+
+    Arguments:
+        model: the network (left as it is: no mode change, no hooks).
+        sky_rows: rows excluded from every map: a (H,) mask, a number of top rows, or None.
+
+    >>> from xfuzzy.vision.models import CNNConfig
+    >>> net = DistanceCNN(CNNConfig(image_size=32, filters=8, hidden=16))
+    >>> occ = CNNOcclusion(net, sky_rows=8)
+    >>> m = occ.attribute(torch.zeros(1, 3, 32, 32), head="classification", stride=4, perturbations_per_eval=64)
+    >>> m.maps.shape, m.outputs, bool(np.isnan(m.maps[..., :8, :]).all())
+    ((1, 4, 32, 32), ('S1', 'S2', 'S3', 'S4'), True)
+    """
+
+    def __init__(self, model: DistanceCNN, sky_rows: ArrayLike | int | None = None) -> None:
+        self.model = model
+        self.sky_rows = sky_rows
+
+    def _prepare(self, images: Any, window: int, stride: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        x = as_image_batch(images, self.model)  # (N, 3, H, W)
+        check_window(window, stride, x.shape[2], x.shape[3])
+        with torch.no_grad():
+            regression, logits = self.model(x)  # (N, 4) each
+        in_range = torch.sigmoid(logits) if logits is not None else torch.zeros_like(regression)
+        return x, regression, in_range
+
+    def _occlude(
+        self,
+        forward: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+        x: torch.Tensor,
+        reference: torch.Tensor,
+        *,
+        target: int | None,
+        window: int,
+        stride: int,
+        perturbations_per_eval: int,
+    ) -> torch.Tensor:
+        c = x.shape[1]
+        return Occlusion(forward).attribute(
+            x,
+            sliding_window_shapes=(c, window, window),  # one square over all colour channels
+            strides=(c, stride, stride),
+            baselines=0.0,  # black
+            target=target,
+            additional_forward_args=(reference,),
+            perturbations_per_eval=perturbations_per_eval,
+        )
+
+    def attribute(
+        self,
+        images: Any,
+        *,
+        head: str = "regression",
+        targets: Sequence[int] | None = None,
+        stride: int = OCCLUSION_WINDOW,
+        window: int = OCCLUSION_WINDOW,
+        perturbations_per_eval: int = 1,
+    ) -> SaliencyMaps:
+        """Return the occlusion maps of one head, one Captum call per output (the plain use).
+
+        Arguments:
+            images: uint8 frames (N, H, W, 3) or float (N, 3, H, W) in [0, 1].
+            head: ``"regression"`` (squared change; a ``mean`` map is appended) or
+                ``"classification"`` (in-range probability with the patch applied).
+            targets: sector indices to explain (default all four).
+            stride: patch step in pixels, 1 <= stride <= window (default 4).
+            window: patch side in pixels (default 4, the paper's).
+            perturbations_per_eval: patches per forward pass, Captum's batching (default 1).
+
+        Returns (N, K, H, W) maps; K is the number of targets (+1 for the regression mean).
+        """
+        _check_head(self.model, head)
+        x, regression, in_range = self._prepare(images, window, stride)
+        chosen = _targets(targets, regression.shape[1])
+        forward = occlusion_forward(self.model, head)
+        per_target = [
+            self._occlude(
+                forward,
+                x,
+                regression,
+                target=k,
+                window=window,
+                stride=stride,
+                perturbations_per_eval=perturbations_per_eval,
+            )[:, 0]  # (N, H, W): every channel holds the same value (the patch spans them all)
+            for k in chosen
+        ]
+        raw = torch.stack(per_target, dim=1)  # (N, K, H, W)
+        params = {"stride": stride, "window": window, "targets": tuple(chosen)}
+        return self._result(raw, head, chosen, x, in_range, params)
+
+    def attribute_all(
+        self,
+        images: Any,
+        *,
+        stride: int = OCCLUSION_WINDOW,
+        window: int = OCCLUSION_WINDOW,
+        perturbations_per_eval: int | None = None,
+    ) -> dict[str, SaliencyMaps]:
+        """Return the maps of every output of both heads from one Captum call (the fast path).
+
+        The forward returns all 8 values (:func:`occlusion_forward_all`), so each patched image goes
+        through the network once; ``perturbations_per_eval`` patches share a forward pass (default:
+        about 256 images per pass). The maps equal :meth:`attribute`'s (to float rounding).
+
+        Returns ``{"regression": ..., "classification": ...}`` (only regression for a
+        regression-only network).
+        """
+        x, regression, in_range = self._prepare(images, window, stride)
+        n, _, h, w = x.shape
+        if perturbations_per_eval is None:
+            perturbations_per_eval = batched_perturbations(n, occlusion_patches(h, w, window, stride))
+        raw = self._occlude(
+            occlusion_forward_all(self.model),
+            x,
+            regression,
+            target=None,
+            window=window,
+            stride=stride,
+            perturbations_per_eval=perturbations_per_eval,
+        )  # (N * n_outputs, C, H, W): Captum attributes every element of the (N, n_outputs) output
+        raw = raw[:, 0].reshape(n, -1, h, w)  # (N, 4 or 8, H, W)
+        k = regression.shape[1]
+        params = {"stride": stride, "window": window, "targets": tuple(range(k))}
+        out = {"regression": self._result(raw[:, :k], "regression", list(range(k)), x, in_range, params)}
+        if self.model.classifier is not None:
+            out["classification"] = self._result(
+                raw[:, k : 2 * k], "classification", list(range(k)), x, in_range, params
+            )
+        return out
+
+    def _result(
+        self,
+        raw: torch.Tensor,
+        head: str,
+        chosen: list[int],
+        x: torch.Tensor,
+        in_range: torch.Tensor,
+        params: Mapping[str, Any],
+    ) -> SaliencyMaps:
+        names = tuple(default_input_names(in_range.shape[1])[k] for k in chosen)
+        if head == "regression":
+            raw = torch.cat([raw, raw.mean(dim=1, keepdim=True)], dim=1)  # + the mean map
+            names = (*names, "mean")
+            offset = torch.zeros(raw.shape[:2], dtype=raw.dtype)
+        else:
+            offset = in_range[:, chosen].to(raw.dtype)  # maps = A + p(original)
+        excluded = resolve_excluded_rows(self.sky_rows, x.shape[2])
+        return saliency_maps(raw, offset, excluded, method="occlusion", head=head, outputs=names, params=params)
+
+
+class CNNSmoothGrad:
+    """SmoothGrad maps (Captum NoiseTunnel over Saliency) of the outputs of a :class:`DistanceCNN`.
+
+    Arguments:
+        model: the network (left as it is).
+        sky_rows: rows excluded from every map: a (H,) mask, a number of top rows, or None.
+
+    >>> from xfuzzy.vision.models import CNNConfig
+    >>> sg = CNNSmoothGrad(DistanceCNN(CNNConfig(image_size=32, filters=8, hidden=16)), sky_rows=8)
+    >>> images = torch.rand(1, 3, 32, 32, generator=torch.Generator().manual_seed(0))
+    >>> before = torch.get_rng_state()
+    >>> m = sg.attribute(images, head="classification", targets=[0], seed=3)
+    >>> m.maps.shape, bool(torch.equal(before, torch.get_rng_state()))
+    ((1, 1, 32, 32), True)
+    """
+
+    def __init__(self, model: DistanceCNN, sky_rows: ArrayLike | int | None = None) -> None:
+        self.model = model
+        self.sky_rows = sky_rows
+
+    def attribute(
+        self,
+        images: Any,
+        *,
+        head: str = "classification",
+        targets: Sequence[int] | None = None,
+        nt_samples: int = SMOOTHGRAD_SAMPLES,
+        stdev: float = SMOOTHGRAD_STDEV,
+        seed: int = 0,
+        absolute: bool = True,
+        channels: str = "max",
+        nt_samples_batch_size: int | None = None,
+    ) -> SaliencyMaps:
+        """Return SmoothGrad maps of one head, one Captum call per output.
+
+        Arguments:
+            images: uint8 frames (N, H, W, 3) or float (N, 3, H, W) in [0, 1].
+            head: ``"classification"`` (out-of-range probability, the paper's) or ``"regression"``.
+            targets: sector indices (default all four).
+            nt_samples: noisy copies per image (default 10).
+            stdev: noise standard deviation on [0, 1] pixels (default sqrt(0.125)).
+            seed: seeds torch's generator inside a ``fork_rng`` block, per output (same noise for all).
+            absolute: average |gradient| (Captum's default) or the signed gradient.
+            channels: how the three colour channels become one map: ``"max"``, ``"sum"`` or ``"mean"``.
+            nt_samples_batch_size: noisy copies per backward pass (default all at once).
+        """
+        _check_head(self.model, head)
+        if channels not in ("max", "sum", "mean"):
+            raise ValueError(f"channels: expected 'max', 'sum' or 'mean', got {channels!r}")
+        if nt_samples < 1 or not stdev >= 0:
+            raise ValueError(f"nt_samples >= 1 and stdev >= 0 expected, got {nt_samples}, {stdev}")
+        x = as_image_batch(images, self.model)  # (N, 3, H, W)
+        forward = smoothgrad_forward(self.model, head)
+        with torch.no_grad():
+            n_outputs = forward(x[:1]).shape[1]
+        chosen = _targets(targets, n_outputs)
+        tunnel = NoiseTunnel(Saliency(forward))
+        devices = [x.device.index or 0] if x.device.type == "cuda" else []
+        per_target = []
+        for k in chosen:
+            with torch.random.fork_rng(devices=devices):
+                torch.manual_seed(seed)
+                grads = tunnel.attribute(
+                    x,
+                    nt_type="smoothgrad",
+                    nt_samples=nt_samples,
+                    nt_samples_batch_size=nt_samples_batch_size,
+                    stdevs=float(stdev),
+                    target=k,
+                    abs=absolute,
+                )  # (N, 3, H, W)
+            per_target.append(reduce_channels(grads, channels))
+        raw = torch.stack(per_target, dim=1)  # (N, K, H, W)
+        names = tuple(default_input_names(n_outputs)[k] for k in chosen)
+        params = {
+            "targets": tuple(chosen),
+            "nt_samples": nt_samples,
+            "stdev": float(stdev),
+            "seed": seed,
+            "absolute": absolute,
+            "channels": channels,
+        }
+        excluded = resolve_excluded_rows(self.sky_rows, x.shape[2])
+        offset = torch.zeros(raw.shape[:2], dtype=raw.dtype)
+        return saliency_maps(raw, offset, excluded, method="smoothgrad", head=head, outputs=names, params=params)
+
+
+def reduce_channels(values: torch.Tensor, how: str) -> torch.Tensor:
+    """Reduce (N, C, H, W) to (N, H, W) over the channels by ``"max"``, ``"sum"`` or ``"mean"``."""
+    if how == "max":
+        return values.amax(dim=1)
+    if how == "sum":
+        return values.sum(dim=1)
+    if how == "mean":
+        return values.mean(dim=1)
+    raise ValueError(f"channels: expected 'max', 'sum' or 'mean', got {how!r}")

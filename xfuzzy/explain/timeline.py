@@ -1,0 +1,183 @@
+"""The decision timeline: for each step of a trajectory, everything needed to see why the robot turned.
+
+Per step t: the camera frame, the CNN's eq. 9 distances next to the lidar's truth, the membership
+degrees, firing strengths (raw and normalised), the steering command, its sensitivity to each distance
+(d steer / d S_k) and the smallest one-input change that would flip the turn; every ``every``-th step
+also the chain's saliency map (:mod:`xfuzzy.explain.chain`, occlusion or gradient) with the sky rows
+excluded. :meth:`DecisionTimeline.to_dict` gives JSON-ready data for the report's slider; the frames
+(the bulk) stay out of it unless asked for, since the report stores them as images.
+
+The trajectory itself (frames, lidar, poses) comes from an evaluation rollout; this module only
+explains it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from xfuzzy.explain.chain import ChainGradient, ChainOcclusion, chain_trace, decision_sensitivity
+from xfuzzy.explain.jsonable import jsonable
+from xfuzzy.explain.rules import firing_trace
+from xfuzzy.explain.saliency import OCCLUSION_WINDOW, resolve_excluded_rows
+from xfuzzy.fuzzy.labels import rules_text
+from xfuzzy.fuzzy.tsk import TSK
+from xfuzzy.vision.models import DistanceCNN
+
+FloatArray = NDArray[np.float64]
+
+#: Chain saliency methods a timeline can show.
+TIMELINE_METHODS: tuple[str, ...] = ("occlusion", "gradient")
+
+
+@dataclass(frozen=True, eq=False)
+class DecisionTimeline:
+    """The decision timeline of one trajectory of T steps (arrays indexed by step).
+
+    Attributes:
+        steps: (T,) step numbers.
+        frames: (T, H, W, 3) uint8 camera frames.
+        cnn_distances: (T, 4) eq. 9 output, m; cnn_regression: (T, 4) the regression head, m.
+        in_range_probability: (T, 4) classifier's in-range probability (NaN for a regression-only net).
+        in_range: (T, 4) eq. 9 judged the sector in range.
+        lidar: (T, 4) lidar truth S1..S4, m, or None.
+        poses: (T, 3) x, y (m), heading (rad), or None.
+        membership_degrees: (T, R, n); firing_strengths, normalised_firing_strengths: (T, R).
+        dominant_rule: (T,) rule with the largest normalised strength.
+        steer: (T,) the command TSK(eq9(CNN(frame))), rad/s, positive turns left.
+        sensitivity: (T, 4) d steer / d S_k, rad/s per m.
+        flip_delta: (T, 4) smallest change of S_k that flips the turn, m (NaN: none in [0, 10]).
+        saliency_steps: (K,) indices into the T steps that have a saliency map.
+        saliency: (K, H, W) chain saliency of the command, NaN on the excluded rows.
+        saliency_method: ``"occlusion"`` or ``"gradient"``; saliency_note: what the map is, in words.
+        excluded_rows: (H,) rows excluded from the maps (the sky).
+        input_names: the TSK's inputs; rules: each rule as text (Table II form).
+    """
+
+    steps: NDArray[np.int64]
+    frames: NDArray[np.uint8]
+    cnn_distances: FloatArray
+    cnn_regression: FloatArray
+    in_range_probability: FloatArray
+    in_range: NDArray[np.bool_]
+    lidar: FloatArray | None
+    poses: FloatArray | None
+    membership_degrees: FloatArray
+    firing_strengths: FloatArray
+    normalised_firing_strengths: FloatArray
+    dominant_rule: NDArray[np.int64]
+    steer: FloatArray
+    sensitivity: FloatArray
+    flip_delta: FloatArray
+    saliency_steps: NDArray[np.int64]
+    saliency: FloatArray
+    saliency_method: str
+    saliency_note: str
+    excluded_rows: NDArray[np.bool_]
+    input_names: tuple[str, ...]
+    rules: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.steps)
+
+    def to_dict(self, include_frames: bool = False) -> dict[str, Any]:
+        """Return JSON-ready data (NaN -> None); the frames only if ``include_frames``."""
+        data = jsonable({k: v for k, v in self.__dict__.items() if k != "frames"})
+        if include_frames:
+            data["frames"] = self.frames.tolist()
+        return data
+
+
+def decision_timeline(
+    model: DistanceCNN,
+    tsk: TSK,
+    frames: ArrayLike,
+    *,
+    lidar: ArrayLike | None = None,
+    poses: ArrayLike | None = None,
+    steps: ArrayLike | None = None,
+    every: int = 10,
+    method: str = "occlusion",
+    stride: int = OCCLUSION_WINDOW,
+    window: int = OCCLUSION_WINDOW,
+    sky_rows: ArrayLike | int | None = None,
+    flip_resolution: float = 0.01,
+) -> DecisionTimeline:
+    """Explain every decision of a trajectory.
+
+    Arguments:
+        model: the distance network of the hybrid controller.
+        tsk: its fuzzy controller (one).
+        frames: (T, H, W, 3) uint8 camera frames, one per control step.
+        lidar: (T, 4) or (T, 8) lidar sectors (truth; the first four, S1..S4, are kept), or None.
+        poses: (T, 3) robot poses, or None.
+        steps: (T,) step numbers (default 0..T-1).
+        every: a saliency map at every ``every``-th step (0, every, 2 every, ...); bounds the cost.
+        method: chain saliency ``"occlusion"`` (default) or ``"gradient"``.
+        stride, window: occlusion patch step and side, pixels (default 4 and 4).
+        sky_rows: rows excluded from the maps: a (H,) mask, a number of top rows, or None.
+        flip_resolution: grid step of the flip search, m.
+
+    >>> from xfuzzy.vision.models import CNNConfig
+    >>> net = DistanceCNN(CNNConfig(image_size=32, filters=8, hidden=16))
+    >>> frames = np.zeros((3, 32, 32, 3), np.uint8)
+    >>> tl = decision_timeline(net, TSK.uniform(np.random.default_rng(0)), frames, every=2, sky_rows=8)
+    >>> len(tl), tl.saliency_steps.tolist(), tl.saliency.shape, bool(np.isnan(tl.saliency[:, :8]).all())
+    (3, [0, 2], (2, 32, 32), True)
+    """
+    if method not in TIMELINE_METHODS:
+        raise ValueError(f"method: expected one of {TIMELINE_METHODS}, got {method!r}")
+    if every < 1:
+        raise ValueError(f"every: expected a positive number of steps, got {every}")
+    f = np.asarray(frames)
+    if f.dtype != np.uint8 or f.ndim != 4 or f.shape[-1] != 3 or len(f) == 0:
+        raise ValueError(f"frames: expected uint8 (T, H, W, 3) with T >= 1, got {f.dtype} {f.shape}")
+    t = len(f)
+    truth = None
+    if lidar is not None:
+        truth = np.asarray(lidar, dtype=np.float64)
+        if truth.ndim != 2 or len(truth) != t or truth.shape[1] < tsk.n_inputs:
+            raise ValueError(f"lidar: expected ({t}, 4) or ({t}, 8) sectors, got {truth.shape}")
+        truth = truth[:, : tsk.n_inputs].copy()
+    pose_arr = None if poses is None else np.asarray(poses, dtype=np.float64)
+    if pose_arr is not None and pose_arr.shape != (t, 3):
+        raise ValueError(f"poses: expected ({t}, 3), got {pose_arr.shape}")
+    step_arr = np.arange(t, dtype=np.int64) if steps is None else np.asarray(steps, dtype=np.int64)
+    if step_arr.shape != (t,):
+        raise ValueError(f"steps: expected ({t},), got {step_arr.shape}")
+
+    trace = chain_trace(model, tsk, f)
+    fuzzy = firing_trace(tsk, trace.distances)
+    sens = decision_sensitivity(tsk, trace.distances, resolution=flip_resolution)
+    chosen = np.arange(0, t, every, dtype=np.int64)
+    if method == "occlusion":
+        explained = ChainOcclusion(model, tsk, sky_rows).attribute(f[chosen], stride=stride, window=window)
+    else:
+        explained = ChainGradient(model, tsk, sky_rows).attribute(f[chosen])
+    return DecisionTimeline(
+        steps=step_arr,
+        frames=f,
+        cnn_distances=trace.distances,
+        cnn_regression=trace.regression,
+        in_range_probability=trace.in_range_probability,
+        in_range=trace.in_range,
+        lidar=truth,
+        poses=pose_arr,
+        membership_degrees=fuzzy.membership_degrees,
+        firing_strengths=fuzzy.firing_strengths,
+        normalised_firing_strengths=fuzzy.normalised_firing_strengths,
+        dominant_rule=fuzzy.dominant_rule,
+        steer=trace.steer,
+        sensitivity=sens.gradient,
+        flip_delta=sens.flip_delta,
+        saliency_steps=chosen,
+        saliency=np.asarray(explained.saliency.maps[:, 0], dtype=np.float64),
+        saliency_method=method,
+        saliency_note=explained.note,
+        excluded_rows=resolve_excluded_rows(sky_rows, f.shape[1]),
+        input_names=tsk.input_names,
+        rules=tuple(rules_text(tsk)),
+    )
