@@ -6,7 +6,8 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint bench setup browser clean
+
+.PHONY: demo demo-quick test lint bench setup browser clean
 
 setup: $(STAMP)
 
@@ -21,7 +22,10 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m sim2d --out runs/demo/sim2d
+	$(VENV)/bin/xfuzzy demo --out runs/demo
+
+demo-quick: $(STAMP)
+	$(VENV)/bin/xfuzzy demo --quick --out runs/demo-quick
 
 # The report tests drive Debian's chromium through playwright (never a downloaded browser).
 browser:
@@ -40,6 +44,10 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/bench_sim.py
 	$(PY) benchmarks/bench_camera.py
+	$(PY) benchmarks/bench_cnn.py
+	$(PY) benchmarks/bench_fnn.py
+	$(PY) benchmarks/bench_hybrid.py
+	$(PY) benchmarks/bench_explain.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .mypy_cache .ruff_cache

@@ -41,6 +41,14 @@ def prepare_out(path: str | Path, force: bool) -> Path:
     return out
 
 
+def _guard_out(out: Path, force: bool, ours: Callable[[Path], bool]) -> None:
+    """Refuse a non-empty output folder that is not one of ours (by ``ours``) unless ``force``."""
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+    if out.exists() and any(out.iterdir()) and not ours(out) and not force:
+        raise UsageError(f"--out {out}: a non-empty folder that xfuzzy did not create; pass --force to use it")
+
+
 def _world(name: str) -> World:
     return load_world(name)
 
@@ -132,10 +140,14 @@ def cmd_collect(args: argparse.Namespace) -> int:
     from xfuzzy.vision.dataset import collect_dataset
 
     world = _world(args.world)
-    out = prepare_out(args.out, args.force)
-    manifest = collect_dataset(
-        world, args.n, out, seed=args.seed, resume=args.resume, overwrite=True, progress=_bars(args)
-    )
+    out = Path(args.out)
+    _guard_out(out, args.force, ours=lambda p: (p / "manifest.json").exists() or (p / "parts").exists())
+    try:
+        manifest = collect_dataset(
+            world, args.n, out, seed=args.seed, resume=args.resume, overwrite=not args.resume, progress=_bars(args)
+        )
+    except ValueError as e:
+        raise UsageError(str(e)) from None
     counts = manifest.get("counts", {})
     print(f"collected {manifest.get('frames', args.n)} frames in '{world.name}' ({counts}); wrote {out}")
     return 0
@@ -149,7 +161,8 @@ def cmd_train_cnn(args: argparse.Namespace) -> int:
     _refuse_pickle(args.dataset)
     if not (Path(args.dataset) / "manifest.json").exists():
         raise UsageError(f"--dataset {args.dataset}: no manifest.json (make one with xfuzzy collect)")
-    out = prepare_out(args.out, args.force)
+    out = Path(args.out)
+    _guard_out(out, args.force, ours=lambda p: (p / "model.json").exists() or (p / "checkpoint").exists())
     res = train_cnn(
         args.dataset,
         args.kind,

@@ -7,9 +7,13 @@ control loop (one batch of N robot images per control step):
 - channels-last memory for the images and the weights (the layout oneDNN's convolutions want);
 - ``torch.autocast("cpu", dtype=torch.bfloat16)`` only where the CPU has native bf16 arithmetic
   (AVX-512 BF16 or AMX, see :func:`cpu_supports_bf16`), otherwise fp32; :attr:`DistanceEstimator.path`
-  says which ran. Measured on this project's machine (benchmarks/bench_cnn.py and the README), the bf16
-  output of eq. 9 agrees with fp32 on the test split within the project's tolerance, so ``"auto"``
-  picks bf16 where it is supported.
+  says which ran. Measured with ``benchmarks/bench_cnn.py --bundle ... --dataset ...`` on the test
+  split of the default data set (2040 frames, 8160 sector readings) for four trained models, the
+  bf16 eq. 9 output takes the same in/out decision as fp32 on >= 0.99988 of the readings (target
+  0.999) and differs by at most 0.034 m where both say "in range" (target 0.05 m), so ``"auto"``
+  picks bf16 where the CPU supports it. At batch 32 on one thread of this project's Xeon (AVX-512
+  BF16, AMX) the fast path ran 5.6-6.2x the plain eager fp32 default (about 6.3k against 1.1k
+  images/s).
 
 The glibc allocator setting (:func:`configure_allocator`) is process-wide, so it is not applied on
 import: the CLI calls it once at start-up. Without it glibc returns the large activation buffers to
