@@ -1,9 +1,11 @@
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from sim2d import load_world
+from sim2d import World
+from sim2d.world import WORLDS_DIR
 from xfuzzy.control.rollout import LidarInput
 from xfuzzy.fuzzy.tsk import TSK
 from xfuzzy.report import ReportInputs, build_report
@@ -24,7 +26,9 @@ def report(tmp_path_factory) -> Path:
         title="test <script>window.__pwned = 1</script> report",
         controller=_hand_controller(),
         source=LidarInput(),
-        world=load_world("train"),
+        world=World.from_dict(
+            {**json.loads((WORLDS_DIR / "train.json").read_text()), "name": "<img src=x onerror='window.__pwned2=1'>"}
+        ),
         label="hand-written <b>rules</b>",
         timeline_steps=12,
     )
@@ -42,8 +46,11 @@ def test_report_renders_without_errors_and_the_slider_scrubs(browser, report, tm
     page.wait_for_load_state("load")
     assert errors == [] and failed == []
     broken = page.evaluate("Array.from(document.images).filter(i => !i.complete || i.naturalWidth === 0).length")
+    assert "onerror" in page.inner_text("#world")  # shown as text
     assert page.evaluate("document.images.length") >= 5 and broken == 0
     assert page.evaluate("window.__pwned === undefined")  # the title's <script> was escaped
+    assert page.evaluate("window.__pwned2 === undefined")  # so was the world name from the file
+    assert page.evaluate("document.querySelectorAll('img[src=x]').length") == 0
     assert "<script>window.__pwned" in page.inner_text("h1")
     first = page.get_attribute("#tl-frame", "src")
     steer0 = page.inner_text("#tl-steer")

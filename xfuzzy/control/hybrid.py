@@ -100,22 +100,34 @@ def _write_hybrid(model: HybridController, folder: Path, *, metadata: Mapping[st
 
 def _read_hybrid(folder: Path, data: Mapping[str, Any]) -> HybridController:
     path = folder / "model.json"
-    cam = data.get("config", {}).get("camera")
+    config = data.get("config")
+    if not isinstance(config, dict):
+        raise BundleError(path, "config", "missing or not an object")
+    cam = config.get("camera")
     if not isinstance(cam, dict):
         raise BundleError(path, "config.camera", "missing or not an object")
     fields = {f.name for f in dataclasses.fields(CameraConfig)}
     unknown = set(cam) - fields
     if unknown:
         raise BundleError(path, "config.camera", f"unknown fields {sorted(unknown)}")
+    for f in dataclasses.fields(CameraConfig):
+        v = cam.get(f.name)
+        if f.name in cam and (isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v)):
+            raise BundleError(path, f"config.camera.{f.name}", f"expected a finite number, got {v!r:.40}")
     try:
         camera = CameraConfig(**cam)
     except TypeError as e:
         raise BundleError(path, "config.camera", str(e)) from None
+    if camera.width < 1 or camera.height < 1 or camera.width > 4096 or camera.height > 4096 or camera.supersample < 1:
+        raise BundleError(path, "config.camera", "width and height must be 1..4096 pixels, supersample >= 1")
+    selection = data.get("selection", "")
+    if not isinstance(selection, str):
+        raise BundleError(path, "selection", "expected a string")
     cnn = load_bundle(folder / "cnn", kind="cnn")
     fnn = load_bundle(folder / "fnn", kind="tsk")
     if fnn.n_inputs != cnn.cfg.outputs:
         raise BundleError(path, "fnn", f"the FNN reads {fnn.n_inputs} inputs, the CNN gives {cnn.cfg.outputs}")
-    return HybridController(cnn=cnn, fnn=fnn, camera=camera, selection=str(data.get("selection", "")))
+    return HybridController(cnn=cnn, fnn=fnn, camera=camera, selection=selection)
 
 
 register_kind(BundleKind("hybrid", HybridController, _write_hybrid, _read_hybrid))

@@ -30,6 +30,7 @@ True
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Final
@@ -60,6 +61,8 @@ ARCHITECTURE: Final = (
 )
 _INT_FIELDS: Final = ("image_size", "channels", "filters", "hidden", "outputs")
 _FLOAT_FIELDS: Final = ("sentinel", "max_range")
+#: Largest accepted value of each integer field: a bundle may not make the loader allocate gigabytes.
+_INT_LIMITS: Final = {"image_size": 1024, "channels": 4, "filters": 1024, "hidden": 65536, "outputs": 64}
 
 
 def _camera_dict(camera: CameraConfig | None) -> dict[str, Any]:
@@ -154,8 +157,11 @@ def _read_config(data: Mapping[str, Any], path: Path) -> CNNConfig:
         values[key] = float(v)
     values["multitask"] = _get(config, "multitask", bool, path, "config")
     for key in _INT_FIELDS:
-        if values[key] < 1:
-            raise BundleError(path, f"config.{key}", f"must be at least 1, got {values[key]}")
+        if not 1 <= values[key] <= _INT_LIMITS[key]:
+            raise BundleError(path, f"config.{key}", f"must be 1..{_INT_LIMITS[key]}, got {values[key]}")
+    for key in _FLOAT_FIELDS:
+        if not math.isfinite(values[key]) or values[key] <= 0:
+            raise BundleError(path, f"config.{key}", f"expected a positive finite number, got {values[key]}")
     if values["image_size"] % 16:
         raise BundleError(path, "config.image_size", f"expected a multiple of 16, got {values['image_size']}")
     if not values["sentinel"] > values["max_range"] > 0:
