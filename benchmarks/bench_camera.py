@@ -53,6 +53,12 @@ def main() -> None:
             net(x)
 
     t_cnn = per_call(forward, args.repeats)
+    from xfuzzy.vision.inference import DistanceEstimator, configure_allocator
+
+    configure_allocator()
+    est = DistanceEstimator(net)
+    frames = cam.render(poses)
+    t_fast = per_call(lambda: est(frames), args.repeats)
     n = args.robots
     gflops = flops_per_image(net.cfg) * n / t_cnn / 1e9
     print(f"batch of N = {n} robots, 64x64 RGB, torch {torch.__version__}, {torch.get_num_threads()} threads")
@@ -62,7 +68,9 @@ def main() -> None:
     print(f"  render (supersample {ss}) : {n / t_render:9.0f} frames/s  ({us_render:6.1f} us/frame)")
     print(f"  CNN forward fp32 eager  : {n / t_cnn:9.0f} images/s  ({us_cnn:6.1f} us/image, {gflops:.0f} GFLOP/s)")
     # fmt: on
-    print(f"  render / CNN            : {t_render / t_cnn:9.1%}  (target <= 25%)")
+    print(f"  CNN forward, project path ({est.path}): {n / t_fast:9.0f} images/s  ({t_fast / n * 1e6:6.1f} us/image)")
+    print(f"  render / CNN fp32 eager : {t_render / t_cnn:9.1%}  (target <= 25%)")
+    print(f"  render / CNN project    : {t_render / t_fast:9.1%}  (target <= 25%)")
 
 
 if __name__ == "__main__":

@@ -45,6 +45,7 @@ def main() -> None:
     ap.add_argument("--particles", type=int, default=30)
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--cnn", help="a trained cnn bundle (default: an untrained Table I net; the cost is the same)")
+    ap.add_argument("--fnn", help="a lidar controller bundle replicated over the swarm (default: a short training run)")
     args = ap.parse_args()
     configure_allocator()
     world = load_world("train")
@@ -55,10 +56,14 @@ def main() -> None:
         net.camera = CameraConfig()
     est = DistanceEstimator(net)
     # controllers that survive: a short lidar training run, so that every step has a full batch
-    fn = WallFollowProblem(world, config=RolloutConfig(max_steps=300, n_starts=1))
-    lo, hi = ParticleBounds().arrays()
-    pso = MOVBPSO(fn, lo, hi, PSOConfig(n_particles=args.particles, n_generations=6), seed=0).run()
-    swarm = TSK.from_particles(pso.positions)
+    if args.fnn:
+        base = load_bundle(args.fnn, kind="tsk")
+        swarm = TSK.stack([base] * args.particles)
+    else:
+        fn = WallFollowProblem(world, config=RolloutConfig(max_steps=300, n_starts=1))
+        lo, hi = ParticleBounds().arrays()
+        pso = MOVBPSO(fn, lo, hi, PSOConfig(n_particles=args.particles, n_generations=6), seed=0).run()
+        swarm = TSK.from_particles(pso.positions)
     timed_cnn = Timed(est)
     source = CNNInput(timed_cnn)
     from sim2d.camera import Camera

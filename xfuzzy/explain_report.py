@@ -147,8 +147,17 @@ def saliency_and_faithfulness(
             explained += [("occlusion", "classification", cls, occ), ("smoothgrad", "classification", smooth, sg)]
         for method, head, maps, explainer in explained:
             outputs = [o for o in maps.outputs if o != "mean"]
+            # sensitivity_max re-runs the explanation per noisy sample: cheap for SmoothGrad, a whole
+            # occlusion sweep per sample otherwise (left out there to keep explain under a minute)
             rep = evaluate_faithfulness(
-                explainer, images, maps, outputs=outputs, seed=seed, n_perturb_samples=16, sensitivity_samples=3
+                explainer,
+                images,
+                maps,
+                outputs=outputs,
+                seed=seed,
+                n_perturb_samples=16,
+                sensitivity=method == "smoothgrad",
+                sensitivity_samples=3,
             )
             summ = rep.summary()["mean"]
             rows.append(
@@ -191,7 +200,8 @@ def saliency_and_faithfulness(
         "finds the pixels that matter). 'faster' is the share of images where the saliency order beats random. "
         "Infidelity (captum.metrics) relative to a uniform map: below 1 means the map explains better than "
         "spreading importance evenly (16 black-square perturbations per image). sensitivity_max (captum.metrics, 3 "
-        "samples, radius 0.02): how much the map changes under tiny input noise (smaller = more stable).",
+        "samples, radius 0.02): how much the map changes under tiny input noise (smaller = more stable); computed "
+        "for SmoothGrad only (for occlusion it would re-run the whole sweep per sample).",
         "header": [
             "CNN",
             "method",

@@ -56,6 +56,7 @@ class Preset:
     name: str
     images: int  # data set frames
     cnn_epochs: int
+    cnn_lr: float  # Adam learning rate of the CNNs (the paper's 1e-4 needs many more epochs than a demo has)
     baseline: FNNStage
     hybrid: FNNStage  # starts from the baseline controller
     unseen: FNNStage  # the Fig. 5 experiment: train on in an unseen world from the pretrained controllers
@@ -70,6 +71,7 @@ PRESETS = {
         "quick",
         images=1200,
         cnn_epochs=2,
+        cnn_lr=1e-3,
         baseline=FNNStage(12, 5, 300, 2, 400),
         hybrid=FNNStage(6, 2, 150, 1, 200),
         unseen=FNNStage(6, 2, 150, 1, 150),
@@ -80,8 +82,9 @@ PRESETS = {
     ),
     "default": Preset(
         "default",
-        images=8000,
-        cnn_epochs=6,
+        images=12000,
+        cnn_epochs=10,
+        cnn_lr=1e-3,
         baseline=FNNStage(24, 12, 1000, 2, 2000),
         hybrid=FNNStage(12, 5, 600, 1, 2000),
         unseen=FNNStage(10, 4, 400, 1, 400),
@@ -94,6 +97,7 @@ PRESETS = {
         "paper",
         images=20000,
         cnn_epochs=40,
+        cnn_lr=1e-4,
         baseline=FNNStage(50, 200, 2000, 1, 2000),
         hybrid=FNNStage(50, 200, 2000, 1, 2000),
         unseen=FNNStage(50, 50, 2000, 1, 2000),
@@ -144,7 +148,13 @@ def run_demo(
     for kind in ("multitask", "regression"):
         done = _stage(log, timings, f"train-cnn {kind}")
         res = train_cnn(
-            out / "dataset", kind, out / f"cnn_{kind}", seed=seed, epochs=preset.cnn_epochs, progress=progress
+            out / "dataset",
+            kind,
+            out / f"cnn_{kind}",
+            seed=seed,
+            epochs=preset.cnn_epochs,
+            lr=preset.cnn_lr,
+            progress=progress,
         )
         cnns[kind] = res
         done()
