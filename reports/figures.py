@@ -113,11 +113,13 @@ def saliency_grid(
     title: str = "",
     row_titles: Sequence[str] | None = None,
     cmap: str = "inferno",
+    symmetric: bool = False,
 ) -> Path:
     """The paper's grid (Figs. 7-9): first column the image, then one map per output column.
 
     ``images`` (K, H, W, 3) uint8, ``maps`` (K, O, H, W) with NaN where excluded; the excluded sky rows
-    are hatched grey so that a reader sees they were left out, not cropped.
+    are hatched grey so that a reader sees they were left out, not cropped. ``symmetric`` centres the
+    colour scale on 0 (for signed maps).
     """
     k, o = maps.shape[:2]
     fig, axes = plt.subplots(k, o + 1, figsize=(1.45 * (o + 1), 1.5 * k + 0.5), squeeze=False)
@@ -130,8 +132,12 @@ def saliency_grid(
             ax = axes[r][c + 1]
             ax.imshow(images[r], interpolation="nearest", alpha=0.35)
             finite = m[np.isfinite(m)]
-            vmax = float(finite.max()) if finite.size and finite.max() > 0 else 1.0
-            vmin = float(min(finite.min(), 0.0)) if finite.size else 0.0
+            if symmetric:  # signed maps: the colour's side of the centre is the sign
+                vmax = float(np.abs(finite).max()) if finite.size and np.abs(finite).max() > 0 else 1.0
+                vmin = -vmax
+            else:
+                vmax = float(finite.max()) if finite.size and finite.max() > 0 else 1.0
+                vmin = float(min(finite.min(), 0.0)) if finite.size else 0.0
             ax.imshow(np.ma.masked_invalid(m), cmap=cmap, alpha=0.75, vmin=vmin, vmax=vmax, interpolation="nearest")
             if excluded_rows:
                 ax.axhspan(-0.5, excluded_rows - 0.5, facecolor="0.75", edgecolor="0.45", hatch="///", lw=0)

@@ -22,7 +22,7 @@ from xfuzzy.bundle import load_bundle, read_model_json
 from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.hybrid import HybridController
 from xfuzzy.control.rollout import LidarInput
-from xfuzzy.explain.chain import ChainOcclusion
+from xfuzzy.explain.chain import ChainGradient, ChainOcclusion
 from xfuzzy.explain.faithfulness import evaluate_faithfulness
 from xfuzzy.explain.saliency import CNNOcclusion, CNNSmoothGrad, sky_rows_from_camera
 from xfuzzy.report import ReportInputs, build_report
@@ -217,6 +217,43 @@ def saliency_and_faithfulness(
     return saliency, faith
 
 
+def chain_figures(
+    net: DistanceCNN, tsk: Any, images: np.ndarray, camera: Camera, stride: int, assets: dict[str, Any], tmp: Path
+) -> list[dict[str, str]]:
+    """The steering command attributed to the pixels through CNN -> eq. 9 -> TSK: occlusion and gradient."""
+    sky = sky_rows_from_camera(camera)
+    occ = ChainOcclusion(net, tsk, sky_rows=sky).attribute(images, stride=stride)
+    grad = ChainGradient(net, tsk, sky_rows=sky).attribute(images)
+    flows = grad.trace.gradient_flows  # (N, 4) which sectors eq. 9 left in range
+    maps = np.concatenate([occ.saliency.maps, grad.saliency.maps], axis=1)
+    rows = []
+    for i in range(len(images)):
+        kept = ",".join(f"S{k + 1}" for k in range(4) if flows[i, k])
+        rows.append(f"grad via {kept}" if kept else "no gradient (all out)")
+    path = tmp / "chain.png"
+    saliency_grid(
+        images,
+        maps,
+        ["occlusion of steer", "d steer / d pixel"],
+        path,
+        int(sky.sum()),
+        title="why it turned (red: pushes left)",
+        row_titles=rows,
+        cmap="coolwarm",
+        symmetric=True,
+    )
+    assets[path.name] = path
+    return [
+        {
+            "file": path.name,
+            "caption": "the steering command through CNN, eq. 9 and the rules: occlusion (steer(original) - "
+            "steer(patched), rad/s) "
+            "and the signed gradient of steer. The gradient flows only through the sectors eq. 9 kept in range "
+            "(named per row); a sector read as out of range (the sentinel 10) passes none.",
+        }
+    ]
+
+
 def _chain_overlays(net: DistanceCNN, tsk: Any, camera: Camera, stride: int) -> Any:
     occ = ChainOcclusion(net, tsk, sky_rows=sky_rows_from_camera(camera))
 
@@ -317,6 +354,8 @@ def explain(
         chain = None
         if kind == "hybrid":
             chain = _chain_overlays(hybrid.cnn, controller, camera, stride)
+            if saliency is not None:
+                saliency["figures"] += chain_figures(hybrid.cnn, controller, images, camera, stride, assets, tmp)
         figures = list(comparison_figures or [])
         if run is not None and not figures:
             figures = [

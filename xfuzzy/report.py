@@ -22,6 +22,7 @@ from sim2d import SimConfig, World
 from sim2d.plots import trajectory_figure
 from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.rollout import InputSource
+from xfuzzy.explain.chain import decision_sensitivity
 from xfuzzy.explain.rules import check_weighted_sum, firing_trace, membership_curves, rule_usage
 from xfuzzy.fuzzy.labels import LabelScale, rule_table
 from xfuzzy.fuzzy.tsk import TSK
@@ -124,6 +125,7 @@ def timeline_section(
     tsk = inp.controller
     trace = firing_trace(tsk, inputs)
     mu, w = trace.membership_degrees, trace.normalised_firing_strengths
+    sens = decision_sensitivity(tsk, inputs, resolution=0.02)
     overlays = inp.chain(frames) if inp.chain is not None else None
     steps = []
     for k in range(len(frames)):
@@ -138,6 +140,8 @@ def timeline_section(
             "membership": np.round(mu[k], 4).tolist(),
             "firing": np.round(w[k], 5).tolist(),
             "steer": round(float(steer[k]), 5),
+            "gradient": np.round(sens.gradient[k], 4).tolist(),
+            "flip": [None if not np.isfinite(v) else round(float(v), 3) for v in sens.flip_delta[k]],
         }
         if overlays is not None:
             oname = f"timeline/overlay{k:04d}.png"
@@ -151,8 +155,10 @@ def timeline_section(
             if overlays is not None
             else ""
         )
-        + f", the distances the controller read ({inp.source.name}) beside the lidar's, every rule's "
-        "memberships and normalised firing strength, and the steering.",
+        + f", the distances the controller read ({inp.source.name}) beside the lidar's, how much the steering "
+        "changes per metre of each input (d steer / d S), the smallest change of one input that would flip the "
+        "turn (none: no such change within 0..10 m), every rule's memberships and normalised firing strength, "
+        "and the steering.",
         "source": inp.source.name,
         "inputs": list(tsk.input_names),
         "rules": [{"name": f"R{i + 1}", "consequent": f"{tsk.consequents[i]:+.2f}"} for i in range(tsk.n_rules)],
