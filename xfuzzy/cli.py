@@ -87,6 +87,13 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
         rollout=RolloutConfig(max_steps=args.steps, n_starts=args.starts),
         verify_steps=args.verify_steps,
     )
+    problem = None
+    client = _client(args)
+    if client is not None:
+        from xfuzzy.control.distributed import DistributedProblem, SourceSpec
+
+        spec = SourceSpec("lidar") if args.inputs == "lidar" else SourceSpec("cnn", str(_bundle_folder(args.cnn)))
+        problem = DistributedProblem(world, client, spec, cfg.rollout)
     bar = _progress(args, args.generations + 1, f"train-fnn ({source.name})")
 
     def tick(info: Any) -> None:
@@ -103,6 +110,7 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
         initial=initial,
         progress=tick,
         package=package,
+        problem=problem,
     )
     bar.close()
     ok = sum(c["survived_all"] for c in summary["verification"])
@@ -225,6 +233,41 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def _bars(args: argparse.Namespace) -> bool:
     return not args.quiet and sys.stderr.isatty()
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from xfuzzy.bundle import write_json_atomic
+    from xfuzzy.control.distributed import sweep, sweep_markdown
+
+    for w in args.worlds:
+        _world(w)  # fail early on a bad world
+    if "cnn" in args.inputs and not args.cnn:
+        raise UsageError("--inputs cnn needs --cnn CNN_BUNDLE")
+    out = prepare_out(args.out, args.force)
+    settings = {
+        "particles": args.particles,
+        "generations": args.generations,
+        "steps": args.steps,
+        "starts": args.starts,
+        "eval_steps": args.eval_steps,
+        "cnn": str(_bundle_folder(args.cnn)) if args.cnn else None,
+    }
+    rows = sweep(args.seeds, args.worlds, args.inputs, out, settings, client=_client(args))
+    write_json_atomic(out / "sweep.json", {"settings": settings, "rows": rows})
+    table = sweep_markdown(rows)
+    (out / "sweep.md").write_text(table)
+    print(table)
+    print(f"wrote {out / 'sweep.json'} and {out / 'sweep.md'}")
+    return 0
+
+
+def _client(args: argparse.Namespace) -> Any:
+    from xfuzzy.control.distributed import connect
+
+    try:
+        return connect(getattr(args, "scheduler", None), getattr(args, "workers", None))
+    except (ValueError, OSError) as e:
+        raise UsageError(f"--scheduler/--workers: {e}") from None
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -351,6 +394,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="xfuzzy", description="Explainable hybrid CNN + fuzzy wall-following robot.")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
 
+    def cluster(p: argparse.ArgumentParser) -> None:
+        g = p.add_mutually_exclusive_group()
+        g.add_argument("--scheduler", help="run on a Dask cluster: the scheduler's address (tcp://host:8786)")
+        g.add_argument("--workers", type=_positive("--workers"), help="run on a local Dask cluster of N processes")
+
     def common(p: argparse.ArgumentParser, out: str | None) -> None:
         p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
         p.add_argument("--out", default=out, required=out is None, help="output folder")
@@ -369,7 +417,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cnn", help="CNN bundle for --inputs cnn")
     p.add_argument("--init", help="a pretrained controller bundle to start from")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
+    cluster(p)
     p.set_defaults(func=cmd_train_fnn)
+
+    p = sub.add_parser("sweep", help="train and evaluate over seeds x worlds x input kinds; a results table")
+    common(p, None)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--worlds", nargs="+", default=["train"])
+    p.add_argument("--inputs", nargs="+", choices=["lidar", "cnn"], default=["lidar"])
+    p.add_argument("--cnn", help="CNN bundle for the cnn inputs")
+    p.add_argument("--particles", type=_positive("--particles"), default=20)
+    p.add_argument("--generations", type=_positive("--generations"), default=10)
+    p.add_argument("--steps", type=_positive("--steps"), default=1000)
+    p.add_argument("--starts", type=_positive("--starts"), default=1)
+    p.add_argument("--eval-steps", type=_positive("--eval-steps"), default=2000)
+    cluster(p)
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("evaluate", help="drive a saved controller in a world and measure it")
     common(p, None)

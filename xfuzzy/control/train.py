@@ -104,6 +104,7 @@ def train_fnn(
     progress: Callable[[GenerationInfo], object] | None = None,
     metadata: dict[str, Any] | None = None,
     package: Callable[[TSK], Any] | None = None,
+    problem: Any = None,
 ) -> dict[str, Any]:
     """Train a TSK controller in ``world`` with MO-VBPSO and write the results to ``out``.
 
@@ -120,6 +121,9 @@ def train_fnn(
         metadata: extra fields stored in the bundle's model.json.
         package: turns the chosen TSK into the model saved in ``bundle/`` (the hybrid controller
             wraps it with its CNN); default: the TSK itself.
+        problem: the objective function of the particles, instead of a local
+            :class:`WallFollowProblem` (e.g. :class:`xfuzzy.control.distributed.DistributedProblem`);
+            it must compute the same objectives.
 
     Returns the summary written to ``training.json``.
     """
@@ -127,7 +131,7 @@ def train_fnn(
     source = source or LidarInput()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    problem = WallFollowProblem(world, source, cfg.rollout, shoulders=cfg.shoulders)
+    problem = problem or WallFollowProblem(world, source, cfg.rollout, shoulders=cfg.shoulders)
     lower, upper = cfg.bounds.arrays()
     init = None
     if initial is not None:
