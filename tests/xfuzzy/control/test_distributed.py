@@ -82,3 +82,22 @@ def test_sweep_command_writes_a_table(tmp_path):
     rows = json.loads((tmp_path / "s" / "sweep.json").read_text())["rows"]
     assert [(r["seed"], r["world"]) for r in rows] == [(0, "train"), (0, "unseen_hex")]
     assert "| seed |" in (tmp_path / "s" / "sweep.md").read_text()
+
+
+def test_hybrid_swarm_on_the_cluster_loads_its_own_cnn_and_equals_local(client, tmp_path):
+    import torch
+
+    from sim2d import CameraConfig
+    from xfuzzy.bundle import save_bundle
+    from xfuzzy.vision.models import CNNConfig, DistanceCNN
+
+    net = DistanceCNN(CNNConfig(), generator=torch.Generator().manual_seed(3))
+    net.camera = CameraConfig()
+    save_bundle(net, tmp_path / "cnn")
+    spec = SourceSpec("cnn", str(tmp_path / "cnn"))
+    world = load_world("train")
+    cfg = RolloutConfig(max_steps=40, n_starts=1)
+    x = ParticleBounds().sample(np.random.default_rng(2), 4)
+    local = WallFollowProblem(world, spec.build(), cfg)(x)
+    remote = DistributedProblem(world, client, spec, cfg, chunks=2)(x)
+    assert np.array_equal(local, remote)
