@@ -12,6 +12,15 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 
+def _save(fig: plt.Figure, path: str | Path, dpi: int) -> Path:
+    """Lay out, write as PNG and close a figure."""
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return out
+
+
 def s_metric_figure(curves: Mapping[str, Sequence[float]], path: str | Path, title: str = "s-metric") -> Path:
     """Save the s-metric (hypervolume) per generation of one or more runs as a PNG."""
     fig, ax = plt.subplots(figsize=(5.5, 3.4))
@@ -23,11 +32,7 @@ def s_metric_figure(curves: Mapping[str, Sequence[float]], path: str | Path, tit
     ax.grid(alpha=0.3)
     if len(curves) > 1:
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return _save(fig, path, 110)
 
 
 def pareto_figure(objectives: np.ndarray, chosen: int | None, path: str | Path, names: Sequence[str]) -> Path:
@@ -44,11 +49,7 @@ def pareto_figure(objectives: np.ndarray, chosen: int | None, path: str | Path, 
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle("final archive (normalised objectives)", fontsize=10)
-    fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return _save(fig, path, 110)
 
 
 def membership_figure(
@@ -78,11 +79,7 @@ def membership_figure(
         ax.set_ylim(0, 1.1)
         ax.legend(fontsize=5, loc="upper right")
     axes[0][0].set_ylabel("membership")
-    fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
-    return out
+    return _save(fig, path, 100)
 
 
 def firing_figure(strengths: np.ndarray, steer: np.ndarray, path: str | Path, rule_names: Sequence[str]) -> Path:
@@ -97,11 +94,7 @@ def firing_figure(strengths: np.ndarray, steer: np.ndarray, path: str | Path, ru
     a2.axhline(0, color="0.6", lw=0.6)
     a2.set_ylabel("steer (rad/s)")
     a2.set_xlabel("control step")
-    fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
-    return out
+    return _save(fig, path, 100)
 
 
 def saliency_grid(
@@ -148,11 +141,7 @@ def saliency_grid(
         ax.set_yticks([])
     if title:
         fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
-    return out
+    return _save(fig, path, 100)
 
 
 def curves_figure(
@@ -171,11 +160,7 @@ def curves_figure(
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
-    return out
+    return _save(fig, path, 100)
 
 
 def frame_png(image: np.ndarray, overlay: np.ndarray | None = None, scale: int = 4) -> bytes:

@@ -32,10 +32,7 @@ class UsageError(ValueError):
 def prepare_out(path: str | Path, force: bool) -> Path:
     """Create an output folder, refusing a non-empty folder that is not one of ours without ``force``."""
     out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a folder")
-    if out.exists() and any(out.iterdir()) and not (out / MARKER).exists() and not force:
-        raise UsageError(f"--out {out}: a non-empty folder that xfuzzy did not create; pass --force to use it")
+    _guard_out(out, force, ours=lambda p: (p / MARKER).exists())
     out.mkdir(parents=True, exist_ok=True)
     (out / MARKER).write_text("created by xfuzzy\n")
     return out
