@@ -58,7 +58,10 @@ def test_report_renders_without_errors_and_the_slider_scrubs(browser, report, tm
     page.dispatch_event("#step", "input")
     assert page.get_attribute("#tl-frame", "src") != first
     assert page.inner_text("#step-label") == "28"
-    assert page.inner_text("#tl-steer") != steer0 or page.inner_text("#tl-distances") != ""
+    shown = page.evaluate("JSON.parse(document.getElementById('timeline-data').textContent)[7]")
+    assert page.inner_text("#tl-steer") == f"{shown['steer']:.3f}"
+    assert page.inner_text("#frame-label") == "8"
+    del steer0
     page.screenshot(path=str(tmp_path / "report.png"), full_page=True)
     assert (tmp_path / "report.png").stat().st_size > 10_000
 
