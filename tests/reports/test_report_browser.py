@@ -53,7 +53,6 @@ def test_report_renders_without_errors_and_the_slider_scrubs(browser, report, tm
     assert page.evaluate("document.querySelectorAll('img[src=x]').length") == 0
     assert "<script>window.__pwned" in page.inner_text("h1")
     first = page.get_attribute("#tl-frame", "src")
-    steer0 = page.inner_text("#tl-steer")
     page.fill("#step", "7")
     page.dispatch_event("#step", "input")
     assert page.get_attribute("#tl-frame", "src") != first
@@ -61,7 +60,6 @@ def test_report_renders_without_errors_and_the_slider_scrubs(browser, report, tm
     shown = page.evaluate("JSON.parse(document.getElementById('timeline-data').textContent)[7]")
     assert page.inner_text("#tl-steer") == f"{shown['steer']:.3f}"
     assert page.inner_text("#frame-label") == "8"
-    del steer0
     page.screenshot(path=str(tmp_path / "report.png"), full_page=True)
     assert (tmp_path / "report.png").stat().st_size > 10_000
 
