@@ -193,6 +193,36 @@ def _get(obj: Mapping[str, Any], key: str, kind: type, path: Path, prefix: str =
 # ----------------------------------------------------------------------------------------------
 
 
+def load_checked_tensors(
+    folder: Path, data: Mapping[str, Any], expected: Mapping[str, list[int]], dtype: str
+) -> dict[str, np.ndarray]:
+    """Check model.json's weight manifest against ``expected`` shapes, then load weights.safetensors and
+    check every tensor's name, dtype, shape and finiteness; errors name the file and the field."""
+    path = folder / MODEL_JSON
+    manifest = _get(_get(data, "weights", dict, path), "tensors", dict, path, "weights")
+    if set(manifest) != set(expected):
+        raise BundleError(path, "weights.tensors", f"expected the tensors {sorted(expected)}, got {sorted(manifest)}")
+    for key, shape in expected.items():
+        entry = _get(manifest, key, dict, path, "weights.tensors")
+        if _get(entry, "shape", list, path, f"weights.tensors.{key}") != shape:
+            raise BundleError(
+                path, f"weights.tensors.{key}.shape", f"expected {shape} from config, got {entry['shape']}"
+            )
+        if _get(entry, "dtype", str, path, f"weights.tensors.{key}") != dtype:
+            raise BundleError(path, f"weights.tensors.{key}.dtype", f"expected {dtype!r}, got {entry['dtype']!r}")
+    weights_path = folder / WEIGHTS
+    tensors = load_tensors(weights_path)
+    if set(tensors) != set(expected):
+        raise BundleError(weights_path, None, f"expected tensors {sorted(expected)}, got {sorted(tensors)}")
+    for key, shape in expected.items():
+        t = tensors[key]
+        if t.dtype != np.dtype(dtype) or list(t.shape) != shape:
+            raise BundleError(weights_path, key, f"expected {dtype} of shape {shape}, got {t.dtype} {list(t.shape)}")
+        if not np.isfinite(t).all():
+            raise BundleError(weights_path, key, "contains NaN or inf")
+    return tensors
+
+
 @dataclass(frozen=True)
 class BundleKind:
     """How one kind of model is saved and loaded.
@@ -368,26 +398,8 @@ def _read_tsk(folder: Path, data: Mapping[str, Any]) -> TSK:
         raise BundleError(path, "labels.rows", f"expected {n_rules} rows (config.n_rules)")
 
     expected = {"centres": [n_rules, n_inputs], "widths": [n_rules, n_inputs], "consequents": [n_rules]}
-    manifest = _get(_get(data, "weights", dict, path), "tensors", dict, path, "weights")
-    for key, shape in expected.items():
-        entry = _get(manifest, key, dict, path, "weights.tensors")
-        if _get(entry, "shape", list, path, f"weights.tensors.{key}") != shape:
-            raise BundleError(
-                path, f"weights.tensors.{key}.shape", f"expected {shape} from config, got {entry['shape']}"
-            )
-        if _get(entry, "dtype", str, path, f"weights.tensors.{key}") != "float64":
-            raise BundleError(path, f"weights.tensors.{key}.dtype", f"expected 'float64', got {entry['dtype']!r}")
-
+    tensors = load_checked_tensors(folder, data, expected, "float64")
     weights_path = folder / WEIGHTS
-    tensors = load_tensors(weights_path)
-    if set(tensors) != set(expected):
-        raise BundleError(weights_path, None, f"expected tensors {sorted(expected)}, got {sorted(tensors)}")
-    for key, shape in expected.items():
-        t = tensors[key]
-        if t.dtype != np.float64 or list(t.shape) != shape:
-            raise BundleError(weights_path, key, f"expected float64 of shape {shape}, got {t.dtype} {list(t.shape)}")
-        if not np.isfinite(t).all():
-            raise BundleError(weights_path, key, "contains NaN or inf")
     if not (tensors["widths"] > 0).all():
         raise BundleError(weights_path, "widths", "widths must be strictly positive")
     try:

@@ -35,7 +35,6 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Final
 
-import numpy as np
 import torch
 
 import xfuzzy
@@ -47,7 +46,7 @@ from xfuzzy.bundle import (
     BundleError,
     BundleKind,
     _get,
-    load_tensors,
+    load_checked_tensors,
     register_kind,
     save_tensors_atomic,
 )
@@ -196,32 +195,8 @@ def _read_cnn(folder: Path, data: Mapping[str, Any]) -> DistanceCNN:
     weights = _get(data, "weights", dict, path)
     if _get(weights, "file", str, path, "weights") != WEIGHTS:
         raise BundleError(path, "weights.file", f"expected {WEIGHTS!r}")
-    manifest = _get(weights, "tensors", dict, path, "weights")
-    if set(manifest) != set(expected):
-        raise BundleError(
-            path, "weights.tensors", f"expected the tensors {sorted(expected)} for this config, got {sorted(manifest)}"
-        )
-    for key, shape in expected.items():
-        entry = _get(manifest, key, dict, path, "weights.tensors")
-        if _get(entry, "shape", list, path, f"weights.tensors.{key}") != shape:
-            raise BundleError(
-                path, f"weights.tensors.{key}.shape", f"expected {shape} from config, got {entry['shape']}"
-            )
-        if _get(entry, "dtype", str, path, f"weights.tensors.{key}") != "float32":
-            raise BundleError(path, f"weights.tensors.{key}.dtype", f"expected 'float32', got {entry['dtype']!r}")
-
-    weights_path = folder / WEIGHTS
-    tensors = load_tensors(weights_path)
-    if set(tensors) != set(expected):
-        raise BundleError(weights_path, None, f"expected tensors {sorted(expected)}, got {sorted(tensors)}")
-    state = {}
-    for key, shape in expected.items():
-        t = tensors[key]
-        if t.dtype != np.float32 or list(t.shape) != shape:
-            raise BundleError(weights_path, key, f"expected float32 of shape {shape}, got {t.dtype} {list(t.shape)}")
-        if not np.isfinite(t).all():
-            raise BundleError(weights_path, key, "contains NaN or inf")
-        state[key] = torch.from_numpy(t)
+    tensors = load_checked_tensors(folder, data, expected, "float32")
+    state = {key: torch.from_numpy(tensors[key]) for key in expected}
     net.load_state_dict(state)
     net.camera = camera
     return net.eval()
