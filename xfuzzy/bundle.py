@@ -18,8 +18,11 @@ renamed into place (an existing bundle is moved aside first, then deleted), so a
 leaves a half-written bundle. A non-empty folder that is not a bundle is only replaced with
 ``force=True``.
 
-Other kinds ("cnn", "hybrid") plug in with :func:`register_kind`: a name, the model type, and a
-``write``/``read`` pair; the generic helpers :func:`write_json_atomic`, :func:`save_tensors_atomic`,
+The built-in kinds ("tsk", "cnn" in :mod:`xfuzzy.vision.io`, "hybrid" in :mod:`xfuzzy.control.hybrid`)
+are known here by name: each one's :class:`BundleKind` is imported the first time a bundle of that kind
+is read or written, so loading works in a fresh interpreter whatever was imported before, and a tsk
+bundle never imports torch. Other kinds plug in with :func:`register_kind`: a name, the model type, and
+a ``write``/``read`` pair; the generic helpers :func:`write_json_atomic`, :func:`save_tensors_atomic`,
 :func:`load_tensors` and :func:`read_model_json` serve them too.
 
 >>> import tempfile
@@ -32,6 +35,7 @@ Other kinds ("cnn", "hybrid") plug in with :func:`register_kind`: a name, the mo
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
 import os
@@ -150,8 +154,8 @@ def read_model_json(folder: Path | str) -> dict[str, Any]:
             path, "schema_version", f"unknown version {version}; this code reads {SUPPORTED_SCHEMA_VERSIONS}"
         )
     kind = _get(data, "kind", str, path)
-    if kind not in _KINDS:
-        raise BundleError(path, "kind", f"unknown kind {kind!r}; known kinds: {sorted(_KINDS)}")
+    if kind not in _KINDS and kind not in _BUILTIN_KINDS:
+        raise BundleError(path, "kind", f"unknown kind {kind!r}; known kinds: {list(bundle_kinds())}")
     return data
 
 
@@ -238,19 +242,52 @@ class BundleKind:
     read: Callable[[Path, Mapping[str, Any]], Any]
 
 
+#: The built-in kinds: name -> ("module:Class" of the model, "module:attribute" of its BundleKind).
+#: Nothing is imported until a bundle of the kind is read or written (see :func:`_kind`).
+_BUILTIN_KINDS: Final[Mapping[str, tuple[str, str]]] = {
+    "tsk": ("xfuzzy.fuzzy.tsk:TSK", "xfuzzy.bundle:TSK_KIND"),
+    "cnn": ("xfuzzy.vision.models:DistanceCNN", "xfuzzy.vision.io:CNN_KIND"),
+    "hybrid": ("xfuzzy.control.hybrid:HybridController", "xfuzzy.control.hybrid:HYBRID_KIND"),
+}
+
+#: Kinds resolved so far, and those added with :func:`register_kind`.
 _KINDS: dict[str, BundleKind] = {}
 
 
 def register_kind(kind: BundleKind) -> None:
-    """Make a kind of bundle known to :func:`save_bundle` and :func:`load_bundle`."""
+    """Make a (third-party) kind of bundle known to :func:`save_bundle` and :func:`load_bundle`."""
+    if kind.name in _BUILTIN_KINDS:
+        raise ValueError(f"bundle kind {kind.name!r} is built in ({_BUILTIN_KINDS[kind.name][1]})")
     if kind.name in _KINDS and _KINDS[kind.name] != kind:
         raise ValueError(f"bundle kind {kind.name!r} is already registered")
     _KINDS[kind.name] = kind
 
 
 def bundle_kinds() -> tuple[str, ...]:
-    """Return the names of the known kinds."""
-    return tuple(sorted(_KINDS))
+    """Return the names of the known kinds (built in and registered)."""
+    return tuple(sorted({*_BUILTIN_KINDS, *_KINDS}))
+
+
+def _kind(name: str) -> BundleKind:
+    """The :class:`BundleKind` called ``name``, importing a built-in kind's module on first use."""
+    if name in _KINDS:
+        return _KINDS[name]
+    module_name, _, attribute = _BUILTIN_KINDS[name][1].partition(":")
+    kind = getattr(importlib.import_module(module_name), attribute)
+    if not isinstance(kind, BundleKind) or kind.name != name:
+        raise TypeError(f"{_BUILTIN_KINDS[name][1]} is not the BundleKind {name!r}")
+    _KINDS[name] = kind
+    return kind
+
+
+def _kind_of(model: Any) -> BundleKind | None:
+    """The kind that saves ``model``: a built-in one by its class's name (no import), else a registered one."""
+    built_in = {model_type: name for name, (model_type, _) in _BUILTIN_KINDS.items()}
+    for cls in type(model).__mro__:
+        name = built_in.get(f"{cls.__module__}:{cls.__qualname__}")
+        if name is not None:
+            return _kind(name)
+    return next((k for k in _KINDS.values() if isinstance(model, k.model_type)), None)
 
 
 def is_bundle(folder: Path | str) -> bool:
@@ -275,7 +312,7 @@ def save_bundle(model: Any, folder: Path | str, *, force: bool = False, **option
     """
     given = Path(folder)
     folder = given.resolve()
-    kind = next((k for k in _KINDS.values() if isinstance(model, k.model_type)), None)
+    kind = _kind_of(model)
     if kind is None:
         raise TypeError(f"no bundle kind saves a {type(model).__name__}; known kinds: {bundle_kinds()}")
     if folder.exists():
@@ -311,7 +348,7 @@ def load_bundle(folder: Path | str, *, kind: str | None = None) -> Any:
     data = read_model_json(folder)
     if kind is not None and data["kind"] != kind:
         raise BundleError(folder / MODEL_JSON, "kind", f"expected {kind!r}, got {data['kind']!r}")
-    return _KINDS[data["kind"]].read(folder, data)
+    return _kind(data["kind"]).read(folder, data)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -426,4 +463,5 @@ def _read_tsk(folder: Path, data: Mapping[str, Any]) -> TSK:
     return tsk
 
 
-register_kind(BundleKind("tsk", TSK, _write_tsk, _read_tsk))
+#: The "tsk" kind (the registry above names it "xfuzzy.bundle:TSK_KIND").
+TSK_KIND: Final = BundleKind("tsk", TSK, _write_tsk, _read_tsk)

@@ -71,17 +71,18 @@ def _positive(name: str) -> Callable[[str], int]:
 
 # ------------------------------------------------------------------------------------------ commands
 def cmd_train_fnn(args: argparse.Namespace) -> int:
+    from sim2d import SimConfig
     from xfuzzy.control.rollout import RolloutConfig
     from xfuzzy.control.train import FNNTrainConfig, train_fnn
     from xfuzzy.optim.movbpso import PSOConfig
 
     world = _world(args.world)
-    source, package = _input_source(args)
+    source, package, camera = _input_source(args)
     initial = _load_init(args.init) if args.init else None
     out = prepare_out(args.out, args.force)
     cfg = FNNTrainConfig(
         pso=PSOConfig(n_particles=args.particles, n_generations=args.generations),
-        rollout=RolloutConfig(max_steps=args.steps, n_starts=args.starts),
+        rollout=RolloutConfig(max_steps=args.steps, n_starts=args.starts, sim=SimConfig(camera=camera)),
         verify_steps=args.verify_steps,
     )
     problem = None
@@ -123,12 +124,16 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from sim2d import SimConfig
     from xfuzzy.control.evaluate import EvalConfig, evaluate, write_evaluation
+    from xfuzzy.control.rollout import RolloutConfig
 
     world = _world(args.world)
-    controller, source, label = _load_controller(args.bundle)
+    controller, source, label, camera = _load_controller(args.bundle)
     out = prepare_out(args.out, args.force)
-    summary, res = evaluate(controller, world, source, EvalConfig(max_steps=args.steps, n_starts=args.starts))
+    rollout = RolloutConfig(sim=SimConfig(camera=camera))  # a hybrid's images come from its own camera
+    config = EvalConfig(max_steps=args.steps, n_starts=args.starts, rollout=rollout)
+    summary, res = evaluate(controller, world, source, config)
     write_evaluation(summary, res, world, out, label)
     m = summary["mean"]
     print(
@@ -240,6 +245,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         _world(w)  # fail early on a bad world
     if "cnn" in args.inputs and not args.cnn:
         raise UsageError("--inputs cnn needs --cnn CNN_BUNDLE")
+    cnn = str(_bundle_kind(args.cnn, ("cnn",), "is not a CNN", "--cnn")[0]) if args.cnn else None
     out = prepare_out(args.out, args.force)
     settings = {
         "particles": args.particles,
@@ -247,7 +253,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         "steps": args.steps,
         "starts": args.starts,
         "eval_steps": args.eval_steps,
-        "cnn": str(_bundle_folder(args.cnn)) if args.cnn else None,
+        "cnn": cnn,
     }
     rows = sweep(args.seeds, args.worlds, args.inputs, out, settings, client=_client(args))
     write_json_atomic(out / "sweep.json", {"settings": settings, "rows": rows})
@@ -271,8 +277,11 @@ def cmd_export(args: argparse.Namespace) -> int:
     from xfuzzy.fuzzy.export import to_fis, to_fll
     from xfuzzy.fuzzy.labels import rule_table
 
-    tsk = _load_tsk(args.bundle)
+    folder, kind = _bundle_kind(args.bundle, ("tsk", "hybrid"), "has no fuzzy rules to export")
+    tsk = _controller_tsk(folder, kind)
     out = prepare_out(args.out, args.force)
+    if kind == "hybrid":
+        print(f"exporting the FNN part of the hybrid bundle {folder} (fnn/); its CNN has no rules")
     (out / "rules.fll").write_text(to_fll(tsk, input_range=(0.0, 10.0)))
     (out / "rules.fis").write_text(to_fis(tsk, input_range=(0.0, 10.0)))
     table = rule_table(tsk)
@@ -294,44 +303,49 @@ def _bundle_folder(path: str | Path) -> Path:
     raise UsageError(f"{p}: not a bundle (no model.json) and no bundle/ inside")
 
 
-def _load_tsk(path: str | Path) -> Any:
-    from xfuzzy.bundle import load_bundle
+def _bundle_kind(path: str | Path, kinds: Sequence[str], otherwise: str, flag: str = "") -> tuple[Path, str]:
+    """(folder, kind) of the bundle at ``path``; a UsageError unless its kind is one of ``kinds``."""
+    from xfuzzy.bundle import read_model_json
 
     folder = _bundle_folder(path)
-    _refuse_pickle(folder)
+    kind = str(read_model_json(folder)["kind"])
+    if kind not in kinds:
+        where = f"{flag} {folder}" if flag else str(folder)
+        raise UsageError(f"{where}: a '{kind}' bundle {otherwise} (give a {' or '.join(kinds)} bundle)")
+    return folder, kind
+
+
+def _controller_tsk(folder: Path, kind: str) -> Any:
+    """The TSK of a controller bundle of kind "tsk" or "hybrid" (its fnn/ part)."""
+    from xfuzzy.bundle import load_bundle
+
+    if kind == "hybrid":
+        return load_bundle(folder, kind="hybrid").fnn
     return load_bundle(folder, kind="tsk")
 
 
-def _load_controller(path: str | Path) -> tuple[Any, Any, str]:
-    """(controller, input source, label) of a saved controller bundle."""
-    from xfuzzy.bundle import read_model_json
+def _load_controller(path: str | Path) -> tuple[Any, Any, str, Any]:
+    """(controller, input source, label, camera) of a saved controller bundle."""
+    from sim2d import CameraConfig
+    from xfuzzy.bundle import load_bundle, read_model_json
     from xfuzzy.control.rollout import LidarInput
 
-    folder = _bundle_folder(path)
-    data = read_model_json(folder)
-    if data["kind"] == "tsk":
-        inputs = data.get("metadata", {}).get("inputs", "lidar")
+    folder, kind = _bundle_kind(path, ("tsk", "hybrid"), "is not a controller")
+    if kind == "tsk":
+        tsk = load_bundle(folder, kind="tsk")
+        metadata = read_model_json(folder).get("metadata")
+        inputs = metadata.get("inputs", "lidar") if isinstance(metadata, dict) else "lidar"
         if inputs != "lidar":
             raise UsageError(f"{folder}: a TSK trained on '{inputs}' inputs needs its hybrid bundle")
-        return _load_tsk(folder), LidarInput(), "lidar FNN"
-    if data["kind"] == "hybrid":
-        from xfuzzy.bundle import load_bundle
-
-        hybrid = load_bundle(folder, kind="hybrid")
-        source = hybrid.source(_estimator(hybrid.cnn))
-        return hybrid.fnn, source, f"hybrid FNN ({source.name})"
-    raise UsageError(f"{folder}: bundle kind '{data['kind']}' is not a controller")
+        return tsk, LidarInput(), "lidar FNN", CameraConfig()
+    hybrid = load_bundle(folder, kind="hybrid")
+    source = hybrid.source(_estimator(hybrid.cnn))
+    return hybrid.fnn, source, f"hybrid FNN ({source.name})", hybrid.camera
 
 
 def _load_init(path: str | Path) -> Any:
     """The TSK of a controller bundle (lidar or hybrid), to start training from."""
-    from xfuzzy.bundle import load_bundle, read_model_json
-
-    folder = _bundle_folder(path)
-    kind = read_model_json(folder)["kind"]
-    if kind == "hybrid":
-        return load_bundle(folder, kind="hybrid").fnn
-    return _load_tsk(folder)
+    return _controller_tsk(*_bundle_kind(path, ("tsk", "hybrid"), "is not a controller to start from", "--init"))
 
 
 def _estimator(net: Any) -> Any:
@@ -343,21 +357,21 @@ def _estimator(net: Any) -> Any:
 def _load_cnn(path: str | Path) -> Any:
     from xfuzzy.bundle import load_bundle
 
-    folder = _bundle_folder(path)
+    folder, _ = _bundle_kind(path, ("cnn",), "is not a CNN", "--cnn")
     return load_bundle(folder, kind="cnn")
 
 
-def _input_source(args: argparse.Namespace) -> tuple[Any, Any]:
-    """(input source, packaging of the trained TSK) for --inputs."""
+def _input_source(args: argparse.Namespace) -> tuple[Any, Any, Any]:
+    """(input source, packaging of the trained TSK, camera the images come from) for --inputs."""
+    from sim2d import CameraConfig
     from xfuzzy.control.rollout import LidarInput
 
     if args.inputs == "lidar":
         if args.cnn:
             raise UsageError("--cnn is only used with --inputs cnn")
-        return LidarInput(), None
+        return LidarInput(), None, CameraConfig()
     if not args.cnn:
         raise UsageError("--inputs cnn needs --cnn CNN_BUNDLE (from xfuzzy train-cnn)")
-    from sim2d import CameraConfig
     from xfuzzy.control.hybrid import HybridController
 
     cnn = _load_cnn(args.cnn)
@@ -368,7 +382,7 @@ def _input_source(args: argparse.Namespace) -> tuple[Any, Any]:
     def package(tsk: Any) -> Any:
         return HybridController(cnn=cnn, fnn=tsk, camera=camera, selection=SELECTION_RULE)
 
-    return source, package
+    return source, package, camera
 
 
 PICKLE_SUFFIXES = {".pt", ".pth", ".pkl", ".pickle", ".ckpt", ".bin", ".joblib"}
@@ -472,9 +486,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeline-steps", type=_positive("--timeline-steps"), default=50)
     p.set_defaults(func=cmd_explain)
 
-    p = sub.add_parser("export", help="write a controller's rules as FuzzyLite .fll, MATLAB .fis and a table")
+    p = sub.add_parser(
+        "export",
+        help="write a controller's rules as FuzzyLite .fll, MATLAB .fis and a table",
+        description="Write the rules of a tsk bundle, or of the FNN part (fnn/) of a hybrid bundle (its CNN has "
+        "no rules; use the bundle's cnn/ folder as is), as FuzzyLite .fll, MATLAB .fis and a Markdown table.",
+    )
     common(p, None)
-    p.add_argument("bundle")
+    p.add_argument("bundle", help="a tsk or hybrid bundle (or a training folder with bundle/)")
     p.set_defaults(func=cmd_export)
     return ap
 

@@ -23,9 +23,8 @@ import torch
 
 import xfuzzy
 from sim2d import BatchSim, CameraConfig, Observation
-from xfuzzy.bundle import BundleError, BundleKind, load_bundle, register_kind, save_bundle
+from xfuzzy.bundle import BundleError, BundleKind, load_bundle, save_bundle
 from xfuzzy.fuzzy.tsk import TSK
-from xfuzzy.vision import io as _cnn_io  # noqa: F401  (registers the "cnn" bundle kind)
 from xfuzzy.vision.models import DistanceCNN
 
 Estimator = Callable[[np.ndarray], np.ndarray]
@@ -130,4 +129,5 @@ def _read_hybrid(folder: Path, data: Mapping[str, Any]) -> HybridController:
     return HybridController(cnn=cnn, fnn=fnn, camera=camera, selection=selection)
 
 
-register_kind(BundleKind("hybrid", HybridController, _write_hybrid, _read_hybrid))
+#: The "hybrid" kind (:mod:`xfuzzy.bundle` names it "xfuzzy.control.hybrid:HYBRID_KIND").
+HYBRID_KIND = BundleKind("hybrid", HybridController, _write_hybrid, _read_hybrid)

@@ -13,7 +13,7 @@ A cnn bundle folder holds:
 Loading reads JSON and safetensors only (never pickle), rebuilds the network from ``config``, and
 checks every tensor's name, dtype and shape against both the manifest and the network; every
 failure is a :class:`~xfuzzy.bundle.BundleError` naming the file and the field.
-Importing this module (or :mod:`xfuzzy.vision`) registers the kind.
+:mod:`xfuzzy.bundle` knows the kind by name and imports this module when it first needs it.
 
 >>> import tempfile
 >>> from pathlib import Path
@@ -47,7 +47,6 @@ from xfuzzy.bundle import (
     BundleKind,
     _get,
     load_checked_tensors,
-    register_kind,
     save_tensors_atomic,
 )
 from xfuzzy.vision.models import CNNConfig, DistanceCNN
@@ -202,4 +201,5 @@ def _read_cnn(folder: Path, data: Mapping[str, Any]) -> DistanceCNN:
     return net.eval()
 
 
-register_kind(BundleKind(KIND, DistanceCNN, _write_cnn, _read_cnn))
+#: The "cnn" kind (:mod:`xfuzzy.bundle` names it "xfuzzy.vision.io:CNN_KIND" and imports it on first use).
+CNN_KIND: Final = BundleKind(KIND, DistanceCNN, _write_cnn, _read_cnn)

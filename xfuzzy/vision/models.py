@@ -187,8 +187,3 @@ def flops_per_image(cfg: CNNConfig) -> int:
     heads = 2 if cfg.multitask else 1
     total += 2 * cfg.feature_size * cfg.hidden + heads * 2 * cfg.hidden * cfg.outputs
     return total
-
-
-# Register the "cnn" bundle kind whenever the network is importable (io imports this module, so the
-# import sits at the end, after every name io needs is defined).
-from xfuzzy.vision import io as _io  # noqa: E402, F401
