@@ -1,4 +1,8 @@
-"""Matplotlib figures drawn from plain data (lists and arrays), for the CLI and the report."""
+"""Matplotlib figures drawn from plain data (lists and arrays), for the CLI and the report.
+
+Every string drawn (titles, labels, legends, rule and input names) is plain text: ``$`` and TeX
+specials show as written (:func:`sim2d.plots.plain_text`).
+"""
 
 from __future__ import annotations
 
@@ -11,6 +15,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from sim2d.plots import legend_label, plain_text
+
 
 def _save(fig: plt.Figure, path: str | Path, dpi: int) -> Path:
     """Lay out, write as PNG and close a figure."""
@@ -21,11 +27,12 @@ def _save(fig: plt.Figure, path: str | Path, dpi: int) -> Path:
     return out
 
 
+@plain_text()
 def s_metric_figure(curves: Mapping[str, Sequence[float]], path: str | Path, title: str = "s-metric") -> Path:
     """Save the s-metric (hypervolume) per generation of one or more runs as a PNG."""
     fig, ax = plt.subplots(figsize=(5.5, 3.4))
     for label, values in curves.items():
-        ax.plot(np.arange(len(values)), values, marker="o", ms=2.5, lw=1.2, label=label)
+        ax.plot(np.arange(len(values)), values, marker="o", ms=2.5, lw=1.2, label=legend_label(label))
     ax.set_xlabel("generation")
     ax.set_ylabel("hypervolume of the archive")
     ax.set_title(title, fontsize=10)
@@ -35,6 +42,7 @@ def s_metric_figure(curves: Mapping[str, Sequence[float]], path: str | Path, tit
     return _save(fig, path, 110)
 
 
+@plain_text()
 def pareto_figure(objectives: np.ndarray, chosen: int | None, path: str | Path, names: Sequence[str]) -> Path:
     """Save pairwise scatter plots of an archive's objectives (K, 3), the chosen member highlighted."""
     obj = np.asarray(objectives)
@@ -52,6 +60,7 @@ def pareto_figure(objectives: np.ndarray, chosen: int | None, path: str | Path, 
     return _save(fig, path, 110)
 
 
+@plain_text()
 def membership_figure(
     x: np.ndarray,
     degrees: np.ndarray,
@@ -73,7 +82,7 @@ def membership_figure(
             ax.axvspan(max(lo, float(x[0])), min(hi, float(x[-1])), alpha=0.06, color="k")
             ax.text((max(lo, float(x[0])) + min(hi, float(x[-1]))) / 2, 1.04, name, ha="center", fontsize=7)
         for i in range(degrees.shape[1]):
-            ax.plot(x, degrees[j, i], color=colours(i % 10), lw=1.1, label=rule_labels[j][i])
+            ax.plot(x, degrees[j, i], color=colours(i % 10), lw=1.1, label=legend_label(rule_labels[j][i]))
         ax.set_title(input_names[j], fontsize=9)
         ax.set_xlabel("distance (m)")
         ax.set_ylim(0, 1.1)
@@ -82,6 +91,7 @@ def membership_figure(
     return _save(fig, path, 100)
 
 
+@plain_text()
 def firing_figure(strengths: np.ndarray, steer: np.ndarray, path: str | Path, rule_names: Sequence[str]) -> Path:
     """Heat map of normalised firing strengths (T, R) over time with the steering below."""
     t = np.arange(len(steer))
@@ -97,6 +107,7 @@ def firing_figure(strengths: np.ndarray, steer: np.ndarray, path: str | Path, ru
     return _save(fig, path, 100)
 
 
+@plain_text()
 def saliency_grid(
     images: np.ndarray,
     maps: np.ndarray,
@@ -144,6 +155,7 @@ def saliency_grid(
     return _save(fig, path, 100)
 
 
+@plain_text()
 def curves_figure(
     curves: Mapping[str, tuple[Sequence[float], Sequence[float]]],
     path: str | Path,
@@ -154,7 +166,7 @@ def curves_figure(
     """Line plot of named (x, y) curves."""
     fig, ax = plt.subplots(figsize=(5.2, 3.4))
     for name, (x, y) in curves.items():
-        ax.plot(x, y, lw=1.3, label=name)
+        ax.plot(x, y, lw=1.3, label=legend_label(name))
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)

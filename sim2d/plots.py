@@ -1,8 +1,13 @@
-"""Matplotlib figures of a world: trajectories seen from above, and strips of camera frames."""
+"""Matplotlib figures of a world: trajectories seen from above, and strips of camera frames.
+
+Every string drawn is plain text (:func:`plain_text`): a world named ``$x^2$`` shows the dollar signs,
+never mathtext or TeX.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 import matplotlib
@@ -13,6 +18,22 @@ import numpy as np
 from matplotlib.patches import Polygon as PolygonPatch
 
 from sim2d.world import World
+
+
+@contextmanager
+def plain_text() -> Iterator[None]:
+    """Draw every string made inside as written: no mathtext for ``$...$``, no TeX (names come from files).
+
+    Use it around the whole drawing (or as a decorator, ``@plain_text()``): a text's parse_math is fixed
+    when the text is made.
+    """
+    with matplotlib.rc_context({"text.parse_math": False, "text.usetex": False}):
+        yield
+
+
+def legend_label(text: str) -> str:
+    """A legend entry shown as written (matplotlib leaves out labels that start with an underscore)."""
+    return f" {text}" if text.startswith("_") else text
 
 
 def draw_world(ax: plt.Axes, world: World) -> None:
@@ -28,6 +49,7 @@ def draw_world(ax: plt.Axes, world: World) -> None:
     ax.set_ylabel("y (m)")
 
 
+@plain_text()
 def trajectory_figure(
     world: World,
     trajectories: Mapping[str, np.ndarray],
@@ -39,7 +61,7 @@ def trajectory_figure(
     draw_world(ax, world)
     for label, tr in trajectories.items():
         tr = np.asarray(tr)
-        (line,) = ax.plot(tr[:, 0], tr[:, 1], lw=1.2, label=label)
+        (line,) = ax.plot(tr[:, 0], tr[:, 1], lw=1.2, label=legend_label(label))
         ax.plot(tr[0, 0], tr[0, 1], "o", color=line.get_color(), ms=5)
         ax.plot(tr[-1, 0], tr[-1, 1], "x", color=line.get_color(), ms=7)
     if len(trajectories) <= 12:
@@ -52,6 +74,7 @@ def trajectory_figure(
     return out
 
 
+@plain_text()
 def frame_grid(
     images: np.ndarray,
     path: str | Path,
