@@ -1,0 +1,242 @@
+"""Every CLI verb that reads a bundle, on every bundle kind, each in a fresh interpreter.
+
+The tests that call ``main()`` in-process share one interpreter that has imported everything, which
+hid that a hybrid bundle could not be loaded by a fresh ``xfuzzy evaluate``. Here every command is a
+new ``python -m xfuzzy.cli`` process, on tiny bundles (a TSK from random particles, an untrained small
+CNN, a hybrid of both) and tiny budgets. A verb that does not apply to a kind exits 2 with one line
+that names the bundle and its kind, and writes nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from sim2d import CameraConfig
+from sim2d.world import WORLDS_DIR
+from xfuzzy.bundle import load_bundle, save_bundle
+from xfuzzy.cli import build_parser
+from xfuzzy.control.hybrid import HybridController
+from xfuzzy.fuzzy.export import from_fll
+from xfuzzy.fuzzy.tsk import TSK
+from xfuzzy.vision.models import CNNConfig, DistanceCNN
+
+KINDS = ("tsk", "cnn", "hybrid")
+EXPLAIN = ["--images", "1", "--timeline-steps", "5"]
+SWEEP = ["--seeds", "0", "--particles", "2", "--generations", "1", "--steps", "5", "--eval-steps", "5"]
+TRAIN = ["--particles", "2", "--generations", "1", "--steps", "5", "--verify-steps", "5", "--starts", "1"]
+#: Verbs that read no bundle (they make data sets, CNN bundles or a whole run from scratch).
+NO_BUNDLE_VERBS = {"demo", "collect", "train-cnn"}
+
+
+def _tiny_net(camera: CameraConfig) -> DistanceCNN:
+    size = camera.width
+    net = DistanceCNN(CNNConfig(image_size=size, filters=4, hidden=8), generator=torch.Generator().manual_seed(0))
+    net.camera = camera
+    return net
+
+
+@pytest.fixture(scope="session")
+def bundles(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """tsk/, cnn/, hybrid/ (the default 64 x 64 camera), cnn16/, hybrid16/ (a 16 x 16 camera), and short.json:
+    the train world with one start pose that ends in a collision after about 15 steps (a short explain)."""
+    root = tmp_path_factory.mktemp("bundles")
+    world = json.loads((WORLDS_DIR / "train.json").read_text())
+    world["start_poses"] = [{"x": 6.5, "y": 7.4, "heading_deg": 0.0}]
+    (root / "short.json").write_text(json.dumps(world))
+    tsk = TSK.uniform(np.random.default_rng(0))
+    save_bundle(tsk, root / "tsk")
+    for suffix, camera in (("", CameraConfig()), ("16", CameraConfig(width=16, height=16))):
+        net = _tiny_net(camera)
+        save_bundle(net, root / f"cnn{suffix}")
+        save_bundle(HybridController(cnn=net, fnn=tsk, camera=camera), root / f"hybrid{suffix}")
+    return root
+
+
+def xfuzzy(*args: str | Path, cwd: Path) -> subprocess.CompletedProcess[str]:
+    """Run ``python -m xfuzzy.cli ARGS`` in a new interpreter."""
+    cmd = [sys.executable, "-m", "xfuzzy.cli", *map(str, args)]
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=300, check=False)
+
+
+def _fresh_python(code: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, timeout=120)
+
+
+# ------------------------------------------------------------------------------------------ the matrix
+@dataclass(frozen=True)
+class Verb:
+    """One CLI use of a bundle: the command line, the kinds it applies to, and how to check success."""
+
+    argv: Callable[[Path, Path], list[str | Path]]
+    kinds: tuple[str, ...]
+    check: Callable[[str, Path, Path, str], None]
+
+
+def _check_evaluate(kind: str, bundle: Path, out: Path, stdout: str) -> None:
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["starts"] == 1 and metrics["max_steps"] == 10 and metrics["world"] == "train"
+    assert metrics["inputs"] == ("lidar" if kind == "tsk" else "cnn-multitask")
+    assert (out / "trajectory.png").stat().st_size > 0
+    assert ("lidar FNN in 'train'" if kind == "tsk" else "hybrid FNN (cnn-multitask) in 'train'") in stdout
+
+
+def _check_export(kind: str, bundle: Path, out: Path, stdout: str) -> None:
+    fnn = bundle if kind == "tsk" else bundle / "fnn"
+    assert from_fll((out / "rules.fll").read_text()) == load_bundle(fnn, kind="tsk")
+    assert (out / "rules.fis").read_text().startswith("[System]")
+    assert (out / "rules.md").read_text().count("\n") >= 12  # header, rule, and one line per rule
+    said = f"exporting the FNN part of the hybrid bundle {bundle} (fnn/)"
+    assert (said in stdout) == (kind == "hybrid")
+
+
+def _check_explain(kind: str, bundle: Path, out: Path, stdout: str) -> None:
+    html = (out / "index.html").read_text()
+    assert ("lidar FNN" if kind == "tsk" else "hybrid FNN (cnn-multitask)") in html
+    assert f"wrote {out / 'index.html'}" in stdout
+
+
+def _check_training(kind: str, bundle: Path, out: Path, stdout: str) -> None:
+    trained = load_bundle(out / "bundle")
+    assert isinstance(trained, TSK if kind != "cnn" else HybridController)
+    assert json.loads((out / "training.json").read_text())
+    assert f"wrote {out / 'bundle'}" in stdout
+
+
+def _check_sweep(kind: str, bundle: Path, out: Path, stdout: str) -> None:
+    rows = json.loads((out / "sweep.json").read_text())["rows"]
+    assert [(r["seed"], r["world"], r["inputs"]) for r in rows] == [(0, "train", "cnn")]
+    assert "| cnn |" in stdout
+
+
+VERBS: dict[str, Verb] = {
+    "evaluate": Verb(
+        lambda b, o: ["evaluate", b, "--steps", "10", "--starts", "1", "--out", o], ("tsk", "hybrid"), _check_evaluate
+    ),
+    "export": Verb(lambda b, o: ["export", b, "--out", o], ("tsk", "hybrid"), _check_export),
+    "explain": Verb(
+        lambda b, o: ["explain", b, "--world", b.parent / "short.json", *EXPLAIN, "--out", o],
+        ("tsk", "hybrid"),
+        _check_explain,
+    ),
+    "train-fnn --init": Verb(
+        lambda b, o: ["train-fnn", "--init", b, *TRAIN, "--out", o], ("tsk", "hybrid"), _check_training
+    ),
+    "train-fnn --cnn": Verb(
+        lambda b, o: ["train-fnn", "--inputs", "cnn", "--cnn", b, *TRAIN, "--out", o], ("cnn",), _check_training
+    ),
+    "sweep --cnn": Verb(
+        lambda b, o: ["sweep", "--inputs", "cnn", "--cnn", b, *SWEEP, "--out", o],
+        ("cnn",),
+        _check_sweep,
+    ),
+}
+
+
+def test_every_verb_that_reads_a_bundle_is_in_the_matrix() -> None:
+    """A new verb (or a new bundle option) must join VERBS or NO_BUNDLE_VERBS."""
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    verbs = set(sub.choices)  # type: ignore[arg-type]
+    covered = {name.split()[0] for name in VERBS}
+    assert verbs == covered | NO_BUNDLE_VERBS
+    for verb, p in sub.choices.items():  # type: ignore[union-attr]
+        options = {o for a in p._actions for o in a.option_strings}
+        for option in ("--init", "--cnn"):
+            if option in options:
+                assert any(name.startswith(verb) and option in name for name in VERBS), (verb, option)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("verb", VERBS)
+def test_verb_on_kind_in_a_fresh_process(bundles: Path, tmp_path: Path, verb: str, kind: str) -> None:
+    spec = VERBS[verb]
+    bundle, out = bundles / kind, tmp_path / "out"
+    res = xfuzzy(*spec.argv(bundle, out), cwd=tmp_path)
+    if kind in spec.kinds:
+        assert res.returncode == 0, res.stderr
+        assert "Traceback" not in res.stderr
+        spec.check(kind, bundle, out, res.stdout)
+    else:
+        command = verb.split()[0]
+        lines = res.stderr.strip().splitlines()
+        assert res.returncode == 2, res.stderr
+        assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+        assert lines[0].startswith(f"xfuzzy {command}: error: ") and str(bundle) in lines[0], lines[0]
+        assert f"a '{kind}' bundle" in lines[0], lines[0]
+        assert not out.exists()  # refused before writing anything
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_load_bundle_in_a_fresh_interpreter(bundles: Path, tmp_path: Path, kind: str) -> None:
+    code = (
+        "import sys; from xfuzzy.bundle import load_bundle, bundle_kinds; "
+        f"m = load_bundle({str(bundles / kind)!r}); "
+        "print(type(m).__name__, 'torch' in sys.modules, ','.join(bundle_kinds()))"
+    )
+    res = _fresh_python(code, tmp_path)
+    assert res.returncode == 0, res.stderr
+    name, torch_loaded, kinds = res.stdout.split()
+    assert name == {"tsk": "TSK", "cnn": "DistanceCNN", "hybrid": "HybridController"}[kind]
+    assert torch_loaded == str(kind != "tsk")  # a tsk bundle never imports torch
+    assert kinds == "cnn,hybrid,tsk"
+
+
+def test_save_bundle_in_a_fresh_interpreter_knows_every_kind(tmp_path: Path) -> None:
+    """save_bundle finds a built-in kind from the model's class alone; saving a TSK imports no torch."""
+    code = (
+        "import sys, numpy as np; from xfuzzy.bundle import save_bundle, read_model_json; "
+        "from xfuzzy.fuzzy.tsk import TSK; "
+        "f = save_bundle(TSK.uniform(np.random.default_rng(1)), 'tsk'); "
+        "print(read_model_json(f)['kind'], 'torch' in sys.modules); "
+        "from xfuzzy.vision.models import CNNConfig, DistanceCNN; "
+        "print(read_model_json(save_bundle(DistanceCNN(CNNConfig(image_size=16, filters=2, hidden=4)), 'cnn'))['kind'])"
+    )
+    res = _fresh_python(code, tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["tsk", "False", "cnn"]
+
+
+def test_a_hybrid_drives_from_its_own_camera(bundles: Path, tmp_path: Path) -> None:
+    """evaluate and train-fnn --inputs cnn render the images of the bundle's camera (16 x 16 here), not the
+    default 64 x 64 one."""
+    res = xfuzzy("evaluate", bundles / "hybrid16", "--steps", "5", "--out", tmp_path / "e", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert json.loads((tmp_path / "e" / "metrics.json").read_text())["inputs"] == "cnn-multitask"
+    res = xfuzzy(
+        "train-fnn", "--inputs", "cnn", "--cnn", bundles / "cnn16", *TRAIN, "--out", tmp_path / "t", cwd=tmp_path
+    )
+    assert res.returncode == 0, res.stderr
+    assert load_bundle(tmp_path / "t" / "bundle", kind="hybrid").camera == CameraConfig(width=16, height=16)
+
+
+NASTY_NAMES = [
+    "$x^2$",
+    r"a $\undefinedcommand{$ b",
+    r"50% & #1 ~ \textbf{x} _{y}^z $\frac12$ $",
+    "_starts with an underscore",
+]
+
+
+@pytest.mark.parametrize("name", NASTY_NAMES)
+def test_world_names_reach_the_figure_as_plain_text(bundles: Path, tmp_path: Path, name: str) -> None:
+    """A world named with mathtext or TeX specials evaluates, and its PNG is written (no mathtext error)."""
+    world = json.loads((WORLDS_DIR / "train.json").read_text())
+    world["name"] = name
+    path = tmp_path / "world.json"
+    path.write_text(json.dumps(world))
+    out = tmp_path / "out"
+    res = xfuzzy("evaluate", bundles / "tsk", "--world", path, "--steps", "5", "--out", out, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "Traceback" not in res.stderr
+    assert json.loads((out / "metrics.json").read_text())["world"] == name
+    assert (out / "trajectory.png").read_bytes().startswith(b"\x89PNG")
+    assert f"in '{name}'" in res.stdout
