@@ -52,7 +52,7 @@ import safetensors.numpy
 
 import xfuzzy
 from xfuzzy.fuzzy.export import from_fll, to_fis, to_fll
-from xfuzzy.fuzzy.labels import LabelScale, rule_table
+from xfuzzy.fuzzy.labels import LabelScale, default_scale, rule_table
 from xfuzzy.fuzzy.tsk import TSK
 
 #: The model.json layout this code writes and the versions it can read.
@@ -378,9 +378,11 @@ def _write_tsk(
     if tsk.is_swarm:
         raise ValueError("a bundle holds one controller; use tsk.controller(p) for a swarm member")
     all_meanings = {**MEANINGS, **(meanings or {})}
-    scale = label_scale if label_scale is not None else LabelScale()
+    scale = label_scale if label_scale is not None else default_scale(tsk)
     tensors = {"centres": tsk.centres, "widths": tsk.widths, "consequents": tsk.consequents}
     save_tensors_atomic(folder / WEIGHTS, tensors, {"kind": "tsk", "schema_version": str(SCHEMA_VERSION)})
+    if tsk.input_range is not None:
+        input_range = None  # the controller's own universe is what the files carry (lock-range)
     write_text_atomic(folder / RULES_FLL, to_fll(tsk, input_range=input_range))
     write_text_atomic(folder / RULES_FIS, to_fis(tsk, input_range=input_range))
     return {
@@ -393,6 +395,8 @@ def _write_tsk(
             "membership": MEMBERSHIP,
             "membership_formula": MEMBERSHIP_FORMULA,
             "shoulders": tsk.shoulders,
+            # the universe every input is clamped into before the rules read it (null: unclamped)
+            "input_range": None if tsk.input_range is None else list(tsk.input_range),
             "label_scale": scale.to_dict(),
         },
         "inputs": [_variable(name, all_meanings) for name in tsk.input_names],
@@ -424,6 +428,19 @@ def _read_tsk(folder: Path, data: Mapping[str, Any]) -> TSK:
     if membership != MEMBERSHIP:
         raise BundleError(path, "config.membership", f"expected {MEMBERSHIP!r}, got {membership!r}")
     shoulders = _get(config, "shoulders", bool, path, "config")
+    universe = config.get("input_range")
+    if universe is not None:
+        ok = (
+            isinstance(universe, list)
+            and len(universe) == 2
+            and all(isinstance(v, int | float) and not isinstance(v, bool) for v in universe)
+            and universe[0] < universe[1]
+        )
+        if not ok:
+            raise BundleError(
+                path, "config.input_range", f"expected null or [lo, hi] with lo < hi, got {universe!r:.60}"
+            )
+        universe = (float(universe[0]), float(universe[1]))
     scale = _get(config, "label_scale", dict, path, "config")
     for key in ("short_from", "medium_from", "high_from"):
         if not isinstance(scale.get(key), (int, float)) or isinstance(scale.get(key), bool):
@@ -447,6 +464,7 @@ def _read_tsk(folder: Path, data: Mapping[str, Any]) -> TSK:
             tuple(names),
             output_name,
             shoulders,
+            universe,
         )
     except ValueError as exc:
         raise BundleError(path, "config", str(exc)) from exc

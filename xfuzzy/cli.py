@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -69,9 +70,25 @@ def _positive(name: str) -> Callable[[str], int]:
     return parse
 
 
+def _count(name: str) -> Callable[[str], int]:
+    """An argparse type for a count of 0 or more."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected an integer, got {text!r}") from None
+        if v < 0:
+            raise argparse.ArgumentTypeError(f"{name}: expected 0 or more, got {v}")
+        return v
+
+    return parse
+
+
 # ------------------------------------------------------------------------------------------ commands
 def cmd_train_fnn(args: argparse.Namespace) -> int:
     from sim2d import SimConfig
+    from xfuzzy.control.objectives import InterpretabilityPressure
     from xfuzzy.control.rollout import RolloutConfig
     from xfuzzy.control.train import FNNTrainConfig, train_fnn
     from xfuzzy.optim.movbpso import PSOConfig
@@ -82,7 +99,15 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
     out = prepare_out(args.out, args.force)
     cfg = FNNTrainConfig(
         pso=PSOConfig(n_particles=args.particles, n_generations=args.generations),
-        rollout=RolloutConfig(max_steps=args.steps, n_starts=args.starts, sim=SimConfig(camera=camera)),
+        rollout=RolloutConfig(
+            max_steps=args.steps,
+            n_starts=args.starts,
+            random_starts=args.random_starts,
+            start_seed=args.seed,
+            sim=SimConfig(camera=camera),
+            pressure=InterpretabilityPressure(enabled=not args.no_pressure),
+        ),
+        input_mode=args.input_mode,
         verify_steps=args.verify_steps,
     )
     problem = None
@@ -91,7 +116,7 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
         from xfuzzy.control.distributed import DistributedProblem, SourceSpec
 
         spec = SourceSpec("lidar") if args.inputs == "lidar" else SourceSpec("cnn", str(_bundle_folder(args.cnn)))
-        problem = DistributedProblem(world, client, spec, cfg.rollout)
+        problem = DistributedProblem(world, client, spec, cfg.rollout, input_range=cfg.input_range)
     bar = _progress(args, args.generations + 1, f"train-fnn ({source.name})")
 
     def tick(info: Any) -> None:
@@ -109,6 +134,7 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
         progress=tick,
         package=package,
         problem=problem,
+        metadata={"initialised_from": str(args.init)} if args.init else None,
     )
     bar.close()
     ok = sum(c["survived_all"] for c in summary["verification"])
@@ -125,25 +151,46 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from sim2d import SimConfig
-    from xfuzzy.control.evaluate import EvalConfig, evaluate, write_evaluation
+    from xfuzzy.control.evaluate import HELD_OUT_SEED_OFFSET, EvalConfig, evaluate, write_evaluation
     from xfuzzy.control.rollout import RolloutConfig
 
     world = _world(args.world)
     controller, source, label, camera = _load_controller(args.bundle)
     out = prepare_out(args.out, args.force)
     rollout = RolloutConfig(sim=SimConfig(camera=camera))  # a hybrid's images come from its own camera
-    config = EvalConfig(max_steps=args.steps, n_starts=args.starts, rollout=rollout)
+    config = EvalConfig(
+        max_steps=args.steps,
+        n_starts=args.starts,
+        held_out=args.held_out,
+        held_out_seed=args.seed + HELD_OUT_SEED_OFFSET,
+        rollout=rollout,
+    )
     summary, res = evaluate(controller, world, source, config)
     write_evaluation(summary, res, world, out, label)
     m = summary["mean"]
+    held = f", {summary['survived_held_out']}/{summary['held_out_starts']} held out" if args.held_out else ""
     print(
-        f"{label} in '{world.name}': survived {summary['survived']}/{summary['starts']} starts "
+        f"{label} in '{world.name}': survived {summary['survived']}/{summary['starts']} starts{held} "
         f"(collisions {summary['collisions']}, lost the wall {summary['lost_wall']}); mean steps {m['steps']:.0f}, "
         f"wall distance {m['wall_distance_mean']:.2f} +- {m['wall_distance_std']:.2f} m, "
         f"{m['distance_along_wall']:.1f} m along the wall, {m['laps']:+.2f} laps"
     )
+    print(interpretability_line(summary["interpretability"]))
     print(f"wrote {out / 'metrics.json'}, {out / 'trajectory.json'}, {out / 'trajectory.png'}")
     return 0
+
+
+def interpretability_line(i: dict[str, Any]) -> str:
+    """One line of the interpretability measures of an evaluation (``xfuzzy.fuzzy.interpretability``)."""
+    cov = i["coverage"]
+    d = i["distinguishability"]
+    return (
+        f"interpretability: coverage {cov['0.1']:.3f} (eps 0.1) / {cov['0.5']:.3f} (eps 0.5) of "
+        f"{i['steps']} visited inputs; {i['rules_used']} rules used (>= 1% of decisions); steering swings "
+        f"across +-0.1 rad/s on {i['swing_rate_mean']:.1%} of steps (worst run {i['swing_rate_max']:.1%}), "
+        f"mean |change| {i['mean_abs_change_mean']:.3f} rad/s per step (worst {i['mean_abs_change_max']:.3f}); "
+        f"distinguishability (max Jaccard) {d['max']:.2f}"
+    )
 
 
 def cmd_collect(args: argparse.Namespace) -> int:
@@ -225,6 +272,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise UsageError(str(e)) from None
     out = prepare_out(args.out, args.force)
+    if args.hybrid_from_baseline:
+        preset = replace(preset, hybrid_from_baseline=True)
     summary = run_demo(out, preset, seed=args.seed, progress=_bars(args), log=lambda m: print(m, flush=True))
     print()
     print(evaluation_markdown(summary["evaluation"]))
@@ -426,7 +475,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--starts", type=_positive("--starts"), default=1, help="start poses per particle")
     p.add_argument("--verify-steps", type=_positive("--verify-steps"), default=2000)
     p.add_argument("--cnn", help="CNN bundle for --inputs cnn")
-    p.add_argument("--init", help="a pretrained controller bundle to start from")
+    p.add_argument(
+        "--init",
+        help="a pretrained controller bundle whose rules seed one particle (default: from scratch); "
+        "the bundle's model.json records it as metadata.initialised_from",
+    )
+    p.add_argument(
+        "--input-mode",
+        choices=["saturate", "sentinel"],
+        default="saturate",
+        help="saturate: inputs clamped to the lidar range, so out of range reads 3 m (default); "
+        "sentinel: the paper's unclamped form (out of range reads 10)",
+    )
+    p.add_argument(
+        "--random-starts",
+        type=_count("--random-starts"),
+        default=0,
+        help="more start poses per particle, drawn beside the walls from --seed (default 0)",
+    )
+    p.add_argument(
+        "--no-pressure",
+        action="store_true",
+        help="train on the paper's unscaled objectives (no interpretability pressure)",
+    )
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
     cluster(p)
     p.set_defaults(func=cmd_train_fnn)
@@ -451,6 +522,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--world", default="train")
     p.add_argument("--steps", type=_positive("--steps"), default=2000)
     p.add_argument("--starts", type=int, default=0, help="start poses (0: all of the world's)")
+    p.add_argument(
+        "--held-out",
+        type=_count("--held-out"),
+        default=0,
+        help="more random start poses beside the walls, drawn from --seed + 104729 (training draws from --seed)",
+    )
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("demo", help="the whole pipeline on small defaults, ending in an HTML report")
@@ -458,6 +535,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", default="default", help="quick (about 2 min), default (about 10 min) or paper")
     p.add_argument("--quick", dest="preset", action="store_const", const="quick", help="same as --preset quick")
     p.add_argument("--paper", dest="preset", action="store_const", const="paper", help="same as --preset paper")
+    p.add_argument(
+        "--hybrid-from-baseline",
+        action="store_true",
+        help="seed the hybrid swarms with the lidar baseline's rules (not the paper's method; said in every output)",
+    )
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("collect", help="record a camera data set with lidar distances and in-range labels")

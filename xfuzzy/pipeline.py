@@ -1,7 +1,9 @@
 """``xfuzzy demo``: the whole method from nothing, on one machine, into one run folder.
 
 world file -> collect a data set -> train the CNN (multi-task and regression) -> train the lidar FNN
-baseline -> train the hybrid FNN with each CNN in the loop -> evaluate all three controllers in the
+baseline -> train the hybrid FNN from scratch with each CNN in the loop (``hybrid_from_baseline``
+seeds its swarm with the baseline instead, and the bundle, the table and the report say so) ->
+evaluate all three controllers in the
 training world and the two unseen worlds -> s-metric of baseline vs hybrid trained on in an unseen
 world (the paper's Fig. 5) -> explain -> ``RUN/report/index.html``.
 
@@ -24,7 +26,7 @@ from typing import Any
 from sim2d import load_world
 from sim2d.plots import trajectory_figure
 from xfuzzy.bundle import load_bundle, write_json_atomic
-from xfuzzy.control.evaluate import EvalConfig, evaluate, write_evaluation
+from xfuzzy.control.evaluate import HELD_OUT_SEED_OFFSET, EvalConfig, evaluate, write_evaluation
 from xfuzzy.control.hybrid import HybridController
 from xfuzzy.control.rollout import LidarInput, RolloutConfig
 from xfuzzy.control.train import FNNTrainConfig, train_fnn
@@ -35,16 +37,21 @@ UNSEEN = ("unseen_l", "unseen_hex")
 
 @dataclass(frozen=True)
 class FNNStage:
+    """The budget of one MO-VBPSO training run."""
+
     particles: int
     generations: int
-    steps: int
-    starts: int
-    verify_steps: int
+    steps: int  # episode length during training
+    starts: int  # the world file's start poses per particle
+    verify_steps: int  # episode length of the verification of candidates
+    random_starts: int = 0  # more start poses beside the walls per particle (seeded, sim2d.starts)
 
-    def config(self) -> FNNTrainConfig:
+    def config(self, seed: int = 0) -> FNNTrainConfig:
         return FNNTrainConfig(
             pso=PSOConfig(n_particles=self.particles, n_generations=self.generations),
-            rollout=RolloutConfig(max_steps=self.steps, n_starts=self.starts),
+            rollout=RolloutConfig(
+                max_steps=self.steps, n_starts=self.starts, random_starts=self.random_starts, start_seed=seed
+            ),
             verify_steps=self.verify_steps,
         )
 
@@ -58,12 +65,14 @@ class Preset:
     cnn_epochs: int
     cnn_lr: float  # Adam learning rate of the CNNs (the paper's 1e-4 needs many more epochs than a demo has)
     baseline: FNNStage
-    hybrid: FNNStage  # starts from the baseline controller
+    hybrid: FNNStage  # from scratch with the CNN in the loop (the paper's method)
     unseen: FNNStage  # the Fig. 5 experiment: train on in an unseen world from the pretrained controllers
     eval_steps: int
     explain_images: int
     occlusion_stride: int
     timeline_steps: int
+    held_out_starts: int = 4  # random start poses per world in the evaluation, drawn from another seed
+    hybrid_from_baseline: bool = False  # seed the hybrid swarm with the baseline (not the paper's method)
 
 
 PRESETS = {
@@ -160,7 +169,7 @@ def run_demo(
         done()
 
     done = _stage(log, timings, "train-fnn lidar")
-    train_fnn(train_world, out / "baseline", config=preset.baseline.config(), seed=seed)
+    train_fnn(train_world, out / "baseline", config=preset.baseline.config(seed), seed=seed)
     baseline = load_bundle(out / "baseline" / "bundle", kind="tsk")
     done()
 
@@ -179,10 +188,11 @@ def run_demo(
         train_fnn(
             train_world,
             out / f"hybrid_{kind}",
-            config=preset.hybrid.config(),
+            config=preset.hybrid.config(seed),
             source=probe.source(est),
             seed=seed,
-            initial=baseline,
+            initial=baseline if preset.hybrid_from_baseline else None,
+            metadata={"initialised_from": "baseline/bundle (the lidar FNN)"} if preset.hybrid_from_baseline else None,
             package=package,
         )
         hybrid = load_bundle(out / f"hybrid_{kind}" / "bundle", kind="hybrid")
@@ -190,6 +200,10 @@ def run_demo(
         controllers[f"hybrid FNN ({kind})"] = (hybrid.fnn, hybrid.source(DistanceEstimator(hybrid.cnn)))
         done()
 
+    initialised = {
+        label: ("the lidar FNN" if preset.hybrid_from_baseline and label != "lidar FNN" else None)
+        for label in controllers
+    }
     done = _stage(log, timings, "evaluate")
     evaluations = []
     figures: list[tuple[str, str]] = []
@@ -197,8 +211,13 @@ def run_demo(
         w = load_world(wname)
         first_runs = {}
         for label, (tsk, source) in controllers.items():
-            summary, roll = evaluate(tsk, w, source, EvalConfig(max_steps=preset.eval_steps))
+            cfg = EvalConfig(
+                max_steps=preset.eval_steps, held_out=preset.held_out_starts, held_out_seed=seed + HELD_OUT_SEED_OFFSET
+            )
+            summary, roll = evaluate(tsk, w, source, cfg)
             summary["label"] = label
+            summary["initialised_from"] = initialised.get(label)
+            summary["identical_rules_to"] = [o for o, (t, _) in controllers.items() if o != label and t == tsk]
             slug = label.replace(" ", "_").replace("(", "").replace(")", "")
             write_evaluation(summary, roll, w, out / "eval" / slug / wname, label)
             evaluations.append(summary)
@@ -219,7 +238,15 @@ def run_demo(
         ("hybrid FNN (multitask)", controllers["hybrid FNN (multitask)"]),
     ]:
         folder = out / "generalisation" / label.replace(" ", "_").replace("(", "").replace(")", "")
-        train_fnn(unseen_world, folder, config=preset.unseen.config(), source=source, seed=seed, initial=tsk)
+        train_fnn(
+            unseen_world,
+            folder,
+            config=preset.unseen.config(seed),
+            source=source,
+            seed=seed,
+            initial=tsk,
+            metadata={"initialised_from": f"{label} trained in '{world}'"},
+        )
         curves[f"{label} in '{unseen_world.name}'"] = json.loads((folder / "history.json").read_text())["s_metric"]
     write_json_atomic(out / "generalisation" / "s_metric.json", curves)
     done()
@@ -252,18 +279,32 @@ def run_demo(
 
 
 def evaluation_markdown(evaluations: list[dict[str, Any]]) -> str:
-    """The evaluation table as Markdown."""
+    """The evaluation table as Markdown (survival of the held-out starts in brackets; notes say which
+    controllers were seeded from another one and which share identical rule bases)."""
     lines = [
-        "| controller | world | survived | collisions | lost wall | mean steps | wall distance (m) | along wall (m) "
-        "| laps |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| controller | world | survived (held out) | collisions | lost wall | mean steps | wall distance (m) "
+        "| along wall (m) | laps | coverage 0.1 / 0.5 | rules used | swings (max) | mean abs change (max, rad/s) "
+        "| notes |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for m in evaluations:
         mean = m["mean"]
+        i = m.get("interpretability") or {}
+        cov = i.get("coverage", {})
+        held = m.get("held_out_starts", 0)
+        held_text = f" ({m.get('survived_held_out', 0)}/{held})" if held else ""
+        notes = []
+        if m.get("initialised_from"):
+            notes.append(f"seeded from {m['initialised_from']}")
+        if m.get("identical_rules_to"):
+            notes.append("identical rule base to " + ", ".join(m["identical_rules_to"]))
         lines.append(
-            f"| {m.get('label', m['inputs'])} | {m['world']} | {m['survived']}/{m['starts']} | {m['collisions']} | "
-            f"{m['lost_wall']} | {mean['steps']:.0f} | {mean['wall_distance_mean']:.2f} +- "
-            f"{mean['wall_distance_std']:.2f} | {mean['distance_along_wall']:.1f} | {mean['laps']:+.2f} |"
+            f"| {m.get('label', m['inputs'])} | {m['world']} | {m['survived']}/{m['starts']}{held_text} | "
+            f"{m['collisions']} | {m['lost_wall']} | {mean['steps']:.0f} | {mean['wall_distance_mean']:.2f} +- "
+            f"{mean['wall_distance_std']:.2f} | {mean['distance_along_wall']:.1f} | {mean['laps']:+.2f} | "
+            f"{cov.get('0.1', float('nan')):.2f} / {cov.get('0.5', float('nan')):.2f} | {i.get('rules_used', '-')} | "
+            f"{i.get('swing_rate_max', float('nan')):.1%} | {i.get('mean_abs_change_max', float('nan')):.3f} | "
+            f"{'; '.join(notes) or '-'} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -58,10 +58,17 @@ def _cnn_source(path: str, mtime_ns: int) -> InputSource:
 
 
 def _evaluate_chunk(
-    world: dict[str, Any], particles: np.ndarray, config: RolloutConfig, spec: SourceSpec, shoulders: bool
+    world: dict[str, Any],
+    particles: np.ndarray,
+    config: RolloutConfig,
+    spec: SourceSpec,
+    shoulders: bool,
+    input_range: tuple[float, float] | None = None,
 ) -> np.ndarray:
-    """Runs on a worker: the normalised objectives (k, 3) of k particles."""
-    problem = WallFollowProblem(World.from_dict(world), spec.build(), config, shoulders=shoulders)
+    """Runs on a worker: the (pressure-scaled) normalised objectives (k, 3) of k particles."""
+    problem = WallFollowProblem(
+        World.from_dict(world), spec.build(), config, shoulders=shoulders, input_range=input_range
+    )
     return problem(particles)
 
 
@@ -75,6 +82,7 @@ class DistributedProblem:
         config: rollout settings.
         chunks: tasks per generation (default: one per worker thread).
         shoulders: TSK shoulders flag.
+        input_range: the TSK input universe (see :class:`WallFollowProblem`).
     """
 
     def __init__(
@@ -85,6 +93,7 @@ class DistributedProblem:
         config: RolloutConfig | None = None,
         chunks: int | None = None,
         shoulders: bool = False,
+        input_range: tuple[float, float] | None = None,
     ) -> None:
         self.world = world.to_dict()
         self.client = client
@@ -92,16 +101,19 @@ class DistributedProblem:
         self.config = config or RolloutConfig()
         self.chunks = chunks or max(1, sum(client.nthreads().values()))
         self.shoulders = shoulders
+        self.input_range = input_range
         self.evaluations = 0
 
     def __call__(self, particles: np.ndarray) -> np.ndarray:
         parts = [p for p in np.array_split(np.atleast_2d(particles), self.chunks) if len(p)]
         futures = [
-            self.client.submit(_evaluate_chunk, self.world, p, self.config, self.spec, self.shoulders, pure=False)
+            self.client.submit(
+                _evaluate_chunk, self.world, p, self.config, self.spec, self.shoulders, self.input_range, pure=False
+            )
             for p in parts
         ]
         out = np.concatenate(self.client.gather(futures), axis=0)
-        self.evaluations += len(particles) * self.config.n_starts
+        self.evaluations += len(particles) * (self.config.n_starts + self.config.random_starts)
         return out
 
 

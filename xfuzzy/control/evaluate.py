@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -12,18 +12,31 @@ from sim2d import World
 from sim2d.plots import trajectory_figure
 from xfuzzy.bundle import write_json_atomic
 from xfuzzy.control.rollout import InputSource, RolloutConfig, RolloutResult, rollout, start_set
+from xfuzzy.fuzzy.interpretability import measure
 from xfuzzy.fuzzy.tsk import TSK
 
 #: A robot within this distance (m) of a wall counts as following it.
 FOLLOWING_DISTANCE = 1.5
 
 
+#: Offset of the held-out start seed from the run's seed: training draws its random starts from the
+#: seed itself, evaluation from seed + HELD_OUT_SEED_OFFSET, so the two sets are independent draws.
+HELD_OUT_SEED_OFFSET = 104_729
+
+
 @dataclass(frozen=True)
 class EvalConfig:
-    """How a controller is evaluated."""
+    """How a controller is evaluated.
+
+    The world file's start poses come first, then ``held_out`` random poses beside the walls drawn
+    from ``held_out_seed`` (:func:`sim2d.starts.wall_poses`), which neither training nor the selection
+    of the controller used when that seed differs from the training seed (``HELD_OUT_SEED_OFFSET``).
+    """
 
     max_steps: int = 2000
     n_starts: int = 0  # 0: every start pose of the world
+    held_out: int = 0  # random start poses beside the walls, after the file's
+    held_out_seed: int = HELD_OUT_SEED_OFFSET
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
 
 
@@ -52,9 +65,10 @@ def evaluate(
 ) -> tuple[dict[str, Any], RolloutResult]:
     """Drive one controller from the world's start poses; return metrics and the recorded rollout."""
     cfg = config or EvalConfig()
-    n = cfg.n_starts or len(world.start_poses)
-    starts = start_set(world, n)
-    rc = RolloutConfig(max_steps=cfg.max_steps, n_starts=n, objectives=cfg.rollout.objectives, sim=cfg.rollout.sim)
+    n_file = cfg.n_starts or len(world.start_poses)
+    starts = start_set(world, n_file, cfg.held_out, cfg.held_out_seed, cfg.rollout.sim)
+    n = len(starts)
+    rc = replace(cfg.rollout, max_steps=cfg.max_steps, n_starts=n, random_starts=0)
     res = rollout(controller, world, source, rc, starts=starts, record=True)
     assert res.poses is not None
     runs = []
@@ -63,6 +77,7 @@ def evaluate(
         runs.append(
             {
                 "start": starts[k].tolist(),
+                "start_kind": "world file" if k < n_file else f"held out (seed {cfg.held_out_seed})",
                 "steps": steps,
                 "survived": steps >= cfg.max_steps,
                 "collision": bool(res.collision[0, k]),
@@ -78,6 +93,10 @@ def evaluate(
         "inputs": source.name,
         "max_steps": cfg.max_steps,
         "starts": n,
+        "file_starts": n_file,
+        "held_out_starts": n - n_file,
+        "held_out_seed": cfg.held_out_seed if n > n_file else None,
+        "survived_held_out": sum(r["survived"] for r in runs[n_file:]),
         "survived": sum(r["survived"] for r in runs),
         "collisions": sum(r["collision"] for r in runs),
         "lost_wall": sum(r["lost_wall"] for r in runs),
@@ -85,9 +104,20 @@ def evaluate(
         "f_normalised_mean": np.mean([r["f_normalised"] for r in runs], axis=0).tolist(),
         "runs": runs,
     }
-    if res.inputs is not None and res.truth is not None and source.name != "lidar":
-        mask = np.arange(len(res.inputs))[:, None] < res.steps[0][None, :]
-        err = np.abs(res.inputs - res.truth)[mask]
+    assert res.inputs is not None and res.steer is not None
+    lengths = [int(res.steps[0, k]) for k in range(n)]
+    summary["interpretability"] = measure(
+        controller,
+        [res.inputs[: lengths[k], k] for k in range(n)],
+        [res.steer[: lengths[k], k] for k in range(n)],
+    ).to_dict()
+    for r, k in zip(runs, range(n), strict=True):
+        r["coverage_0.1"] = float(res.coverage[0, k])
+        r["swing_rate"] = float(res.swing_rate[0, k])
+        r["mean_abs_change"] = float(res.mean_abs_change[0, k])
+    if res.sensor is not None and res.truth is not None and source.name != "lidar":
+        mask = np.arange(len(res.sensor))[:, None] < res.steps[0][None, :]
+        err = np.abs(res.sensor - res.truth)[mask]
         summary["input_mae_vs_lidar"] = err.mean(axis=0).tolist() if len(err) else None
     return summary, res
 

@@ -86,11 +86,17 @@ def _write_hybrid(model: HybridController, folder: Path, *, metadata: Mapping[st
     if cnn_camera is not None and cnn_camera != model.camera:
         raise ValueError("hybrid: the CNN was trained on images of another camera than the controller's")
     save_bundle(model.cnn, folder / "cnn")
-    save_bundle(model.fnn, folder / "fnn", metadata={"inputs": "cnn"}, input_range=(0.0, 10.0))
+    save_bundle(model.fnn, folder / "fnn", metadata={**dict(metadata or {}), "inputs": "cnn"}, input_range=(0.0, 10.0))
     return {
         "created_by": f"xfuzzy {xfuzzy.__version__}",
         "config": {"camera": dataclasses.asdict(model.camera)},
-        "pipeline": "camera image -> cnn/ (eq. 9: sentinel where out of range) -> S1..S4 -> fnn/ (TSK) -> steer",
+        "pipeline": "camera image -> cnn/ (eq. 9: sentinel where out of range) -> S1..S4 -> fnn/ (TSK; "
+        + (
+            f"inputs clamped to [{model.fnn.input_range[0]:g}, {model.fnn.input_range[1]:g}] m"
+            if model.fnn.input_range is not None
+            else "inputs unclamped"
+        )
+        + ") -> steer",
         "selection": model.selection,
         "files": {"cnn": "cnn", "fnn": "fnn"},
         "metadata": dict(metadata or {}),

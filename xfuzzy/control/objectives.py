@@ -19,6 +19,7 @@ running 0.8 m from a straight wall read; every number is a parameter.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,3 +87,47 @@ def normalise(raw: np.ndarray, max_steps: int, cfg: ObjectiveConfig) -> np.ndarr
     t2 = float(max_steps) ** 2
     scale = np.array([1.0 / max_steps, cfg.eps_smooth / t2, cfg.eps_close / t2])
     return np.asarray(raw) * scale
+
+
+@dataclass(frozen=True)
+class InterpretabilityPressure:
+    """Scales a particle's objectives down where its rule base does not describe what it does.
+
+    Every objective of an episode is multiplied by ``min(1, coverage / coverage_target) *
+    min(1, swing_target / swing_rate) * min(1, change_target / mean_abs_change)``, measured on the
+    particle's own visited inputs and commands (``xfuzzy.fuzzy.interpretability``). A controller that
+    meets all three targets keeps its objectives; one whose rules do not fire on the inputs it visits
+    (the nearest-prototype regime) or whose command chatters loses in proportion. Scaling rather than
+    a constraint keeps the three-objective front and gives the swarm a gradient towards the targets;
+    it is the variant measured best in the coverage probe (``docs/method.md``, "Interpretability
+    pressure"). ``enabled=False`` gives the paper's unscaled objectives.
+    """
+
+    enabled: bool = True
+    coverage_eps: float = 0.1  # raw firing strength the strongest rule must reach
+    coverage_target: float = 0.95  # share of visited inputs that must be covered
+    swing_target: float = 0.05  # swings across +-0.1 rad/s per step, at most
+    change_target: float = 0.2  # rad/s, mean |u_t - u_{t-1}| per step, at most
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.coverage_eps <= 1.0 and 0.0 < self.coverage_target <= 1.0):
+            raise ValueError("InterpretabilityPressure: coverage_eps and coverage_target must lie in (0, 1]")
+        if not (self.swing_target > 0 and self.change_target > 0 and math.isfinite(self.change_target)):
+            raise ValueError("InterpretabilityPressure: swing_target and change_target must be positive")
+
+    def factor(self, coverage: np.ndarray, swing_rate: np.ndarray, mean_abs_change: np.ndarray) -> np.ndarray:
+        """The scale factor in (0, 1] of each episode (same shape as the inputs); 1 when disabled.
+
+        >>> p = InterpretabilityPressure()
+        >>> p.factor(np.array([1.0, 0.475, 1.0]), np.array([0.0, 0.0, 0.1]), np.array([0.1, 0.1, 0.4])).tolist()
+        [1.0, 0.5, 0.25]
+        """
+        cov = np.asarray(coverage, dtype=np.float64)
+        if not self.enabled:
+            return np.ones_like(cov)
+        f_cov = np.minimum(1.0, cov / self.coverage_target)
+        f_swing = np.minimum(1.0, self.swing_target / np.maximum(np.asarray(swing_rate, dtype=np.float64), 1e-12))
+        f_change = np.minimum(
+            1.0, self.change_target / np.maximum(np.asarray(mean_abs_change, dtype=np.float64), 1e-12)
+        )
+        return f_cov * f_swing * f_change

@@ -15,7 +15,9 @@ from typing import Protocol
 import numpy as np
 
 from sim2d import BatchSim, Observation, SimConfig, World
-from xfuzzy.control.objectives import ObjectiveAccumulator, ObjectiveConfig, normalise
+from sim2d.starts import wall_poses
+from xfuzzy.control.objectives import InterpretabilityPressure, ObjectiveAccumulator, ObjectiveConfig, normalise
+from xfuzzy.fuzzy.interpretability import EpisodeMeasures
 from xfuzzy.fuzzy.tsk import TSK
 
 
@@ -44,8 +46,11 @@ class RolloutConfig:
 
     max_steps: int = 2000  # control steps of an episode
     n_starts: int = 1  # start poses per controller, taken in order from the world's list (cycling)
+    random_starts: int = 0  # more start poses beside the walls, drawn from start_seed (sim2d.starts)
+    start_seed: int = 0  # seed of the random start poses (held-out evaluations use other seeds)
     objectives: ObjectiveConfig = field(default_factory=ObjectiveConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    pressure: InterpretabilityPressure = field(default_factory=InterpretabilityPressure)
 
 
 @dataclass
@@ -57,8 +62,15 @@ class RolloutResult:
         normalised: (P, K, 3) in [0, 1].
         steps: (P, K) steps survived.
         collision, lost_wall: (P, K) why each robot failed (both False: survived).
+        coverage: (P, K) share of each episode's decisions whose strongest rule fired at least
+            ``config.pressure.coverage_eps``.
+        swing_rate, mean_abs_change: (P, K) chattering of each episode's command.
+        pressure: (P, K) the interpretability factor of each episode (1 when the pressure is off).
         poses: (T + 1, P * K, 3) trajectories, when recorded.
-        inputs: (T, P * K, 4) controller inputs, when recorded.
+        inputs: (T, P * K, 4) controller inputs as the rules read them (clamped to the controller's
+            input universe), when recorded.
+        sensor: (T, P * K, 4) the input source's readings before the clamp (the CNN's eq. 9 output
+            with its sentinel, or the lidar), when recorded.
         truth: (T, P * K, 4) the lidar's S1..S4 at the same steps, when recorded.
         steer: (T, P * K) steering commands, when recorded.
     """
@@ -68,8 +80,13 @@ class RolloutResult:
     steps: np.ndarray
     collision: np.ndarray
     lost_wall: np.ndarray
+    coverage: np.ndarray
+    swing_rate: np.ndarray
+    mean_abs_change: np.ndarray
+    pressure: np.ndarray
     poses: np.ndarray | None = None
     inputs: np.ndarray | None = None
+    sensor: np.ndarray | None = None
     truth: np.ndarray | None = None
     steer: np.ndarray | None = None
 
@@ -78,13 +95,24 @@ class RolloutResult:
         """(P, 3) objectives averaged over the start poses."""
         return np.asarray(self.normalised.mean(axis=1))
 
+    @property
+    def mean_scaled(self) -> np.ndarray:
+        """(P, 3) objectives scaled by each episode's interpretability factor, averaged over the starts."""
+        return np.asarray((self.normalised * self.pressure[..., None]).mean(axis=1))
 
-def start_set(world: World, n_starts: int) -> np.ndarray:
-    """The first ``n_starts`` start poses of a world (cycling), (K, 3)."""
+
+def start_set(
+    world: World, n_starts: int, random_starts: int = 0, seed: int = 0, sim: SimConfig | None = None
+) -> np.ndarray:
+    """The first ``n_starts`` start poses of a world (cycling), then ``random_starts`` drawn from ``seed``
+    beside its walls (:func:`sim2d.starts.wall_poses`): (n_starts + random_starts, 3)."""
     if n_starts < 1:
         raise ValueError(f"n_starts: expected at least 1, got {n_starts}")
     p = np.array([[s.x, s.y, s.theta] for s in world.start_poses])
-    return p[np.arange(n_starts) % len(p)]
+    fixed = p[np.arange(n_starts) % len(p)]
+    if random_starts <= 0:
+        return fixed
+    return np.concatenate([fixed, wall_poses(world, random_starts, seed, config=sim)])
 
 
 def rollout(
@@ -110,12 +138,17 @@ def rollout(
     source = source or LidarInput()
     swarm = controllers if controllers.is_swarm else TSK.stack([controllers])
     p = swarm.swarm_size or 1
-    k_starts = start_set(world, cfg.n_starts) if starts is None else np.asarray(starts, dtype=float).reshape(-1, 3)
+    k_starts = (
+        start_set(world, cfg.n_starts, cfg.random_starts, cfg.start_seed, cfg.sim)
+        if starts is None
+        else np.asarray(starts, dtype=float).reshape(-1, 3)
+    )
     k = len(k_starts)
     sim = BatchSim(world, np.tile(k_starts, (p, 1)), cfg.sim)  # robot i runs controller i // K
     acc = ObjectiveAccumulator(p * k, cfg.objectives)
+    measures = EpisodeMeasures(p * k, cfg.pressure.coverage_eps)
     obs = sim.last
-    traj, ins, truth, steers = [obs.poses.copy()], [], [], []
+    traj, ins, raw_ins, truth, steers = [obs.poses.copy()], [], [], [], []
     for _ in range(cfg.max_steps):
         running = obs.alive
         if not running.any():
@@ -124,25 +157,36 @@ def rollout(
         if not np.all(np.isfinite(x[running])):
             raise ValueError(f"input source '{source.name}' returned non-finite distances")
         x = np.where(running[:, None], x, 0.0)
-        steer = np.asarray(swarm.output(x.reshape(p, k, -1))).reshape(p * k)
+        out, strongest = swarm.output_and_strongest(x.reshape(p, k, -1))
+        steer = np.asarray(out).reshape(p * k)
+        measures.add(steer, np.asarray(strongest).reshape(p * k), running)
         obs = sim.step(np.where(running, steer, 0.0))
         acc.add(obs.aux, obs.alive)  # a step counts when the robot is still running after it
         if record:
             traj.append(obs.poses.copy())
-            ins.append(x)
+            raw_ins.append(x)
+            ins.append(swarm.clamp_inputs(x))
             truth.append(obs.lidar.left.copy())
             steers.append(steer)
     raw = acc.raw().reshape(p, k, 3)
+    cov, swing, change = (
+        v.reshape(p, k) for v in (measures.coverage(), measures.swing_rate(), measures.mean_abs_change())
+    )
     res = RolloutResult(
         raw=raw,
         normalised=normalise(raw, cfg.max_steps, cfg.objectives),
         steps=acc.steps.reshape(p, k),
         collision=obs.failure.collision.reshape(p, k),
         lost_wall=obs.failure.lost_wall.reshape(p, k),
+        coverage=cov,
+        swing_rate=swing,
+        mean_abs_change=change,
+        pressure=cfg.pressure.factor(cov, swing, change),
     )
     if record:
         res.poses = np.array(traj)
         res.inputs = np.array(ins).reshape(-1, p * k, 4)
+        res.sensor = np.array(raw_ins).reshape(-1, p * k, 4)
         res.truth = np.array(truth).reshape(-1, p * k, 4)
         res.steer = np.array(steers).reshape(-1, p * k)
     return res
@@ -151,8 +195,10 @@ def rollout(
 class WallFollowProblem:
     """The objective function MO-VBPSO maximises: particles (P, 90) -> normalised f1..f3 (P, 3).
 
-    Each particle is a 10-rule TSK (layout of :meth:`TSK.from_particles`); its objectives are the
-    mean over the configured start poses. Deterministic: the same particles give the same values.
+    Each particle is a 10-rule TSK (layout of :meth:`TSK.from_particles`) reading its inputs clamped
+    to ``input_range``; its objectives are the mean over the configured start poses of each episode's
+    normalised objectives times its interpretability factor (``config.pressure``).
+    Deterministic: the same particles give the same values.
     """
 
     def __init__(
@@ -161,15 +207,17 @@ class WallFollowProblem:
         source: InputSource | None = None,
         config: RolloutConfig | None = None,
         shoulders: bool = False,
+        input_range: tuple[float, float] | None = None,
     ) -> None:
         self.world = world
         self.source = source or LidarInput()
         self.config = config or RolloutConfig()
         self.shoulders = shoulders
+        self.input_range = input_range
         self.evaluations = 0
 
     def __call__(self, particles: np.ndarray) -> np.ndarray:
-        swarm = TSK.from_particles(np.atleast_2d(particles), shoulders=self.shoulders)
+        swarm = TSK.from_particles(np.atleast_2d(particles), shoulders=self.shoulders, input_range=self.input_range)
         res = rollout(swarm, self.world, self.source, self.config)
-        self.evaluations += len(particles) * self.config.n_starts
-        return res.mean_normalised
+        self.evaluations += len(particles) * (self.config.n_starts + self.config.random_starts)
+        return res.mean_scaled

@@ -9,10 +9,20 @@ Writes, in the output folder:
 - ``training.json``: every parameter, the seed, the selection and its verification;
 - ``checkpoint.npz`` while running (``resume=True`` continues from it).
 
+**Input universe.** ``input_mode="saturate"`` (the default) clamps every input to [0, lidar range]
+(3 m): the sentinel 10 of an out-of-range sector reaches the rules as 3 m, so the inputs are
+continuous in the distance and the rules (centres in [0, 3] m, widths in [0.3, 1.5] m) can cover
+them. ``input_mode="sentinel"`` is the paper's form (unclamped, centres [0, 5], widths [0.3, 1]).
+
+**Interpretability pressure.** Each episode's objectives are scaled by the factor of
+:class:`~xfuzzy.control.objectives.InterpretabilityPressure` (coverage of the visited inputs, swings
+and changes of the command), so the swarm is pushed towards rule bases that fire on what they see.
+
 **Picking one controller from the Pareto front.** Archive members are ranked by survival (f1), then by
 f2n + f3n (smooth and close). The top candidates are driven again for a full episode from every start
-pose of the world; the chosen controller is the first that survives them all, or the one surviving
-longest on average if none does. The s-metric is the hypervolume of the normalised objectives
+pose of the world; the chosen controller is the first that survives them all and meets the
+interpretability targets on every start (factor 1), else the first that survives them all, else the
+one surviving longest on average. The s-metric is the hypervolume of the normalised objectives
 (bounds [0, 1], reference point 1.1 after the conversion to minimisation; ``xfuzzy.optim.indicators``).
 """
 
@@ -39,6 +49,14 @@ OBJECTIVE_NAMES = ("f1n survival", "f2n smoothness", "f3n closeness")
 #: The fixed normalisation of the s-metric: every normalised objective lies in [0, 1].
 UNIT_NORMALIZATION = Normalization([0.0, 0.0, 0.0], [1.0, 1.0, 1.0])
 
+#: The ways the fuzzy inputs can be mapped (module doc); the first is the default.
+INPUT_MODES = ("saturate", "sentinel")
+#: Bounds of the trainable parameters per input mode.
+MODE_BOUNDS = {
+    "saturate": ParticleBounds(centres=(0.0, 3.0), widths=(0.3, 1.5)),
+    "sentinel": ParticleBounds(),  # the lab's: centres [0, 5], widths [0.3, 1]
+}
+
 
 @dataclass(frozen=True)
 class FNNTrainConfig:
@@ -46,10 +64,25 @@ class FNNTrainConfig:
 
     pso: PSOConfig = field(default_factory=PSOConfig)
     rollout: RolloutConfig = field(default_factory=lambda: RolloutConfig(max_steps=2000, n_starts=1))
-    bounds: ParticleBounds = field(default_factory=ParticleBounds)
+    input_mode: str = INPUT_MODES[0]  # "saturate" (clamp to the lidar range) or "sentinel" (the paper's)
+    bounds: ParticleBounds | None = None  # None: the input mode's bounds (MODE_BOUNDS)
     shoulders: bool = False
     verify_steps: int = 2000  # episode length of the verification of candidates
     verify_candidates: int = 10  # how many top archive members are verified
+
+    def __post_init__(self) -> None:
+        if self.input_mode not in INPUT_MODES:
+            raise ValueError(f"input_mode: expected one of {INPUT_MODES}, got {self.input_mode!r}")
+
+    @property
+    def input_range(self) -> tuple[float, float] | None:
+        """The universe the controller's inputs are clamped into (None: unclamped)."""
+        return (0.0, float(self.rollout.sim.lidar.max_range)) if self.input_mode == "saturate" else None
+
+    @property
+    def particle_bounds(self) -> ParticleBounds:
+        """The bounds of the trainable parameters."""
+        return self.bounds if self.bounds is not None else MODE_BOUNDS[self.input_mode]
 
 
 def rank_archive(objectives: np.ndarray) -> np.ndarray:
@@ -73,21 +106,27 @@ def select_controller(
         n_starts=len(all_starts),
         objectives=config.rollout.objectives,
         sim=config.rollout.sim,
+        pressure=config.rollout.pressure,
     )
-    swarm = TSK.from_particles(positions[order], shoulders=config.shoulders)
+    swarm = TSK.from_particles(positions[order], shoulders=config.shoulders, input_range=config.input_range)
     res = rollout(swarm, world, source, verify, starts=all_starts)
     checks = [
         {
             "archive_index": int(i),
             "steps": res.steps[r].tolist(),
             "survived_all": bool(np.all(res.steps[r] >= config.verify_steps)),
+            "meets_interpretability": bool(np.all(res.pressure[r] >= 1.0)),
+            "coverage": res.coverage[r].tolist(),
+            "swing_rate": res.swing_rate[r].tolist(),
+            "mean_abs_change": res.mean_abs_change[r].tolist(),
             "normalised": res.mean_normalised[r].tolist(),
         }
         for r, i in enumerate(order)
     ]
-    for c in checks:
-        if c["survived_all"]:
-            return c["archive_index"], checks
+    for wanted in (lambda c: c["survived_all"] and c["meets_interpretability"], lambda c: c["survived_all"]):
+        for c in checks:
+            if wanted(c):
+                return c["archive_index"], checks
     best = max(range(len(checks)), key=lambda r: (float(np.mean(checks[r]["steps"])), checks[r]["normalised"][2]))
     return checks[best]["archive_index"], checks
 
@@ -116,7 +155,9 @@ def train_fnn(
         seed: seed of the optimiser.
         resume: continue from ``out/checkpoint.npz``.
         initial: a pretrained controller given to the first particle (the paper's generalisation
-            experiment trains on in a new world from a pretrained controller).
+            experiment trains on in a new world from a pretrained controller); the bundle's
+            model.json then records it under ``metadata.initialised_from`` (pass its name in
+            ``metadata["initialised_from"]``; default "a given controller"). None: from scratch.
         progress: called after every generation.
         metadata: extra fields stored in the bundle's model.json.
         package: turns the chosen TSK into the model saved in ``bundle/`` (the hybrid controller
@@ -131,8 +172,10 @@ def train_fnn(
     source = source or LidarInput()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    problem = problem or WallFollowProblem(world, source, cfg.rollout, shoulders=cfg.shoulders)
-    lower, upper = cfg.bounds.arrays()
+    problem = problem or WallFollowProblem(
+        world, source, cfg.rollout, shoulders=cfg.shoulders, input_range=cfg.input_range
+    )
+    lower, upper = cfg.particle_bounds.arrays()
     init = None
     if initial is not None:
         init = np.clip(initial.to_particles().reshape(1, -1), lower, upper)
@@ -142,15 +185,21 @@ def train_fnn(
     train_seconds = time.perf_counter() - t0
     positions, objectives = result.archive.positions, result.archive.objectives
     chosen, checks = select_controller(positions, objectives, world, source, cfg)
-    controller = TSK.from_particles(positions[chosen : chosen + 1], shoulders=cfg.shoulders).controller(0)
+    controller = TSK.from_particles(
+        positions[chosen : chosen + 1], shoulders=cfg.shoulders, input_range=cfg.input_range
+    ).controller(0)
     meta = {
         "inputs": source.name,
         "trained_in": world.name,
         "seed": seed,
+        "input_mode": cfg.input_mode,
+        "interpretability_pressure": asdict(cfg.rollout.pressure),
         "objectives": list(OBJECTIVE_NAMES),
         "archive_objectives": objectives[chosen].tolist(),
         **(metadata or {}),
     }
+    # from scratch (None) unless a controller seeded the swarm; the caller may name it
+    meta["initialised_from"] = None if initial is None else (meta.get("initialised_from") or "a given controller")
     if package is None:
         save_bundle(controller, out / "bundle", metadata=meta, input_range=(0.0, 10.0))
     else:
@@ -171,6 +220,9 @@ def train_fnn(
         "world": world.name,
         "inputs": source.name,
         "seed": seed,
+        "input_mode": cfg.input_mode,
+        "input_range": None if cfg.input_range is None else list(cfg.input_range),
+        "initialised_from": meta["initialised_from"],
         "config": _jsonable(asdict(cfg)),
         "train_seconds": round(train_seconds, 2),
         "episode_evaluations": int(problem.evaluations),
@@ -179,7 +231,8 @@ def train_fnn(
         "chosen": {"archive_index": chosen, "objectives": objectives[chosen].tolist()},
         "verification": checks,
         "selection_rule": "rank by f1, then f2n + f3n; first of the top candidates that survives a full "
-        "episode from every start pose, else the longest-surviving",
+        "episode from every start pose and meets the interpretability targets on each, else the first "
+        "that survives every start, else the longest-surviving",
     }
     write_json_atomic(out / "training.json", summary)
     return summary

@@ -18,6 +18,14 @@ as the same float64). The engine they describe is the TSK of ``tsk`` (eqs. 2-4):
   ``GaussianProduct -inf sigma m sigma``; the left or right half is the same Gaussian as above and
   the other side is identically 1, which is the shoulder's definition.
 
+- The input universe: a controller with ``input_range`` (``tsk``) is written with that ``range`` and
+  ``lock-range: true`` on every input, so FuzzyLite clamps each input into it exactly as xfuzzy does and
+  every firing strength can be recomputed from the file alone; :func:`from_fll` reads it back. Without
+  one, ``lock-range`` is false and the informational range spans the rules and [0, sentinel].
+- Underflow: where every rule's firing strength underflows in float64 (inputs far from every rule,
+  narrow widths), FuzzyLite's weighted average is 0 / 0 (NaN) or loses precision, while xfuzzy
+  evaluates eq. 3 exactly in log space (``tsk``); the exported description says so.
+
 The comparison against pyfuzzylite's own engine lives in ``tests/xfuzzy/fuzzy/test_export.py``.
 """
 
@@ -28,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sim2d.config import SENTINEL
 from xfuzzy.fuzzy.labels import rule_table
 from xfuzzy.fuzzy.tsk import TSK, shoulder_masks
 
@@ -66,11 +75,19 @@ def _check_exportable(tsk: TSK) -> None:
 
 
 def _ranges(tsk: TSK, input_range: tuple[float, float] | None) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Informational ranges: inputs default to the rules' span m +- 3 s; the output spans the consequents."""
-    if input_range is None:
+    """Input and output ranges: the inputs' is the controller's universe (``tsk.input_range``) if it has
+    one, else ``input_range``, else the rules' span m +- 3 s together with [0, sentinel]; the output
+    spans the consequents."""
+    if tsk.input_range is not None:
+        if input_range is not None and tuple(map(float, input_range)) != tsk.input_range:
+            raise ValueError(
+                f"input_range {tuple(input_range)} differs from the controller's own universe {tsk.input_range}"
+            )
+        input_range = tsk.input_range
+    elif input_range is None:
         input_range = (
-            float(np.min(tsk.centres - 3 * tsk.widths)),
-            float(np.max(tsk.centres + 3 * tsk.widths)),
+            min(0.0, float(np.min(tsk.centres - 3 * tsk.widths))),
+            max(SENTINEL, float(np.max(tsk.centres + 3 * tsk.widths))),
         )
     lo, hi = float(np.min(tsk.consequents)), float(np.max(tsk.consequents))
     if lo == hi:  # a range must not be empty
@@ -95,7 +112,9 @@ def to_fll(tsk: TSK, *, name: str = "xfuzzy_tsk", input_range: tuple[float, floa
     Arguments:
         tsk: one controller (not a swarm).
         name: the engine's name.
-        input_range: the inputs' informational ``range`` (metres); default the rules' span m +- 3 s.
+        input_range: the inputs' ``range`` (metres) of a controller without a universe of its own
+            (informational, ``lock-range: false``); default the rules' span m +- 3 s with [0, sentinel].
+            A controller with ``input_range`` is written with its universe and ``lock-range: true``.
 
     >>> tsk = TSK(centres=[[0.5, 2.0]], widths=[[1.0, 0.5]], consequents=[-0.3])
     >>> print(to_fll(tsk).splitlines()[6])
@@ -107,11 +126,19 @@ def to_fll(tsk: TSK, *, name: str = "xfuzzy_tsk", input_range: tuple[float, floa
     lines = [
         f"Engine: {name}",
         "  description: zero-order Takagi-Sugeno controller written by xfuzzy; "
-        f"mu = exp(-((x - m) / s)^2) as Gaussian m sigma with sigma = s / sqrt(2); shoulders={tsk.shoulders}",
+        f"mu = exp(-((x - m) / s)^2) as Gaussian m sigma with sigma = s / sqrt(2); shoulders={tsk.shoulders}; "
+        + (
+            "inputs are clamped to their range (lock-range) before the rules read them; "
+            if tsk.input_range is not None
+            else "inputs are not clamped; "
+        )
+        + "where every firing strength underflows in float64 FuzzyLite may return nan or lose precision, "
+        "xfuzzy evaluates eq. 3 exactly in log space",
     ]
+    lock = "true" if tsk.input_range is not None else "false"
     for j, var in enumerate(tsk.input_names):
         lines += [f"InputVariable: {var}", "  enabled: true", f"  range: {_num(in_lo)} {_num(in_hi)}"]
-        lines.append("  lock-range: false")
+        lines.append(f"  lock-range: {lock}")
         for i in range(tsk.n_rules):
             m, s = float(tsk.centres[i, j]), float(tsk.widths[i, j])
             sigma = _num(gaussian_sigma(s))
@@ -223,6 +250,9 @@ class _Term:
 class _Variable:
     name: str
     terms: dict[str, _Term] = field(default_factory=dict)
+    range: tuple[float, float] | None = None
+    lock_range: bool = False
+    range_text: tuple[str, int] | None = None
 
 
 def _parse_comment(comment: str) -> dict[str, float]:
@@ -271,6 +301,27 @@ def _antecedent(term: _Term, var: str) -> tuple[float, float, str]:
     if s_exact is not None and gaussian_sigma(s_exact) == sigma and term.comment.get("m", m) == m:
         return m, s_exact, shoulder  # the writer's exact width
     return m, sigma * _SQRT2, shoulder
+
+
+def _input_setting(var: _Variable, key: str, value: str, line: int) -> None:
+    """Read an input's ``lock-range: true|false`` and, where it is locked, its ``range: lo hi``.
+
+    An unlocked range is informational (FuzzyLite does not use it to evaluate) and is not checked."""
+    if key == "lock-range":
+        if value not in ("true", "false"):
+            raise _fll_error(line, f"lock-range must be true or false; got {value!r}")
+        var.lock_range = value == "true"
+    else:
+        var.range_text = (value, line)
+    if var.lock_range and var.range_text is not None:
+        text, where = var.range_text
+        try:
+            lo, hi = (float(p) for p in text.split())
+        except ValueError:
+            raise _fll_error(where, f"range must be two numbers 'lo hi'; got {text!r}") from None
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise _fll_error(where, f"a locked range must be finite with lo < hi; got {text!r}")
+        var.range = (lo, hi)
 
 
 def _parse_rule(text: str, line: int) -> tuple[dict[str, str], str, str]:
@@ -345,6 +396,8 @@ def from_fll(text: str) -> TSK:
             if parts[0] in var.terms:
                 raise _fll_error(number, f"term {parts[0]!r} defined twice in {var.name!r}")
             var.terms[parts[0]] = _Term(parts[1], values, _parse_comment(comment), number)
+        elif key in ("range", "lock-range") and section == "InputVariable":
+            _input_setting(inputs[-1], key, value, number)
         elif key == "rule" and section == "RuleBlock":
             rules.append((*_parse_rule(value, number), number))
         elif key in settings and section in ("RuleBlock", "OutputVariable"):
@@ -386,7 +439,11 @@ def from_fll(text: str) -> TSK:
             raise _fll_error(line, f"output term {out_term!r} must be a 'Constant value' term")
         consequents[i] = constant.values[0]
     shoulders = bool((shoulder != "").any())
-    tsk = TSK(centres, widths, consequents, tuple(names), output.name, shoulders)
+    locked = {v.range for v in inputs if v.lock_range}
+    if locked and (len(locked) > 1 or not all(v.lock_range for v in inputs) or None in locked):
+        raise ValueError("FuzzyLite text: lock-range must be true on every input or on none, with one common range")
+    universe = next(iter(locked)) if locked else None
+    tsk = TSK(centres, widths, consequents, tuple(names), output.name, shoulders, universe)
     if shoulders and not np.array_equal(shoulder, _shoulder(tsk)):
         raise ValueError(
             "FuzzyLite text: shoulder terms must sit, in every rule, on the input with the largest centre "

@@ -1,10 +1,20 @@
 """Linguistic labels of a TSK rule base and its rule table in the paper's Table II form.
 
-Each antecedent is named by its centre m (metres): ``VS`` (VeryShort) for m < 0, ``S`` (Short)
-for 0 <= m < 2, ``M`` (Medium) for 2 <= m < 4 and ``H`` (High) for m >= 4; the bounds are fields of
-:class:`LabelScale`. An antecedent prints as ``LABEL(centre, width)``; a rule prints as
-``IF S1 is S(0.60, 1.20) AND ... THEN steer = -0.30``. With shoulders (see ``tsk``), the input that
-keeps mu = 1 above its centre prints ``... or above`` and the one below its centre ``... or below``.
+The label scale cuts the distance axis into ``VS`` (VeryShort) < ``short_from`` <= ``S`` (Short)
+< ``medium_from`` <= ``M`` (Medium) < ``high_from`` <= ``H`` (High) (metres; fields of
+:class:`LabelScale`). The paper's scale (0 / 2 / 4 m, Table II) is the default for a controller
+without an input universe. A controller whose inputs are clamped to a universe ``[lo, hi]`` (the
+default since the inputs saturate at the lidar's 3 m range) gets the universe cut in thirds
+(:meth:`LabelScale.for_universe`: 0 / 1 / 2 m for [0, 3]), since the paper's ``H`` (>= 4 m) would lie
+outside every reading.
+
+An antecedent gets the label of the interval that holds the largest share of its membership
+function's mass (the integral of mu over the interval, within the universe where there is one,
+shoulders included), not of its centre alone: a wide function centred at 1.9 m whose mass lies
+mostly above 2 m is ``M``. :func:`label_by_mass` computes it. An antecedent prints as
+``LABEL(centre, width)``; a rule prints as ``IF S1 is S(0.60, 1.20) AND ... THEN steer = -0.30``.
+With shoulders (see ``tsk``), the input that keeps mu = 1 above its centre prints ``... or above``
+and the one below its centre ``... or below``.
 
 The table is plain data (:meth:`RuleTable.to_dict` gives JSON-ready dicts and lists); rendering to
 text or Markdown is a convenience for the CLI and the reports.
@@ -52,6 +62,25 @@ class LabelScale:
         if centre < self.high_from:
             return "M"
         return "H"
+
+    @classmethod
+    def for_universe(cls, lo: float, hi: float) -> LabelScale:
+        """The universe [lo, hi] cut in thirds: S, M, H (VS lies below the universe).
+
+        >>> LabelScale.for_universe(0.0, 3.0)
+        LabelScale(short_from=0.0, medium_from=1.0, high_from=2.0)
+        """
+        third = (hi - lo) / 3.0
+        return cls(float(lo), float(lo + third), float(lo + 2 * third))
+
+    def intervals(self) -> tuple[tuple[str, float, float], ...]:
+        """The labels with their intervals [from, to) on the real line."""
+        return (
+            ("VS", -math.inf, self.short_from),
+            ("S", self.short_from, self.medium_from),
+            ("M", self.medium_from, self.high_from),
+            ("H", self.high_from, math.inf),
+        )
 
     def to_dict(self) -> dict[str, float]:
         """Return the bounds as a plain dict."""
@@ -204,11 +233,71 @@ class RuleTable:
         )
 
 
+def default_scale(tsk: TSK) -> LabelScale:
+    """The label scale of a controller: its universe in thirds if it has one, else the paper's."""
+    return LabelScale() if tsk.input_range is None else LabelScale.for_universe(*tsk.input_range)
+
+
+def label_by_mass(
+    centre: float,
+    width: float,
+    scale: LabelScale,
+    universe: tuple[float, float] | None = None,
+    shoulder: str | None = None,
+) -> str:
+    """The label whose interval holds the largest share of the membership function's mass.
+
+    The mass of mu = exp(-((d - m) / s)^2) on [a, b] is ``s sqrt(pi) / 2 (erf((b - m) / s) -
+    erf((a - m) / s))``; a shoulder adds the flat part (mu = 1) on its side. Without a universe the
+    function is integrated over m +- 4 s, except that a lower shoulder's flat side stops at 0 m (no
+    distance is negative). Ties go to the label of the centre.
+
+    A function centred at 1.8 m that stays at 1 above its centre (a shoulder) has most of its mass in
+    [2, 3] within the universe [0, 3], so it is Medium, not Short:
+
+    >>> scale = LabelScale()
+    >>> label_by_mass(1.8, 0.5, scale), label_by_mass(1.8, 0.5, scale, (0.0, 3.0), "above")
+    ('S', 'M')
+    """
+    m, s = float(centre), float(width)
+    if universe is not None:
+        lo, hi = universe
+    else:
+        lo, hi = m - 4 * s, m + 4 * s
+        if shoulder in ("below", "both"):
+            lo = max(lo, min(0.0, m))
+
+    def mass(a: float, b: float) -> float:
+        a, b = max(a, lo), min(b, hi)
+        if a >= b:
+            return 0.0
+        total = 0.0
+        flat_above = shoulder in ("above", "both")
+        flat_below = shoulder in ("below", "both")
+        ga, gb = a, b  # the Gaussian part
+        if flat_above and b > m:
+            total += b - max(a, m)
+            gb = min(b, m)
+        if flat_below and a < m:
+            total += min(b, m) - a
+            ga = max(a, m)
+        if ga < gb:
+            total += s * math.sqrt(math.pi) / 2 * (math.erf((gb - m) / s) - math.erf((ga - m) / s))
+        return total
+
+    masses = {name: mass(a, b) for name, a, b in scale.intervals()}
+    own = scale.label(min(max(m, lo), hi))
+    best = max(masses.values())
+    if masses[own] >= best:
+        return own
+    return max(masses, key=lambda k: masses[k])
+
+
 def rule_table(tsk: TSK, scale: LabelScale | None = None) -> RuleTable:
-    """Return the rule table (Table II) of one controller."""
+    """Return the rule table (Table II) of one controller; labels by mass (:func:`label_by_mass`)."""
     if tsk.is_swarm:
         raise ValueError("rule_table needs one controller; use tsk.controller(p) for a swarm member")
-    scale = scale if scale is not None else LabelScale()
+    scale = scale if scale is not None else default_scale(tsk)
     above, below = shoulder_masks(tsk.centres)  # (R, n)
     rows = []
     for i in range(tsk.n_rules):
@@ -220,7 +309,8 @@ def rule_table(tsk: TSK, scale: LabelScale | None = None) -> RuleTable:
                     (bool(above[i, j]), bool(below[i, j]))
                 )
             m, s = float(tsk.centres[i, j]), float(tsk.widths[i, j])
-            antecedents.append(Antecedent(name, scale.label(m), m, s, shoulder))
+            label = label_by_mass(m, s, scale, tsk.input_range, shoulder)
+            antecedents.append(Antecedent(name, label, m, s, shoulder))
         rows.append(RuleRow(i + 1, tuple(antecedents), float(tsk.consequents[i])))
     return RuleTable(tsk.input_names, tsk.output_name, tuple(rows), scale, tsk.shoulders)
 

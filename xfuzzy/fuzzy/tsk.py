@@ -25,6 +25,13 @@ strengths cannot tell apart share the weight equally. The output is never NaN fo
 (it is always a convex combination of the consequents), and neither is ``input_gradient``; NaN or
 infinite inputs raise ``ValueError``.
 
+Input universe (``input_range``, optional). A controller may carry the closed interval its inputs
+live in, ``(lo, hi)``; every input is then clamped into it before eq. 2, exactly as FuzzyLite's
+``lock-range: true`` does. With the lidar's 3 m range as ``hi``, an out-of-range sector (which reads
+the sentinel 10) and a sector that reads just under 3 m both reach the rules as about 3 m: the
+input is continuous in the distance and lies where the membership functions can cover it
+(``docs/method.md``, "Input universe"). ``None`` (the paper's form) passes inputs through unchanged.
+
 One implementation serves one controller and a swarm of P controllers, in numpy (float64) and in
 torch (any floating dtype, differentiable with autograd):
 
@@ -260,6 +267,8 @@ class TSK:
         input_names: one name per input (identifiers); default S1..Sn.
         output_name: the output's name (an identifier); default "steer".
         shoulders: whether the per-rule lab-style shoulders are used (module doc); default False.
+        input_range: ``(lo, hi)``, the input universe every input is clamped into before eq. 2
+            (FuzzyLite's ``lock-range``; module doc); default None (no clamping, the paper's form).
 
     The arrays are copied to read-only float64. Evaluation methods accept numpy array-likes (float64
     results) or torch tensors (results in the tensor's dtype and device, differentiable).
@@ -282,6 +291,7 @@ class TSK:
     input_names: tuple[str, ...] = ()
     output_name: str = DEFAULT_OUTPUT_NAME
     shoulders: bool = False
+    input_range: tuple[float, float] | None = None
     _above: BoolArray = field(init=False, repr=False)
     _below: BoolArray = field(init=False, repr=False)
 
@@ -307,8 +317,18 @@ class TSK:
                 raise ValueError(f"names must be ASCII identifiers (letters, digits, _); got {name!r}")
         if len(set(names)) != len(names) or self.output_name in names:
             raise ValueError(f"input and output names must be distinct; got {names} and {self.output_name!r}")
+        universe = None
+        if self.input_range is not None:
+            try:
+                lo, hi = (float(v) for v in self.input_range)
+            except (TypeError, ValueError):
+                raise ValueError(f"input_range must be (lo, hi) numbers; got {self.input_range!r}") from None
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ValueError(f"input_range must be finite with lo < hi; got {self.input_range!r}")
+            universe = (lo, hi)
         above, below = shoulder_masks(m)
         for attr, value in (
+            ("input_range", universe),
             ("centres", m),
             ("widths", s),
             ("consequents", a),
@@ -343,7 +363,8 @@ class TSK:
     def __repr__(self) -> str:
         return (
             f"TSK(n_rules={self.n_rules}, n_inputs={self.n_inputs}, swarm_size={self.swarm_size}, "
-            f"input_names={self.input_names}, output_name={self.output_name!r}, shoulders={self.shoulders})"
+            f"input_names={self.input_names}, output_name={self.output_name!r}, shoulders={self.shoulders}, "
+            f"input_range={self.input_range})"
         )
 
     def __eq__(self, other: object) -> bool:
@@ -353,6 +374,7 @@ class TSK:
             self.input_names == other.input_names
             and self.output_name == other.output_name
             and self.shoulders == other.shoulders
+            and self.input_range == other.input_range
             and all(np.array_equal(getattr(self, k), getattr(other, k)) for k in ("centres", "widths", "consequents"))
         )
 
@@ -369,6 +391,7 @@ class TSK:
         input_names: Sequence[str] = (),
         output_name: str = DEFAULT_OUTPUT_NAME,
         shoulders: bool = False,
+        input_range: tuple[float, float] | None = None,
     ) -> TSK:
         """Build one controller from a particle (D,) or a swarm from a particle matrix (P, D).
 
@@ -380,7 +403,7 @@ class TSK:
         if x.ndim not in (1, 2):
             raise ValueError(f"particles must be (D,) or (P, D); got shape {x.shape}")
         m, s, a = particles_to_parameters(x, n_inputs)
-        return cls(m, s, a, tuple(input_names), output_name, shoulders)
+        return cls(m, s, a, tuple(input_names), output_name, shoulders, input_range)
 
     def to_particles(self) -> FloatArray:
         """Return the particle (D,) of one controller or the particle matrix (P, D) of a swarm."""
@@ -396,11 +419,14 @@ class TSK:
         swarm_size: int | None = None,
         bounds: ParticleBounds | None = None,
         shoulders: bool = False,
+        input_range: tuple[float, float] | None = None,
     ) -> TSK:
         """Draw a controller (or a swarm of ``swarm_size``) uniformly inside ``bounds``."""
         b = bounds if bounds is not None else ParticleBounds()
         x = b.sample(rng, 1 if swarm_size is None else swarm_size, n_rules, n_inputs)
-        return cls.from_particles(x[0] if swarm_size is None else x, n_inputs, shoulders=shoulders)
+        return cls.from_particles(
+            x[0] if swarm_size is None else x, n_inputs, shoulders=shoulders, input_range=input_range
+        )
 
     def controller(self, p: int) -> TSK:
         """Return controller p of a swarm as a TSK of its own."""
@@ -413,21 +439,35 @@ class TSK:
             self.input_names,
             self.output_name,
             self.shoulders,
+            self.input_range,
+        )
+
+    def with_input_range(self, input_range: tuple[float, float] | None) -> TSK:
+        """Return the same rule base reading its inputs clamped to ``input_range`` (None: unclamped)."""
+        return TSK(
+            self.centres,
+            self.widths,
+            self.consequents,
+            self.input_names,
+            self.output_name,
+            self.shoulders,
+            input_range,
         )
 
     @classmethod
     def stack(cls, controllers: Sequence[TSK]) -> TSK:
-        """Stack single controllers with the same names and shoulders into a swarm."""
+        """Stack single controllers with the same names, shoulders and input range into a swarm."""
         if not controllers or any(c.is_swarm for c in controllers):
             raise ValueError("stack needs a non-empty sequence of single controllers")
         first = controllers[0]
         for c in controllers:
-            if (c.input_names, c.output_name, c.shoulders) != (
+            if (c.input_names, c.output_name, c.shoulders, c.input_range) != (
                 first.input_names,
                 first.output_name,
                 first.shoulders,
+                first.input_range,
             ):
-                raise ValueError("stacked controllers must share input/output names and shoulders")
+                raise ValueError("stacked controllers must share input/output names, shoulders and input range")
         return cls(
             np.stack([c.centres for c in controllers]),
             np.stack([c.widths for c in controllers]),
@@ -435,6 +475,7 @@ class TSK:
             first.input_names,
             first.output_name,
             first.shoulders,
+            first.input_range,
         )
 
     # -- evaluation ---------------------------------------------------------------------------
@@ -468,6 +509,16 @@ class TSK:
 
     __call__ = output
 
+    def output_and_strongest(self, inputs: Any) -> tuple[Any, Any]:
+        """Return (output, log of the strongest rule's raw firing ``max_i log Phi_i``), shapes lead + batch.
+
+        One evaluation serves the command and the coverage of the visited input (``interpretability``).
+        """
+        xp, x, m, s, a, above, below = self._prepare(inputs)
+        log_phi = _log_firing(_standardised_distances(xp, x, m, s, above, below))
+        w = _normalised(xp, log_phi)
+        return (w * a).sum(-1), xp.amax(log_phi, -1)
+
     def infer(self, inputs: Any) -> Inference:
         """Evaluate once and return memberships, firing strengths (raw and normalised) and output."""
         xp, x, m, s, a, above, below = self._prepare(inputs)
@@ -485,7 +536,8 @@ class TSK:
     def input_gradient(self, inputs: Any) -> Any:
         """Return d steer / d S_j analytically, shape lead + batch + (n,) (the inputs' shape).
 
-        ``d y / d d_j = sum_i w_i (a_i - y) (-2 z_ij / s_ij)``; 0 where a shoulder holds mu at 1.
+        ``d y / d d_j = sum_i w_i (a_i - y) (-2 z_ij / s_ij)``; 0 where a shoulder holds mu at 1
+        and where ``d_j`` lies outside ``input_range`` (the clamp is flat there).
 
         >>> tsk = TSK(centres=[[0.0], [2.0]], widths=[[1.0], [1.0]], consequents=[1.0, -1.0])
         >>> float(tsk.input_gradient([1.0])[0])  # w = 1/2 each: -(2 * 1 + 2 * 1) / 2
@@ -495,7 +547,21 @@ class TSK:
         z = _standardised_distances(xp, x, m, s, above, below)
         w = _normalised(xp, _log_firing(z))
         y = (w * a).sum(-1)
-        return _gradient(z, s, w, a, y, _z_cap(xp, x, self.n_inputs))
+        grad = _gradient(z, s, w, a, y, _z_cap(xp, x, self.n_inputs))
+        if self.input_range is not None:
+            raw = inputs if xp is not np else np.asarray(inputs, dtype=np.float64)
+            lo, hi = self.input_range
+            grad = grad * ((raw >= lo) & (raw <= hi))
+        return grad
+
+    def clamp_inputs(self, inputs: ArrayLike) -> FloatArray:
+        """Return the inputs as the rules read them: clamped to ``input_range`` (unchanged if None).
+
+        >>> TSK([[1.0]], [[1.0]], [0.0], input_range=(0.0, 3.0)).clamp_inputs([[10.0], [2.5], [-1.0]]).ravel()
+        array([3. , 2.5, 0. ])
+        """
+        x = np.asarray(inputs, dtype=np.float64)
+        return x if self.input_range is None else np.clip(x, *self.input_range)
 
     # -- plumbing -----------------------------------------------------------------------------
 
@@ -522,6 +588,8 @@ class TSK:
                 f"inputs must be finite: NaN or inf at index {tuple(int(i) for i in bad[0])} "
                 f"({len(bad)} value(s) in all)"
             )
+        if self.input_range is not None:  # FuzzyLite's lock-range: the rules read the clamped value
+            x = xp.clip(x, *self.input_range)
         k = x.ndim - 1 - len(lead)  # number of batch axes
         shape = lead + (1,) * k
         m = self.centres.reshape(shape + self.centres.shape[-2:])  # lead + (1,)*k + (R, n)

@@ -13,7 +13,7 @@ from xfuzzy.optim.movbpso import PSOConfig
 
 SMALL = FNNTrainConfig(
     pso=PSOConfig(n_particles=16, n_generations=6),
-    rollout=RolloutConfig(max_steps=400, n_starts=2),
+    rollout=RolloutConfig(max_steps=400, n_starts=2, random_starts=2),
     verify_steps=600,
     verify_candidates=5,
 )
