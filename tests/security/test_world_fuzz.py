@@ -1,7 +1,10 @@
-"""Property-based: any malformed world file gets a one-line WorldError naming the file, never a traceback."""
+"""Property-based: a mutated world file either loads to a valid world that round-trips (to_dict, save, load,
+equal) or is refused with a one-line WorldError naming the file and the field; never a traceback."""
 
 import json
 import math
+import re
+from pathlib import Path
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -32,13 +35,48 @@ junk = st.recursive(
 )
 
 
+_DELETE = object()
+
+
 def _mutate(data: dict, path: list, value) -> dict:
     d = json.loads(json.dumps(data))
     node = d
     for key in path[:-1]:
         node = node[key]
-    node[path[-1]] = value
+    if value is _DELETE:
+        if isinstance(node, dict):
+            node.pop(path[-1], None)
+        else:
+            del node[path[-1]]
+    else:
+        node[path[-1]] = value
     return d
+
+
+#: Fields checked against others: a mutated bounds can put an obstacle or a start pose outside them, a
+#: mutated obstacle can cover a start pose, a mutated wall height is every obstacle's default height.
+_RELATED = {
+    "bounds": {"bounds", "obstacles", "start_poses"},
+    "obstacles": {"obstacles", "start_poses"},
+    "wall_height": {"wall_height", "obstacles"},
+    "outer_walls": {"outer_walls", "start_poses"},
+}
+
+
+def _field_named(msg: str) -> str:
+    """The top-level field a WorldError message names (``field 'obstacles[0].polygon'`` -> obstacles)."""
+    match = re.search(r": field '([^']+)': ", msg)
+    assert match, msg
+    return re.split(r"[.\[]", match.group(1))[0]
+
+
+def _round_trips(world: World, tmp: Path) -> None:
+    """A loaded world saved as a file again loads to the same world (World has no ==: compare to_dict)."""
+    again = tmp / "again.json"
+    again.write_text(json.dumps(world.to_dict()))
+    reloaded = load_world(again)
+    assert reloaded.to_dict() == world.to_dict()
+    assert World.from_dict(world.to_dict()).to_dict() == world.to_dict()
 
 
 paths = st.sampled_from(
@@ -58,19 +96,22 @@ paths = st.sampled_from(
 )
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(path=paths, value=junk)
-def test_any_mutated_field_is_rejected_cleanly_or_accepted(tmp_path_factory, path, value):
-    p = tmp_path_factory.mktemp("w") / "world.json"
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(path=paths, value=junk | st.just(_DELETE))
+def test_any_mutated_field_is_refused_naming_it_or_round_trips(tmp_path_factory, path, value):
+    tmp = tmp_path_factory.mktemp("w")
+    p = tmp / "world.json"
     p.write_text(json.dumps(_mutate(BASE, path, value)))
     try:
         w = load_world(p)
     except WorldError as e:
         msg = str(e)
-        assert str(p) in msg and "\n" not in msg and len(msg) < 400
+        assert msg.startswith(f"{p}: field '") and "\n" not in msg and len(msg) < 400, msg
+        assert _field_named(msg) in _RELATED.get(path[0], {path[0]}), (msg, path)
         return
-    # accepted: it must then be a usable world
-    assert len(w.segments) > 0 and all(math.isfinite(v) for v in w.bounds)
+    # accepted: a usable world that round-trips
+    assert len(w.segments) > 0 and all(math.isfinite(v) for v in w.bounds) and w.start_poses
+    _round_trips(w, tmp)
 
 
 @settings(max_examples=100, deadline=None)
@@ -81,7 +122,7 @@ def test_arbitrary_text_is_rejected_cleanly(tmp_path_factory, text):
     try:
         load_world(p)
     except WorldError as e:
-        assert "\n" not in str(e)
+        assert str(e).startswith(str(p)) and "\n" not in str(e), str(e)
 
 
 def test_huge_dimensions_and_nan_are_refused():
