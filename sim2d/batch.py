@@ -14,7 +14,7 @@ from sim2d.camera import Camera
 from sim2d.config import SimConfig
 from sim2d.physics import RobotSpace
 from sim2d.robot import body_velocity, wheel_speeds
-from sim2d.sensors import Failure, LidarReading, check_failure, read_aux, read_lidar
+from sim2d.sensors import Failure, LidarReading, Sensors, check_failure
 from sim2d.world import World
 
 
@@ -43,6 +43,8 @@ class BatchSim:
         world: the world.
         poses: (N, 3) start poses.
         config: robot, sensor, failure and camera settings.
+        backend: the ray caster of the lidar and auxiliary sensor ("numpy", the reference, or "numba";
+            default :func:`sim2d.raycast.default_backend`). Both give the same readings.
 
     >>> from sim2d.world import load_world
     >>> w = load_world("train")
@@ -52,9 +54,12 @@ class BatchSim:
     ((3, 8), True)
     """
 
-    def __init__(self, world: World, poses: np.ndarray, config: SimConfig | None = None) -> None:
+    def __init__(
+        self, world: World, poses: np.ndarray, config: SimConfig | None = None, *, backend: str | None = None
+    ) -> None:
         self.world = world
         self.config = config or SimConfig()
+        self.sensors = Sensors(world.segments, self.config.lidar, self.config.aux, backend)
         self._camera: Camera | None = None
         self.reset(poses)
 
@@ -83,19 +88,19 @@ class BatchSim:
         """Sense at the current poses. Robots that had already failed keep their last readings
         (they do not move), so only the running ones are ray cast."""
         cfg = self.config
-        segs = self.world.segments
+        sensors = self.sensors
         if previous is None or self.alive.all():
-            lidar = read_lidar(self.poses, segs, cfg.lidar)
-            aux = read_aux(self.poses, segs, cfg.aux)
+            lidar = sensors.lidar(self.poses)
+            aux = sensors.aux(self.poses)
         else:
             run = np.flatnonzero(self.alive)
-            fresh = read_lidar(self.poses[run], segs, cfg.lidar)
+            fresh = sensors.lidar(self.poses[run])
             ranges, sectors = previous.lidar.ranges.copy(), previous.lidar.sectors.copy()
             in_range = previous.lidar.in_range.copy()
             ranges[run], sectors[run], in_range[run] = fresh.ranges, fresh.sectors, fresh.in_range
             lidar = LidarReading(ranges, sectors, in_range)
             aux = previous.aux.copy()
-            aux[run] = read_aux(self.poses[run], segs, cfg.aux)
+            aux[run] = sensors.aux(self.poses[run])
         failure = check_failure(lidar.sectors, contact, cfg.failure)
         if previous is not None:  # a failed robot stays failed for the reason it failed
             done = ~self.alive

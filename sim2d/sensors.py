@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim2d.config import AuxSensorConfig, FailureConfig, LidarConfig
-from sim2d.raycast import cast_rays, chunk_rays, rotated_directions
+from sim2d.raycast import BeamCaster, Walls, as_walls, cast_beams
 
 
 @dataclass(frozen=True)
@@ -33,24 +33,6 @@ class LidarReading:
         return self.sectors[:, :4]
 
 
-def _cast(poses: np.ndarray, rel_angles: np.ndarray, segments: np.ndarray, max_range: float) -> np.ndarray:
-    """Ranges (N, B) of B beams at ``rel_angles`` on N robots (``inf`` beyond ``max_range``).
-
-    Robots go in groups small enough that no temporary outgrows the ray caster's chunk, so no
-    (N * B)-sized array is allocated (fresh large allocations are page-faulted on every step).
-    """
-    b = len(rel_angles)
-    out = np.empty((len(poses), b))
-    group = max(1, chunk_rays(len(segments)) // b)
-    for s in range(0, len(poses), group):
-        p = poses[s : s + group]
-        origins = np.repeat(p[:, :2], b, axis=0)  # (n*B, 2)
-        dirs = rotated_directions(p[:, 2], rel_angles)
-        dist, _ = cast_rays(origins, None, segments, max_range, dirs=dirs, with_segment=False)
-        out[s : s + group] = dist.reshape(len(p), b)
-    return out
-
-
 def sector_values(ranges: np.ndarray, cfg: LidarConfig) -> tuple[np.ndarray, np.ndarray]:
     """Sector minimum of beam ranges (N, n_beams) -> (values, in_range), each (N, n_sectors)."""
     mins = np.minimum.reduceat(ranges, np.asarray(cfg.sector_edges[:-1]), axis=1)
@@ -58,18 +40,59 @@ def sector_values(ranges: np.ndarray, cfg: LidarConfig) -> tuple[np.ndarray, np.
     return np.where(in_range, mins, cfg.sentinel), in_range
 
 
-def read_lidar(poses: np.ndarray, segments: np.ndarray, cfg: LidarConfig) -> LidarReading:
-    """Scan N robots at poses (N, 3) against wall segments (S, 4)."""
+def read_lidar(
+    poses: np.ndarray, segments: np.ndarray | Walls, cfg: LidarConfig, *, backend: str | None = None
+) -> LidarReading:
+    """Scan N robots at poses (N, 3) against wall segments (S, 4) (or :class:`~sim2d.raycast.Walls`).
+
+    ``backend`` picks the ray caster (:func:`sim2d.raycast.cast_beams`); both give the same ranges.
+    """
     poses = np.atleast_2d(poses)
-    ranges = _cast(poses, cfg.beam_angles, segments, cfg.max_range)
+    ranges = cast_beams(poses, cfg.beam_angles, segments, cfg.max_range, backend=backend)
     sectors, in_range = sector_values(ranges, cfg)
     return LidarReading(ranges, sectors, in_range)
 
 
-def read_aux(poses: np.ndarray, segments: np.ndarray, cfg: AuxSensorConfig) -> np.ndarray:
+def read_aux(
+    poses: np.ndarray, segments: np.ndarray | Walls, cfg: AuxSensorConfig, *, backend: str | None = None
+) -> np.ndarray:
     """SN1..SN4 for N robots, (N, 4) metres; a beam with no return reads ``cfg.max_range``."""
     poses = np.atleast_2d(poses)
-    return np.minimum(_cast(poses, cfg.angles, segments, cfg.max_range), cfg.max_range)
+    return np.minimum(cast_beams(poses, cfg.angles, segments, cfg.max_range, backend=backend), cfg.max_range)
+
+
+class Sensors:
+    """The lidar and the auxiliary sensor of robots in one world, prepared once (what :class:`BatchSim`
+    reads every step); :func:`read_lidar` and :func:`read_aux` give the same values.
+
+    >>> from sim2d.config import SimConfig
+    >>> from sim2d.world import load_world
+    >>> cfg = SimConfig()
+    >>> s = Sensors(load_world("train").segments, cfg.lidar, cfg.aux)
+    >>> s.lidar(np.array([[1.0, 1.0, 0.0]])).sectors.shape, s.aux(np.array([[1.0, 1.0, 0.0]])).shape
+    ((1, 8), (1, 4))
+    """
+
+    def __init__(
+        self,
+        segments: np.ndarray | Walls,
+        lidar: LidarConfig,
+        aux: AuxSensorConfig,
+        backend: str | None = None,
+    ) -> None:
+        walls = as_walls(segments)
+        self.lidar_cfg, self.aux_cfg = lidar, aux
+        self._lidar = BeamCaster(lidar.beam_angles, walls, lidar.max_range, backend)
+        self._aux = BeamCaster(aux.angles, walls, aux.max_range, backend)
+        self.backend = self._lidar.backend
+
+    def lidar(self, poses: np.ndarray) -> LidarReading:
+        ranges = self._lidar(np.atleast_2d(poses))
+        sectors, in_range = sector_values(ranges, self.lidar_cfg)
+        return LidarReading(ranges, sectors, in_range)
+
+    def aux(self, poses: np.ndarray) -> np.ndarray:
+        return np.minimum(self._aux(np.atleast_2d(poses)), self.aux_cfg.max_range)
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,10 @@
 import numpy as np
+import pytest
 
 from sim2d.batch import BatchSim, start_poses
 from sim2d.config import FailureConfig, RobotConfig, SimConfig
 from sim2d.follower import scripted_steer
+from sim2d.raycast import numba_available
 from sim2d.robot import body_velocity, wheel_speeds
 from sim2d.world import load_world
 
@@ -94,3 +96,24 @@ def test_failure_thresholds():
     obs = sim.step(np.zeros(2))
     assert np.array_equal(obs.poses[0], frozen)  # a failed robot stays put
     assert obs.failure.lost_wall[1]  # facing away from the block: S1 sees nothing near
+
+
+@pytest.mark.skipif(not numba_available(), reason="no numba")
+def test_numba_and_numpy_casters_give_the_same_trajectories():
+    """The compiled caster is the numpy reference's equal: same readings, so the same steps, contacts and
+    failures, bit for bit (robots driven into walls at a slant included)."""
+    for name, cfg in (("unseen_hex", None), ("train", SimConfig(failure=FailureConfig(collision_distance=0.0)))):
+        world = load_world(name)
+        poses = start_poses(world, 8) + np.random.default_rng(1).normal(0, 0.1, (8, 3))
+        runs = []
+        for backend in ("numpy", "numba"):
+            sim = BatchSim(world, poses, cfg, backend=backend)
+            assert sim.sensors.backend == backend
+            rng = np.random.default_rng(2)
+            rows, obs = [], sim.last
+            for _ in range(300):
+                obs = sim.step(scripted_steer(obs.lidar.sectors) + rng.normal(0, 1.0, 8))
+                rows.append(np.concatenate([obs.poses.ravel(), obs.lidar.ranges.ravel(), obs.aux.ravel(), obs.alive]))
+            runs.append(np.array(rows))
+        np.testing.assert_array_equal(runs[0], runs[1])
+        assert not runs[0][-1, -8:].all()  # some failed on the way
