@@ -74,58 +74,66 @@ class RobotSpace:
         self._rows = np.array([k for k, i in enumerate(native_ids) if int(i) in position_of], dtype=np.intp)
         self._order = np.array([position_of[int(i)] for i in native_ids if int(i) in position_of], dtype=np.intp)
         self._id_to_index = position_of
-        self._velocity_layout = pb.get_body_layout(_STEP_FIELDS)
-        self._state_layout = pb.get_body_layout(_STATE_FIELDS)
+        # Flat indices into the native records: robot i's (x, y, heading) and (vx, vy, w).
+        native_row = np.empty(self.n, dtype=np.intp)
+        native_row[self._order] = self._rows
+        state = pb.get_body_layout(_STATE_FIELDS)
+        p0, a0 = state[pb.BodyFields.POSITION][0], state[pb.BodyFields.ANGLE][0]
+        self._state_stride = state.float_stride
+        self._state_idx = native_row[:, None] * state.float_stride + np.array([p0, p0 + 1, a0])
+        vel = pb.get_body_layout(_STEP_FIELDS)
+        v0, w0 = vel[pb.BodyFields.VELOCITY][0], vel[pb.BodyFields.ANGULAR_VELOCITY][0]
+        self._vel_idx = native_row[:, None] * vel.float_stride + np.array([v0, v0 + 1, w0])
+        # One velocity record array, exported to pymunk once and rewritten in place every substep
+        # (rows of the static body stay 0).
+        self._vel_rec = np.zeros(self._n_native * vel.float_stride)
+        self._vel_buf = pb.Buffer()
+        self._vel_buf.set_float_buf(self._vel_rec)
+        self._vel = np.empty((self.n, 3))
         self._state_buf = pb.Buffer()
         self.contact = np.zeros(self.n, dtype=bool)
+        self._poses = self._read_state()
 
-    def state(self) -> np.ndarray:
-        """Current (N, 3) poses: x, y, heading (heading not wrapped)."""
+    def _read_state(self) -> np.ndarray:
         self._state_buf.clear()
         pb.get_space_bodies(self.space, _STATE_FIELDS, self._state_buf)
         rec = np.frombuffer(self._state_buf.float_buf(), dtype=np.float64)
-        rec = rec.reshape(self._n_native, self._state_layout.float_stride)[self._rows]
-        a0 = self._state_layout[pb.BodyFields.ANGLE][0]
-        p0 = self._state_layout[pb.BodyFields.POSITION][0]
-        out = np.empty((self.n, 3))
-        out[self._order, 0] = rec[:, p0]
-        out[self._order, 1] = rec[:, p0 + 1]
-        out[self._order, 2] = rec[:, a0]
-        return out
+        return rec[self._state_idx]
+
+    def state(self) -> np.ndarray:
+        """Current (N, 3) poses: x, y, heading (heading not wrapped)."""
+        return self._poses.copy()
 
     def step(self, speed: np.ndarray, yaw_rate: np.ndarray) -> np.ndarray:
         """Advance one control period with per-robot forward speed (m/s) and yaw rate (rad/s).
 
-        Returns the new (N, 3) poses. ``self.contact`` tells which robots touched a wall.
+        Returns the new (N, 3) poses. ``self.contact`` tells which robots touched a wall. The bodies
+        move only through this method (their poses are read back once per call).
         """
         speed = np.broadcast_to(np.asarray(speed, dtype=float), (self.n,))
         yaw_rate = np.broadcast_to(np.asarray(yaw_rate, dtype=float), (self.n,))
         h = self.cfg.control_period / self.cfg.substeps
-        stride = self._velocity_layout.float_stride
-        v0 = self._velocity_layout[pb.BodyFields.VELOCITY][0]
-        w0 = self._velocity_layout[pb.BodyFields.ANGULAR_VELOCITY][0]
         contact = np.zeros(self.n, dtype=bool)
         # Contacts push along the normal through the centre of the frictionless disc, so they never
         # turn it: the heading follows the commanded yaw rate exactly and need not be read back.
-        heading0 = self.state()[:, 2]
+        heading0 = self._poses[:, 2]
         # Over a substep the free robot moves along a circular arc; its chord points along the
         # mid-substep heading and is sinc(w h / 2) times the arc long. Driving the body straight along
         # that chord makes a free substep exact, whatever its length.
         chord = speed * np.sinc(yaw_rate * h / (2 * np.pi))  # np.sinc(x) = sin(pi x) / (pi x)
+        vel = self._vel
+        vel[:, 2] = yaw_rate
         for k in range(self.cfg.substeps):
             heading = heading0 + (k + 0.5) * h * yaw_rate  # mid-substep heading
-            rec = np.zeros((self._n_native, stride))
-            rows = self._rows
-            rec[rows, v0] = (chord * np.cos(heading))[self._order]
-            rec[rows, v0 + 1] = (chord * np.sin(heading))[self._order]
-            rec[rows, w0] = yaw_rate[self._order]
-            buf = pb.Buffer()
-            buf.set_float_buf(rec.tobytes())
-            pb.set_space_bodies(self.space, _STEP_FIELDS, buf)
+            np.multiply(chord, np.cos(heading), out=vel[:, 0])
+            np.multiply(chord, np.sin(heading), out=vel[:, 1])
+            self._vel_rec[self._vel_idx] = vel
+            pb.set_space_bodies(self.space, _STEP_FIELDS, self._vel_buf)
             self.space.step(h)
             contact |= self._touching()
         self.contact = contact
-        return self.state()
+        self._poses = self._read_state()
+        return self._poses.copy()
 
     def _touching(self) -> np.ndarray:
         buf = pb.Buffer()
