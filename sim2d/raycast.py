@@ -278,16 +278,38 @@ class BeamCaster:
             return out
         # Robots go in groups small enough that no temporary outgrows the ray caster's chunk, so no
         # (N * B)-sized array is allocated (fresh large allocations are page-faulted on every step).
+        if len(self.walls) == 0:
+            out.fill(np.inf)
+            return out
         g = self.group
-        for s in range(0, len(poses), g):
-            p = poses[s : s + g]
-            origins = np.repeat(p[:, :2], b, axis=0)  # (n*B, 2)
-            dirs = _rotate(ch[s : s + g], sh[s : s + g], self.ca, self.sa)
-            dist, _ = cast_rays(
-                origins, None, self.walls, self.max_range, dirs=dirs, with_segment=False, backend="numpy"
-            )
-            out[s : s + g] = dist.reshape(len(p), b)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            for s in range(0, len(poses), g):
+                c, sn = ch[s : s + g, None], sh[s : s + g, None]
+                dx = c * self.ca[None, :] - sn * self.sa[None, :]  # as _rotate
+                dy = sn * self.ca[None, :] + c * self.sa[None, :]
+                out[s : s + g] = self._beam_chunk(poses[s : s + g, :2], dx, dy)
         return out
+
+    def _beam_chunk(self, xy: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+        """:func:`_chunk` for n robots at ``xy`` (n, 2) with beam directions (n, B): the same
+        operations per pair, but the numerator of t, shared by a robot's beams, once per robot."""
+        w = self.walls
+        ax, ay, ex, ey = (v[:, :, None] for v in (w.ax, w.ay, w.ex, w.ey))  # (S, 1, 1)
+        rx = ax - xy[None, :, 0:1]  # (S, n, 1)
+        ry = ay - xy[None, :, 1:2]
+        tn = rx * ey - ry * ex
+        den = dx * ey - dy * ex  # (S, n, B)
+        inv = 1.0 / den
+        t = tn * inv
+        u = rx * dy - ry * dx
+        u *= inv
+        hit = np.abs(den) > w.parallel[:, :, None]
+        hit &= t > 0.0
+        hit &= u >= -END_TOL
+        hit &= u <= 1.0 + END_TOL
+        np.copyto(t, np.inf, where=~hit)
+        d = np.minimum.reduce(t, axis=0)
+        return np.where(d <= self.max_range, d, np.inf)
 
 
 def cast_beams(

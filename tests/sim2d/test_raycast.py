@@ -245,8 +245,17 @@ def test_fast_atan2_is_within_its_bound():
     assert max(err) < 2.5e-4  # the kernel widens angular extents by 1e-3 rad
 
 
-def test_backend_names():
+def test_backend_names(monkeypatch):
     assert resolve_backend("numpy") == "numpy"
     with pytest.raises(ValueError, match="backend"):
         resolve_backend("cuda")
-    assert BeamCaster(np.zeros(3), np.zeros((0, 4)), 1.0, "numpy")(np.zeros((2, 3))).shape == (2, 3)
+    monkeypatch.setenv("SIM2D_RAYCAST", "numpy")
+    assert resolve_backend(None) == "numpy"
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_no_walls_no_beams_no_robots(backend):
+    seg = np.array([[1.0, -1.0, 1.0, 1.0]])
+    assert np.all(np.isinf(BeamCaster(np.zeros(3), np.zeros((0, 4)), 1.0, backend)(np.zeros((2, 3)))))
+    assert BeamCaster(np.zeros(0), seg, 1.0, backend)(np.zeros((2, 3))).shape == (2, 0)
+    assert BeamCaster(np.zeros(3), seg, 1.0, backend)(np.zeros((0, 3))).shape == (0, 3)
