@@ -116,8 +116,9 @@ class BatchSim:
 
         Robots that have already failed do not move; the others count one more step survived.
         """
-        steer = np.broadcast_to(np.asarray(steer, dtype=float), (self.n,))
-        if not np.all(np.isfinite(steer)):
+        if not (type(steer) is np.ndarray and steer.dtype == np.float64 and steer.shape == (self.n,)):
+            steer = np.broadcast_to(np.asarray(steer, dtype=float), (self.n,))
+        if not np.isfinite(steer).all():
             raise ValueError("steer: every steering command must be finite")
         left, right = wheel_speeds(steer, self.config.robot)
         v, w = body_velocity(left, right, self.config.robot)

@@ -37,6 +37,13 @@ def build_static_space(world: World) -> pymunk.Space:
     return space
 
 
+def _vector(x: np.ndarray | float, n: int) -> np.ndarray:
+    """``x`` as a float64 vector (n,) (returned as is if it already is one)."""
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (n,):
+        return x
+    return np.broadcast_to(np.asarray(x, dtype=float), (n,))
+
+
 class RobotSpace:
     """N robot discs in one pymunk space over a world's walls, stepped together.
 
@@ -110,8 +117,7 @@ class RobotSpace:
         Returns the new (N, 3) poses. ``self.contact`` tells which robots touched a wall. The bodies
         move only through this method (their poses are read back once per call).
         """
-        speed = np.broadcast_to(np.asarray(speed, dtype=float), (self.n,))
-        yaw_rate = np.broadcast_to(np.asarray(yaw_rate, dtype=float), (self.n,))
+        speed, yaw_rate = _vector(speed, self.n), _vector(yaw_rate, self.n)
         h = self.cfg.control_period / self.cfg.substeps
         contact = np.zeros(self.n, dtype=bool)
         # Contacts push along the normal through the centre of the frictionless disc, so they never

@@ -33,9 +33,15 @@ class LidarReading:
         return self.sectors[:, :4]
 
 
-def sector_values(ranges: np.ndarray, cfg: LidarConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Sector minimum of beam ranges (N, n_beams) -> (values, in_range), each (N, n_sectors)."""
-    mins = np.minimum.reduceat(ranges, np.asarray(cfg.sector_edges[:-1]), axis=1)
+def sector_values(
+    ranges: np.ndarray, cfg: LidarConfig, starts: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sector minimum of beam ranges (N, n_beams) -> (values, in_range), each (N, n_sectors).
+
+    ``starts``: the first beam of each sector, ``cfg.sector_edges[:-1]`` (pass it to save building it).
+    """
+    first = np.asarray(cfg.sector_edges[:-1]) if starts is None else starts
+    mins = np.minimum.reduceat(ranges, first, axis=1)
     in_range = mins <= cfg.max_range
     return np.where(in_range, mins, cfg.sentinel), in_range
 
@@ -85,10 +91,11 @@ class Sensors:
         self._lidar = BeamCaster(lidar.beam_angles, walls, lidar.max_range, backend)
         self._aux = BeamCaster(aux.angles, walls, aux.max_range, backend)
         self.backend = self._lidar.backend
+        self._starts = np.asarray(lidar.sector_edges[:-1])
 
     def lidar(self, poses: np.ndarray) -> LidarReading:
         ranges = self._lidar(np.atleast_2d(poses))
-        sectors, in_range = sector_values(ranges, self.lidar_cfg)
+        sectors, in_range = sector_values(ranges, self.lidar_cfg, self._starts)
         return LidarReading(ranges, sectors, in_range)
 
     def aux(self, poses: np.ndarray) -> np.ndarray:
