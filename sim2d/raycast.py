@@ -18,6 +18,7 @@ whichever way rounding tilts it. :mod:`sim2d.raycast_numba` computes exactly the
 from __future__ import annotations
 
 import functools
+import math
 import os
 from typing import Any
 
@@ -76,6 +77,49 @@ def wall_table(segments: np.ndarray) -> np.ndarray:
     return out
 
 
+class WallGrid:
+    """A uniform grid over the walls: cell c (row-major, ``nx`` per row) lists, in ``items[starts[c] :
+    starts[c + 1]]``, the walls whose bounding box overlaps it. The compiled caster gathers a robot's
+    walls in range from the cells its range box overlaps, so gathering costs what is near, not what
+    is in the world. Worlds of at most ``MIN_WALLS`` walls get no grid (``nx == 0``)."""
+
+    MIN_WALLS = 48
+
+    def __init__(self, table: np.ndarray) -> None:
+        self.x0 = self.y0 = self.inv_cell = 0.0
+        self.nx = self.ny = 0
+        self.starts = np.zeros(1, dtype=np.int64)
+        self.items = np.zeros(0, dtype=np.int64)
+        s = len(table)
+        if s <= self.MIN_WALLS:
+            return
+        self.x0, self.y0 = float(table[:, 6].min()), float(table[:, 8].min())
+        w, h = float(table[:, 7].max()) - self.x0, float(table[:, 9].max()) - self.y0
+        cell = max(w, h, 1e-9) / math.ceil(math.sqrt(s))  # about one wall per cell in a square world
+        self.inv_cell = 1.0 / cell
+        self.nx = int(w * self.inv_cell) + 1
+        self.ny = int(h * self.inv_cell) + 1
+        # Boxes widened by 1e-9 m: a wall within rounding of a cell boundary is listed on both sides
+        # (a ray walking the cells may cross a boundary or corner a rounding error off).
+        i0, i1 = self.cell_range(table[:, 6] - 1e-9, table[:, 7] + 1e-9, self.nx, self.x0)
+        j0, j1 = self.cell_range(table[:, 8] - 1e-9, table[:, 9] + 1e-9, self.ny, self.y0)
+        cells = [
+            (j * self.nx + i, k) for k in range(s) for j in range(j0[k], j1[k] + 1) for i in range(i0[k], i1[k] + 1)
+        ]
+        pairs = np.array(sorted(cells), dtype=np.int64).reshape(-1, 2)
+        self.items = np.ascontiguousarray(pairs[:, 1])
+        counts = np.bincount(pairs[:, 0], minlength=self.nx * self.ny)
+        self.starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+
+    def cell_range(self, lo: np.ndarray, hi: np.ndarray, n: int, origin: float) -> tuple[np.ndarray, np.ndarray]:
+        """First and last cells (clipped to 0..n-1) of intervals [lo, hi] along one axis: the mapping
+        floor((p - origin) * inv_cell) that the kernel uses too (monotone, so overlapping intervals
+        share a cell)."""
+        a = np.clip(np.floor((lo - origin) * self.inv_cell), 0, n - 1).astype(np.int64)
+        b = np.clip(np.floor((hi - origin) * self.inv_cell), 0, n - 1).astype(np.int64)
+        return a, b
+
+
 class Walls:
     """A world's wall segments prepared once for casting (pass it wherever ``segments`` go).
 
@@ -93,6 +137,7 @@ class Walls:
         # (S, 1) columns for the numpy reference
         self.ax, self.ay, self.ex, self.ey = tab[:, 0:1], tab[:, 1:2], tab[:, 2:3], tab[:, 3:4]
         self.parallel = tab[:, 4:5]
+        self.grid = WallGrid(tab)
 
     def __len__(self) -> int:
         return len(self.segments)
@@ -272,8 +317,27 @@ class BeamCaster:
         if self.backend == "numba":
             x, y = np.ascontiguousarray(poses[:, 0]), np.ascontiguousarray(poses[:, 1])
             uniform = self.dphi != 0.0
+            grid = self.walls.grid
             _kernels().cast_beams(
-                x, y, ch, sh, self.ca, self.sa, uniform, self.phi0, self.dphi, self.max_range, self.walls.table, out
+                x,
+                y,
+                ch,
+                sh,
+                self.ca,
+                self.sa,
+                uniform,
+                self.phi0,
+                self.dphi,
+                self.max_range,
+                self.walls.table,
+                grid.x0,
+                grid.y0,
+                grid.inv_cell,
+                grid.nx,
+                grid.ny,
+                grid.starts,
+                grid.items,
+                out,
             )
             return out
         # Robots go in groups small enough that no temporary outgrows the ray caster's chunk, so no

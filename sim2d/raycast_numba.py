@@ -4,11 +4,15 @@ Per (ray, segment) pair the arithmetic is the reference's, operation for operati
 multiply-adds: numba compiles without ``fastmath``), so both give the same distances. What is faster:
 
 * :func:`cast_beams` reads B beams on each of N robots in one call. Per robot it keeps only the
-  walls whose bounding box and then whose closest point lie within range (culling), and when the
-  beams are evenly spaced in angle (the lidar) each wall is tested only against the beams within
+  walls whose bounding box and then whose closest point lie within range (culling; in a world with
+  a :class:`~sim2d.raycast.WallGrid` only the walls listed in the grid cells the range box
+  overlaps are looked at), and when the beams are evenly spaced in angle and many walls are near
+  (the lidar in a maze) each wall is tested only against the beams within
   its angular extent seen from the robot, widened by ``ANGLE_MARGIN`` and one beam each side
-  (the cheap arctangent used to find that extent is within 2e-4 rad). The cost per robot grows with
-  the number of walls near it that its beams cross, not with the number of walls in the world.
+  (the cheap arctangent used to find that extent is within 2e-4 rad). A few uneven beams (the
+  auxiliary sensor) in a world with a grid each walk the grid's cells instead, stopping at the
+  first cell with a hit. The cost per robot grows with the walls near it that its beams cross,
+  not with the number of walls in the world.
 * :func:`cast_rays` is the plain loop over rays and segments (the camera's rays).
 
 Kernels are compiled on first use and cached on disk next to this file where that is writable
@@ -104,6 +108,87 @@ def _span(lo: float, hi: float, phi0: float, dphi: float, b: int) -> tuple[int, 
 
 
 @_jit
+def _pair(w: np.ndarray, x: float, y: float, dx: float, dy: float) -> float:
+    """Distance t along the ray (x, y) + t (dx, dy) to wall row ``w``, ``inf`` for a miss (the reference's
+    arithmetic)."""
+    ex = w[2]
+    ey = w[3]
+    den = dx * ey - dy * ex
+    inv = 1.0 / den
+    rx = w[0] - x
+    ry = w[1] - y
+    t = (rx * ey - ry * ex) * inv
+    u = (rx * dy - ry * dx) * inv
+    if (abs(den) > w[4]) & (t > 0.0) & (u >= -END_TOL) & (u <= 1.0 + END_TOL):
+        return t
+    return np.inf
+
+
+@_jit
+def _march(
+    x: float,
+    y: float,
+    dx: float,
+    dy: float,
+    reach: float,
+    walls: np.ndarray,
+    gx0: float,
+    gy0: float,
+    inv_cell: float,
+    nx: int,
+    ny: int,
+    starts: np.ndarray,
+    items: np.ndarray,
+) -> float:
+    """First hit within ``reach`` of one ray, walking the grid's cells along it (Amanatides-Woo) and
+    stopping in the first cell that holds a hit nearer than the cell's far side."""
+    fx = (x - gx0) * inv_cell
+    fy = (y - gy0) * inv_cell
+    ci = math.floor(fx)
+    cj = math.floor(fy)
+    best = np.inf
+    if ci < 0 or cj < 0 or ci >= nx or cj >= ny:  # outside the grid: every wall
+        for j in range(walls.shape[0]):
+            best = min(best, _pair(walls[j], x, y, dx, dy))
+        return best
+    si = 1 if dx > 0.0 else -1
+    sj = 1 if dy > 0.0 else -1
+    # ray parameter t (metres) where it crosses the next vertical / horizontal cell boundary
+    tx = ((ci + (si > 0)) - fx) / (dx * inv_cell) if dx != 0.0 else np.inf
+    ty = ((cj + (sj > 0)) - fy) / (dy * inv_cell) if dy != 0.0 else np.inf
+    ddx = 1.0 / (abs(dx) * inv_cell) if dx != 0.0 else np.inf
+    ddy = 1.0 / (abs(dy) * inv_cell) if dy != 0.0 else np.inf
+    while True:
+        cell = cj * nx + ci
+        for q in range(starts[cell], starts[cell + 1]):
+            best = min(best, _pair(walls[items[q]], x, y, dx, dy))
+        far = min(tx, ty)
+        if best < far - 1e-9 or far > reach:
+            return best
+        if tx < ty:
+            ci += si
+            tx += ddx
+        else:
+            cj += sj
+            ty += ddy
+        if ci < 0 or cj < 0 or ci >= nx or cj >= ny:
+            return best
+
+
+@_jit
+def _near(w: np.ndarray, x: float, y: float, reach: float, reach2: float) -> bool:
+    """Whether wall row ``w`` of the table comes within ``reach`` of (x, y) (bounding box, then closest point)."""
+    if w[6] > x + reach or w[7] < x - reach or w[8] > y + reach or w[9] < y - reach:
+        return False
+    px = x - w[0]
+    py = y - w[1]
+    tau = min(max((px * w[2] + py * w[3]) * w[5], 0.0), 1.0)
+    qx = px - tau * w[2]
+    qy = py - tau * w[3]
+    return qx * qx + qy * qy <= reach2
+
+
+@_jit
 def cast_beams(
     ox: np.ndarray,
     oy: np.ndarray,
@@ -116,13 +201,21 @@ def cast_beams(
     dphi: float,
     max_range: float,
     walls: np.ndarray,
+    gx0: float,
+    gy0: float,
+    inv_cell: float,
+    nx: int,
+    ny: int,
+    starts: np.ndarray,
+    items: np.ndarray,
     out: np.ndarray,
 ) -> None:
     """Ranges ``out`` (N, B) of B beams on N robots (``inf`` beyond ``max_range``).
 
     Robot k stands at (ox[k], oy[k]) with heading cosine/sine ch[k], sh[k]; beam i points at
     relative angle phi_i with cosine/sine ca[i], sa[i] (when ``uniform``, phi_i = phi0 + i * dphi up
-    to rounding). ``walls`` is the (S, 10) table of :func:`sim2d.raycast.wall_table`.
+    to rounding). ``walls`` is the (S, 10) table of :func:`sim2d.raycast.wall_table`; ``gx0`` ..
+    ``items`` its :class:`sim2d.raycast.WallGrid` (``nx == 0``: none, every wall is checked).
     """
     n = ox.shape[0]
     b = ca.shape[0]
@@ -131,6 +224,7 @@ def cast_beams(
     dys = np.empty(b)
     best = np.empty(b)
     cand = np.empty(s, dtype=np.int64)
+    stamp = np.full(s, -1, dtype=np.int64)  # robot that last gathered each wall (grid cells share walls)
     reach = max_range * (1.0 + 1e-9) + 1e-9  # walls farther than this cannot be hit within range
     reach2 = reach * reach
     for k in range(n):
@@ -142,20 +236,36 @@ def cast_beams(
             dxs[i] = c * ca[i] - sn * sa[i]
             dys[i] = sn * ca[i] + c * sa[i]
             best[i] = np.inf
+        if nx > 0 and not uniform and not math.isinf(reach):  # few beams in a big world: walk the grid
+            for i in range(b):
+                t = _march(x, y, dxs[i], dys[i], reach, walls, gx0, gy0, inv_cell, nx, ny, starts, items)
+                out[k, i] = t if t <= max_range else np.inf
+            continue
         m = 0
-        for j in range(s):
-            w = walls[j]
-            if w[6] > x + reach or w[7] < x - reach or w[8] > y + reach or w[9] < y - reach:
-                continue
-            px = x - w[0]
-            py = y - w[1]
-            tau = min(max((px * w[2] + py * w[3]) * w[5], 0.0), 1.0)
-            qx = px - tau * w[2]
-            qy = py - tau * w[3]
-            if qx * qx + qy * qy > reach2:
-                continue
-            cand[m] = j
-            m += 1
+        if nx == 0:
+            for j in range(s):
+                if _near(walls[j], x, y, reach, reach2):
+                    cand[m] = j
+                    m += 1
+        elif math.isinf(reach):  # every wall is in range
+            for j in range(s):
+                cand[m] = j
+                m += 1
+        else:
+            ci0 = max(math.floor((x - reach - gx0) * inv_cell), 0)
+            ci1 = min(math.floor((x + reach - gx0) * inv_cell), nx - 1)
+            cj0 = max(math.floor((y - reach - gy0) * inv_cell), 0)
+            cj1 = min(math.floor((y + reach - gy0) * inv_cell), ny - 1)
+            for cj in range(cj0, cj1 + 1):
+                for ci in range(ci0, ci1 + 1):
+                    cell = cj * nx + ci
+                    for q in range(starts[cell], starts[cell + 1]):
+                        j = items[q]
+                        if stamp[j] != k:
+                            stamp[j] = k
+                            if _near(walls[j], x, y, reach, reach2):
+                                cand[m] = j
+                                m += 1
         # Few walls in range: every beam against each is cheapest. Many: each only against its beams.
         spans = uniform and m > SPAN_MIN_WALLS
         for q in range(m):

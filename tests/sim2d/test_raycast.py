@@ -183,9 +183,11 @@ numba_only = pytest.mark.skipif(not numba_available(), reason="no numba")
 
 @numba_only
 def test_numba_equals_numpy_on_a_segment_soup():
-    """Many walls (so the compiled caster culls by distance and prunes beams by angle), crossing, touching,
-    on shared lines; lidar, auxiliary and evenly spaced beam sets around the back (+-pi): the same ranges
-    bit for bit, and pymunk's to 1e-9 m."""
+    """Many walls (so the compiled caster uses its grid: culls by distance and prunes beams by angle, or
+    walks each beam through the cells), crossing, touching, on shared lines, robots inside and outside
+    the grid; lidar, auxiliary, evenly spaced beam sets around the back (+-pi) and uneven ones: the same
+    ranges bit for bit, and pymunk's to 1e-9 m."""
+    assert Walls(_soup(np.random.default_rng(3))).grid.nx > 0
     rng = np.random.default_rng(3)
     segs = _soup(rng)
     walls = Walls(segs)
@@ -206,6 +208,7 @@ def test_numba_equals_numpy_on_a_segment_soup():
         (np.linspace(np.pi, -np.pi, 90, endpoint=False), 4.0),
         (np.linspace(-np.pi, np.pi, 360), 2.0),
         (np.linspace(2.0, 3.1, 40), np.inf),
+        (np.sort(rng.uniform(-4, 4, 60)), 4.0),  # uneven: each beam walks the grid
     ]
     for rel, reach in sets:
         fast = cast_beams(poses, rel, walls, reach, backend="numba")
