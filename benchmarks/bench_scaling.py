@@ -8,7 +8,7 @@ mazes generated here (thin wall pieces on a grid of 1.5 m cells, 4 segments each
 walls), with N robots at cell centres. Each table prints throughput relative to its first row, measured
 in the same run.
 
-    python benchmarks/bench_scaling.py [--steps 100] [--repeats 3] [--robots 50] [--backend numba|numpy]
+    python benchmarks/bench_scaling.py [--steps 200] [--repeats 5] [--robots 50] [--backend numba|numpy]
 """
 
 from __future__ import annotations
@@ -119,9 +119,9 @@ def throughput(world: World, n: int, steps: int, backend: str | None, repeats: i
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--robots", type=int, default=50, help="robots in the wall-count table")
-    ap.add_argument("--repeats", type=int, default=3, help="each row keeps its best of this many runs")
+    ap.add_argument("--repeats", type=int, default=5, help="each row keeps its best of this many runs")
     ap.add_argument("--backend", default=None, help="ray caster: numba (default where installed) or numpy")
     args = ap.parse_args()
 
