@@ -30,10 +30,15 @@ from torch's global generator: each call runs inside ``torch.random.fork_rng`` s
 (every output sees the same noisy copies), so the caller's random state is untouched.
 
 Speed: :meth:`CNNOcclusion.attribute` is the plain use, one Captum call per output.
-:meth:`CNNOcclusion.attribute_all` is one Captum call for all outputs of both heads: the forward
-returns the 8 values above at once (so each patched image goes through the network once, not once per
-output) and Captum batches ``perturbations_per_eval`` patches per forward pass. Both give the same
-maps (to float rounding). ``benchmarks/bench_explain.py`` measures the two.
+:meth:`CNNOcclusion.attribute_all` gives all outputs of both heads at once. Its default engine,
+``"incremental"`` (:mod:`xfuzzy.explain.incremental`), evaluates the network on every patched image
+but recomputes only the part of each convolution the patch can reach (a 4 x 4 window of every
+feature map for the Table I network), reusing the unpatched activations elsewhere, for all patch
+positions in large channels-last batches; patches that cover only excluded (sky) rows are skipped,
+as they only touch excluded pixels. It then averages exactly as Captum does (over the patches that
+cover each pixel). Engine ``"captum"`` is one Captum call whose forward returns the 8 values above at
+once, ``perturbations_per_eval`` patches per forward pass. All give the same maps (to float
+rounding); ``benchmarks/bench_explain.py`` measures them against each other.
 
 Sky rows: rows that only ever show sky carry no information; they are excluded from every map (set
 to NaN and listed in ``excluded_rows``, not cropped). Find them from the camera geometry
@@ -54,6 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sim2d.camera import Camera
 from sim2d.config import FailureConfig
+from xfuzzy.explain import incremental
 from xfuzzy.explain.jsonable import jsonable
 from xfuzzy.fuzzy.tsk import default_input_names
 from xfuzzy.vision.models import DistanceCNN
@@ -70,6 +76,8 @@ SMOOTHGRAD_STDEV: float = math.sqrt(0.125)
 OCCLUSION_WINDOW: int = 4
 #: Images per forward pass the batched paths aim for (perturbations x images).
 FORWARD_BATCH: int = 256
+#: Engines of :meth:`CNNOcclusion.attribute_all`.
+OCCLUSION_ENGINES: tuple[str, ...] = ("incremental", "captum")
 
 # What each map measures, by (method, head).
 QUANTITIES: Mapping[tuple[str, str], str] = {
@@ -465,30 +473,43 @@ class CNNOcclusion:
         stride: int = OCCLUSION_WINDOW,
         window: int = OCCLUSION_WINDOW,
         perturbations_per_eval: int | None = None,
+        engine: str = "incremental",
     ) -> dict[str, SaliencyMaps]:
-        """Return the maps of every output of both heads from one Captum call (the fast path).
+        """Return the maps of every output of both heads from one pass over the patches (the fast path).
 
-        The forward returns all 8 values (:func:`occlusion_forward_all`), so each patched image goes
-        through the network once; ``perturbations_per_eval`` patches share a forward pass (default:
-        about 256 images per pass). The maps equal :meth:`attribute`'s (to float rounding).
+        Arguments:
+            images, stride, window: as in :meth:`attribute`.
+            perturbations_per_eval: patch positions per batch (default: about
+                :data:`FORWARD_BATCH` images per pass for ``"captum"``, :data:`incremental.CHUNK`
+                for ``"incremental"``).
+            engine: ``"incremental"`` (default; recomputes only what each patch can change, see the
+                module docstring; networks whose trunk does not start with Conv2d + ReLU pairs fall
+                back to ``"captum"``) or ``"captum"`` (one Captum call whose forward returns all 8
+                values, :func:`occlusion_forward_all`).
 
-        Returns ``{"regression": ..., "classification": ...}`` (only regression for a
-        regression-only network).
+        The maps equal :meth:`attribute`'s (to float rounding). Returns
+        ``{"regression": ..., "classification": ...}`` (only regression for a regression-only network).
         """
+        if engine not in OCCLUSION_ENGINES:
+            raise ValueError(f"engine: expected one of {OCCLUSION_ENGINES}, got {engine!r}")
         x, regression, in_range = self._prepare(images, window, stride)
         n, _, h, w = x.shape
-        if perturbations_per_eval is None:
-            perturbations_per_eval = batched_perturbations(n, occlusion_patches(h, w, window, stride))
-        raw = self._occlude(
-            occlusion_forward_all(self.model),
-            x,
-            regression,
-            target=None,
-            window=window,
-            stride=stride,
-            perturbations_per_eval=perturbations_per_eval,
-        )  # (N * n_outputs, C, H, W): Captum attributes every element of the (N, n_outputs) output
-        raw = raw[:, 0].reshape(n, -1, h, w)  # (N, 4 or 8, H, W)
+        stack = incremental.conv_stack(self.model.trunk)
+        if engine == "incremental" and stack is not None:
+            raw = self._incremental(x, regression, in_range, stack, window, stride, perturbations_per_eval)
+        else:
+            if perturbations_per_eval is None:
+                perturbations_per_eval = batched_perturbations(n, occlusion_patches(h, w, window, stride))
+            raw = self._occlude(
+                occlusion_forward_all(self.model),
+                x,
+                regression,
+                target=None,
+                window=window,
+                stride=stride,
+                perturbations_per_eval=perturbations_per_eval,
+            )  # (N * n_outputs, C, H, W): Captum attributes every element of the (N, n_outputs) output
+            raw = raw[:, 0].reshape(n, -1, h, w)  # (N, 4 or 8, H, W)
         k = regression.shape[1]
         params = {"stride": stride, "window": window, "targets": tuple(range(k))}
         out = {"regression": self._result(raw[:, :k], "regression", list(range(k)), x, in_range, params)}
@@ -497,6 +518,45 @@ class CNNOcclusion:
                 raw[:, k : 2 * k], "classification", list(range(k)), x, in_range, params
             )
         return out
+
+    def _incremental(
+        self,
+        x: torch.Tensor,
+        regression: torch.Tensor,
+        in_range: torch.Tensor,
+        stack: tuple[list[torch.nn.Conv2d], list[torch.nn.Module]],
+        window: int,
+        stride: int,
+        perturbations_per_eval: int | None,
+    ) -> torch.Tensor:
+        """Captum's attributions (N, 4 or 8, H, W) of both heads, from :mod:`xfuzzy.explain.incremental`."""
+        n, _, h, w = x.shape
+        convs, tail = stack
+        heads = [self.model.regression] + ([self.model.classifier] if self.model.classifier is not None else [])
+        rows = incremental.patch_starts(h, window, stride)
+        cols = incremental.patch_starts(w, window, stride)
+        excluded = torch.from_numpy(resolve_excluded_rows(self.sky_rows, h))
+        row_cover = incremental.coverage(h, rows, window)  # (R, H)
+        # A patch whose rows are all excluded only changes excluded pixels: skip it.
+        needed = (row_cover.bool() & ~excluded[None, :]).any(dim=1)
+        if not needed.any():
+            needed[0] = True  # keep one row of patches: every map is NaN anyway
+        chunk = max(1, perturbations_per_eval or max(1, incremental.CHUNK // n)) * n
+        with torch.inference_mode():
+            outputs = incremental.patched_outputs(
+                convs, tail, heads, x, rows[needed].to(x.device), cols.to(x.device), window, chunk=chunk
+            )  # (N, R', Q, 4 or 8)
+            k = regression.shape[1]
+            values = [(outputs[..., :k] - regression[:, None, None, :]) ** 2]  # squared change
+            if len(heads) > 1:
+                values.append(torch.sigmoid(outputs[..., k : 2 * k]))  # in-range probability
+            v = torch.cat(values, dim=-1).cpu()
+            full = v.new_zeros(n, len(rows), len(cols), v.shape[-1])
+            full[:, needed] = v  # skipped rows add only to excluded pixels
+            means = incremental.patch_mean(full, row_cover, incremental.coverage(w, cols, window))  # (N, K, H, W)
+            if len(heads) > 1:  # Captum's attribution of -p is mean(p patched) - p(original)
+                means[:, k:] -= in_range.cpu().to(means.dtype)[:, :, None, None]
+        return means.clone()  # a normal tensor, outside inference mode
 
     def _result(
         self,

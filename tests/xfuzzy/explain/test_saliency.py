@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
 import torch
+from captum.attr import Occlusion
+from torch import nn
 
 from sim2d import BatchSim, load_world, start_poses
 from sim2d.follower import scripted_steer
+from xfuzzy.explain import incremental
 from xfuzzy.explain.saliency import (
     CNNOcclusion,
     CNNSmoothGrad,
@@ -25,9 +29,9 @@ from xfuzzy.vision.models import CNNConfig, DistanceCNN
 SIZE = 16
 
 
-def small_net(seed: int = 1, multitask: bool = True) -> DistanceCNN:
+def small_net(seed: int = 1, multitask: bool = True, size: int = SIZE) -> DistanceCNN:
     net = DistanceCNN(
-        CNNConfig(image_size=SIZE, filters=8, hidden=16, multitask=multitask),
+        CNNConfig(image_size=size, filters=8, hidden=16, multitask=multitask),
         generator=torch.Generator().manual_seed(seed),
     )
     with torch.no_grad():  # larger weights: outputs that visibly depend on the patches
@@ -46,7 +50,9 @@ def frames() -> np.ndarray:
     return np.random.default_rng(0).integers(0, 256, (2, SIZE, SIZE, 3), dtype=np.uint8)
 
 
-def hand_occlusion(value, x: torch.Tensor, window: int, stride: int) -> torch.Tensor:
+def hand_occlusion(
+    value: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, window: int, stride: int
+) -> torch.Tensor:
     """Mean over the patches covering each pixel of value(x with the patch black): (N, K, H, W)."""
     _, _, h, w = x.shape
     total, count = None, torch.zeros(h, w, dtype=torch.float64)
@@ -104,6 +110,93 @@ def test_fast_path_gives_the_baseline_maps(net, frames):
         assert fast[head].outputs == base.outputs
         np.testing.assert_allclose(fast[head].maps, base.maps, atol=1e-6, rtol=0, equal_nan=True)
         np.testing.assert_array_equal(np.isnan(fast[head].maps), np.isnan(base.maps))
+
+
+def captum_all_outputs(net: DistanceCNN, x: torch.Tensor, window: int, stride: int) -> np.ndarray:
+    """Captum's own Occlusion of all 8 outputs in one call: (N, 8, H, W) maps as the paper defines them."""
+    with torch.no_grad():
+        reg0, logits0 = net(x)
+
+    def forward(images: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+        reg, logits = net(images)
+        return torch.cat([-((reg - reference) ** 2), -torch.sigmoid(logits)], dim=1)
+
+    attr = Occlusion(forward).attribute(
+        x,
+        sliding_window_shapes=(3, window, window),
+        strides=(3, stride, stride),
+        baselines=0.0,
+        target=None,
+        additional_forward_args=(reg0,),
+        perturbations_per_eval=64,
+    )  # (N * 8, 3, H, W), image-major
+    n, _, h, w = x.shape
+    maps = attr[:, 0].reshape(n, 8, h, w).double()
+    maps[:, 4:] += torch.sigmoid(logits0).double()[:, :, None, None]  # in-range probability with the patch
+    return maps.numpy()
+
+
+def test_incremental_occlusion_equals_captum_at_stride_1_for_all_8_outputs():
+    size = 32  # windowed feature maps at three of the four convolutions (16, 8 and 4 pixels a side)
+    net = small_net(seed=4, size=size)
+    assert next(net.parameters()).dtype == torch.float32
+    x = torch.rand(2, 3, size, size, generator=torch.Generator().manual_seed(5))
+    expected = captum_all_outputs(net, x, 4, 1)
+    maps = CNNOcclusion(net).attribute_all(x, stride=1)
+    got = np.concatenate([maps["regression"].maps[:, :4], maps["classification"].maps], axis=1)
+    np.testing.assert_allclose(got, expected, atol=1e-6, rtol=0)
+    np.testing.assert_allclose(maps["regression"].maps[:, 4], expected[:, :4].mean(axis=1), atol=1e-6, rtol=0)
+    assert expected[:, :4].max() > 1e-2 and np.ptp(expected[:, 4:]) > 1e-2  # the maps are not flat
+
+
+@pytest.mark.parametrize(
+    ("size", "window", "stride", "sky"),
+    [
+        (64, 2, 2, None),  # the last convolution is windowed too (3 of its 4 rows)
+        (32, 5, 4, None),  # the last patch in each direction is cut off at the border
+        (32, 4, 1, 10),  # patches over the sky rows only are skipped
+        (16, 3, 3, 16),  # every row excluded
+    ],
+)
+def test_incremental_engine_equals_the_captum_engine(size, window, stride, sky):
+    net = small_net(seed=2, size=size)
+    frames = np.random.default_rng(3).integers(0, 256, (2, size, size, 3), dtype=np.uint8)
+    occ = CNNOcclusion(net, sky_rows=sky)
+    fast = occ.attribute_all(frames, stride=stride, window=window, perturbations_per_eval=7)
+    base = occ.attribute_all(frames, stride=stride, window=window, engine="captum")
+    for head in ("regression", "classification"):
+        assert fast[head].outputs == base[head].outputs and fast[head].params == base[head].params
+        np.testing.assert_allclose(fast[head].maps, base[head].maps, atol=1e-6, rtol=0, equal_nan=True)
+        np.testing.assert_array_equal(np.isnan(fast[head].maps), np.isnan(base[head].maps))
+        np.testing.assert_allclose(fast[head].offset, base[head].offset, atol=1e-7)
+
+
+def test_incremental_outputs_are_the_network_on_the_patched_images():
+    net = small_net(seed=3, size=32)
+    x = torch.rand(1, 3, 32, 32, generator=torch.Generator().manual_seed(0))
+    stack = incremental.conv_stack(net.trunk)
+    assert stack is not None
+    rows, cols = torch.tensor([0, 7, 29]), torch.tensor([1, 16, 30])  # the last ones cut at the border
+    with torch.no_grad():
+        assert net.classifier is not None
+        got = incremental.patched_outputs(*stack, [net.regression, net.classifier], x, rows, cols, 4, chunk=4)
+        for i, r in enumerate(rows.tolist()):
+            for j, c in enumerate(cols.tolist()):
+                xp = x.clone()
+                xp[:, :, r : r + 4, c : c + 4] = 0.0
+                reg, logits = net(xp)
+                torch.testing.assert_close(got[:, i, j], torch.cat([reg, logits], dim=1), atol=1e-6, rtol=0)
+
+
+def test_other_trunks_are_not_taken_for_a_conv_stack():
+    conv = nn.Conv2d(3, 4, 3, padding=1)
+    assert incremental.conv_stack(nn.Sequential(conv, nn.ReLU(), nn.Flatten())) is not None
+    assert incremental.conv_stack(nn.Sequential(nn.Flatten())) is None
+    assert incremental.conv_stack(nn.Sequential(nn.Conv2d(4, 4, 3, groups=2), nn.ReLU())) is None
+    assert incremental.conv_stack(nn.Sequential(nn.Conv2d(4, 4, 3, padding="same"), nn.ReLU())) is None
+    assert incremental.conv_stack(conv) is None
+    with pytest.raises(ValueError, match="engine"):
+        CNNOcclusion(small_net()).attribute_all(np.zeros((1, SIZE, SIZE, 3), np.uint8), engine="loop")
 
 
 def test_sky_rows_are_excluded_from_every_map(net, frames):
