@@ -1,4 +1,4 @@
-"""Incremental occlusion of a convolutional stack: recompute only what a black patch can change.
+"""Incremental occlusion of a convolutional network: propagate only what a black patch changes.
 
 A ``window`` x ``window`` black patch changes a convolution's output only inside a small box (its
 receptive-field footprint), and that box only changes a small box of the next convolution, and so
@@ -6,23 +6,32 @@ on. For the Table I network (four Conv2D 4x4, stride 2, padding 1) and a 4x4 pat
 is at most 4 x 4 at every level (of 32, 16, 8 and 4 pixels a side), so a patched image needs
 about 7 MFLOP instead of the 51 MFLOP of a full forward pass.
 
-For every patch position and every convolution ``l`` this module uses a fixed-size *window* of the
-output (the largest changed box over all positions, placed over the position's box and clamped to
-the map) and computes it from:
+The network is linear between its ReLUs, so this module propagates the *change* a patch makes
+rather than the patched activations: with ``z`` a pre-activation of the unpatched image (computed
+once) and ``dz`` its change,
 
-1. the unpatched activation of the layer below (computed once, padded with the convolution's zero
-   padding), gathered over the window's receptive field, and
-2. the patched values of the layer below's window pasted over it (the black patch itself for the
-   first layer); pasted values outside the receptive field are dropped, as they are not needed.
+- a convolution's change is the convolution (weights only, no bias) of the change below;
+- a ReLU's change is ``relu(z + dz) - relu(z)``, evaluated by cases (:func:`relu_change`) so that
+  its rounding error scales with ``dz``, not with ``z``;
+- the first layer's change is ``-x`` on the patch (black minus the image);
+- dense layers and the heads are linear: the change of an output is its weights times the change
+  of its input.
 
-Every value outside a window equals the unpatched one exactly, so the result is the network's output
-on the patched image (to float rounding: the same sums, in another order). The gathers and pastes
-are single ``index_select`` / ``index_copy_`` calls on channels-last rows, over every patch position
-of a chunk at once; the convolutions run on the windows in channels-last layout. The layers after
-the convolutions (flatten, dense, heads) run as they are on the patched last activation.
+So the change of each output, ``f(x_P) - f(x)``, comes out with a rounding error proportional to the
+change itself, where the difference of two full fp32 forward passes (what Captum computes) carries
+the rounding error of the outputs' magnitude: the maps are at least as close to the exact values as
+Captum's own.
 
-Only trunks made of ``Conv2d`` (zero padding, no dilation, no groups) + ``ReLU`` pairs, followed by
-anything else, are supported (:func:`conv_stack`); callers fall back to plain forward passes otherwise.
+For every patch position and every convolution the change is computed on a fixed-size *window* of
+the output (the largest changed box over all positions, placed over the position's box and clamped
+to the map), from the change of the layer below pasted into a zero window over its receptive field
+(values outside it are exactly zero). The pastes and the gathers of the unpatched pre-activations
+are single ``index_copy_`` / ``index_select`` calls on channels-last rows over every patch position
+of a chunk at once, and the convolutions run on the windows in channels-last layout.
+
+Supported: trunks of ``Conv2d`` (zero padding, no dilation, no groups) + ``ReLU`` pairs followed by
+``Flatten``, ``Linear`` and ``ReLU`` modules, with ``Linear`` heads (:func:`conv_stack`); callers fall
+back to plain forward passes otherwise.
 """
 
 from __future__ import annotations
@@ -37,13 +46,16 @@ from torch import nn
 
 #: Patch positions (times images) per chunk: windows of one chunk stay a few MiB per layer.
 CHUNK: int = 512
+#: Modules the trunk may hold after its (Conv2d, ReLU) pairs.
+TAIL_MODULES: tuple[type[nn.Module], ...] = (nn.Flatten, nn.Linear, nn.ReLU)
 
 
 def conv_stack(trunk: nn.Module) -> tuple[list[nn.Conv2d], list[nn.Module]] | None:
     """Split a ``nn.Sequential`` trunk into its leading (Conv2d, ReLU) pairs and the rest, or None.
 
-    None where the trunk is not a Sequential, has no leading convolution, or a convolution has a
-    padding mode other than zeros, dilation, groups, or a string padding.
+    None where the trunk is not a Sequential, has no leading convolution, a convolution has a
+    padding mode other than zeros, dilation, groups, or a string padding, or the rest holds other
+    modules than :data:`TAIL_MODULES` (``Flatten`` only over all but the batch dimension).
     """
     if not isinstance(trunk, nn.Sequential):
         return None
@@ -63,9 +75,12 @@ def conv_stack(trunk: nn.Module) -> tuple[list[nn.Conv2d], list[nn.Module]] | No
             return None
         convs.append(conv)
         i += 2
-    if not convs:
+    tail = mods[i:]
+    if not convs or not all(isinstance(m, TAIL_MODULES) for m in tail):
         return None
-    return convs, mods[i:]
+    if any(isinstance(m, nn.Flatten) and (m.start_dim, m.end_dim) != (1, -1) for m in tail):
+        return None
+    return convs, tail
 
 
 @dataclass(frozen=True)
@@ -142,72 +157,81 @@ def paste_targets(
     return target, valid
 
 
-def padded_rows(activation: torch.Tensor, pad_h: int, pad_w: int) -> torch.Tensor:
-    """(N, C, H, W) -> ((N * (H + 2 ph) * (W + 2 pw)) + 1, C) channels-last rows, zero padding, plus one zero row.
-
-    The last row is a scratch row: gathers of padding read zeros, invalid pastes write there.
-    """
+def channel_rows(activation: torch.Tensor, pad_h: int = 0, pad_w: int = 0) -> torch.Tensor:
+    """(N, C, H, W) -> (N * (H + 2 ph) * (W + 2 pw), C): channels-last rows, zero padding."""
     x = F.pad(activation, (pad_w, pad_w, pad_h, pad_h))
-    rows = x.permute(0, 2, 3, 1).reshape(-1, x.shape[1])
-    return torch.cat([rows, rows.new_zeros(1, rows.shape[1])])
+    return x.permute(0, 2, 3, 1).reshape(-1, x.shape[1])
+
+
+def relu_change(pre: torch.Tensor, change: torch.Tensor) -> torch.Tensor:
+    """``relu(pre + change) - relu(pre)`` by cases, with a rounding error proportional to ``change``.
+
+    >>> relu_change(torch.tensor([1e8, 2.0, -1.0, -1.0]), torch.tensor([1.0, -3.0, 0.5, 3.0])).tolist()
+    [1.0, -2.0, 0.0, 2.0]
+    """
+    return torch.where(pre > 0, torch.maximum(change, -pre), (pre + change).clamp(min=0))
+
+
+def _flat(img: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """Row numbers in a channels-last table of (N, size) maps: image b, rows[b, i], cols[b, j] -> (b, i, j)."""
+    return (img * (size[0] * size[1]))[:, None, None] + rows[:, :, None] * size[1] + cols[:, None, :]
 
 
 @dataclass(frozen=True)
 class Stage:
-    """One patched window per patch position: gathered from an unpatched table, pasted over, maybe convolved.
+    """The change of one convolution's output window (after its ReLU), from the change of the layer below.
 
     Attributes:
-        table: the unpatched activation below, as :func:`padded_rows` (last row: scratch).
-        size: (rows, cols) of the padded activation in ``table`` (per image).
-        gather: per axis, (P, span) padded coordinates each window reads.
+        span: (rows, cols) of the input window (padded coordinates), in which the change below is pasted.
         paste: per axis, (P, prev width) window coordinates the layer below's window lands on.
         valid: per axis, (P, prev width) whether it lands inside the window (and the image).
-        conv: the convolution applied to the window (then a ReLU); None: the window is the result.
+        conv: the convolution (its bias cancels in a change); None: the pasted window is the result.
         weight: ``conv``'s weight, channels-last (a copy: the model is left as it is).
+        pre: the unpatched pre-activations of ``conv``'s output as channels-last rows, or None.
+        out_size: (rows, cols) of ``conv``'s output.
+        out_rows, out_cols: (P, width) output coordinates of the window.
     """
 
-    table: torch.Tensor
-    size: tuple[int, int]
-    gather: tuple[torch.Tensor, torch.Tensor]
+    span: tuple[int, int]
     paste: tuple[torch.Tensor, torch.Tensor]
     valid: tuple[torch.Tensor, torch.Tensor]
     conv: nn.Conv2d | None
     weight: torch.Tensor | None
+    pre: torch.Tensor | None
+    out_size: tuple[int, int]
+    out_rows: torch.Tensor
+    out_cols: torch.Tensor
 
-    def window(self, img: torch.Tensor, pos: tuple[torch.Tensor, torch.Tensor], values: torch.Tensor) -> torch.Tensor:
-        """The patched windows (b, C, span rows, span cols) of positions ``pos`` (row, col indices) of images ``img``.
+    def apply(self, img: torch.Tensor, pos: tuple[torch.Tensor, torch.Tensor], change: torch.Tensor) -> torch.Tensor:
+        """The change (b, C', width rows, width cols) for positions ``pos`` (row, col indices) of images ``img``.
 
-        ``values``: the layer below's patched windows as (b * prev rows * prev cols, C) rows.
+        ``change``: the layer below's window change as (b * prev rows * prev cols, C) channels-last rows.
         """
         ri, qi = pos
-        g_r, g_c = self.gather[0][ri], self.gather[1][qi]  # (b, span_r), (b, span_c)
-        b, span_r, span_c = len(img), g_r.shape[1], g_c.shape[1]
-        rows, cols = self.size
-        flat = (img * (rows * cols))[:, None, None] + g_r[:, :, None] * cols + g_c[:, None, :]
-        scratch = flat.new_full((1,), len(self.table) - 1)
-        out = self.table.index_select(0, torch.cat([flat.reshape(-1), scratch]))  # (b * span_r * span_c + 1, C)
+        b, (span_r, span_c) = len(img), self.span
+        x = change.new_zeros(b * span_r * span_c + 1, change.shape[1])  # last row: scratch
         t_r, t_c = self.paste[0][ri], self.paste[1][qi]
         ok = self.valid[0][ri][:, :, None] & self.valid[1][qi][:, None, :]
         base = torch.arange(b, device=img.device)[:, None, None] * (span_r * span_c)
         target = torch.where(ok, base + t_r[:, :, None] * span_c + t_c[:, None, :], b * span_r * span_c)
-        out.index_copy_(0, target.reshape(-1), values)  # invalid pastes go to the scratch row
-        return out[:-1].view(b, span_r, span_c, -1).permute(0, 3, 1, 2)
-
-    def apply(self, img: torch.Tensor, pos: tuple[torch.Tensor, torch.Tensor], values: torch.Tensor) -> torch.Tensor:
-        """The stage's output (b, C', rows, cols) for positions ``pos`` of images ``img``."""
-        x = self.window(img, pos, values)
-        if self.conv is None or self.weight is None:
-            return x
-        return torch.relu_(F.conv2d(x, self.weight, self.conv.bias, self.conv.stride, 0))
+        x.index_copy_(0, target.reshape(-1), change)  # invalid pastes go to the scratch row
+        window = x[:-1].view(b, span_r, span_c, -1).permute(0, 3, 1, 2)  # (b, C, span_r, span_c)
+        if self.conv is None or self.weight is None or self.pre is None:
+            return window
+        dz = F.conv2d(window, self.weight, None, self.conv.stride, 0)  # (b, C', w_r, w_c)
+        rows, cols = self.out_rows[ri], self.out_cols[qi]
+        z = self.pre.index_select(0, _flat(img, rows, cols, self.out_size).reshape(-1))
+        z = z.view(b, rows.shape[1], cols.shape[1], -1).permute(0, 3, 1, 2)
+        return relu_change(z, dz)
 
 
 def stages(
     convs: Sequence[nn.Conv2d], x: torch.Tensor, starts: tuple[torch.Tensor, torch.Tensor], window: int
-) -> list[Stage]:
-    """The stages that turn a patch at (row start, col start) into the last convolution's full patched output.
+) -> tuple[list[Stage], torch.Tensor]:
+    """The stages that turn a patch at (row start, col start) into the change of the last convolution's output.
 
     One per convolution, plus a final paste into the full map where the last convolution's window is
-    smaller than its output.
+    smaller than its output. Also returns the unpatched last activation (N, C, H', W').
     """
     _, _, h, w = x.shape
     plans = [axis_plan(convs, 0, h, starts[0].cpu(), window), axis_plan(convs, 1, w, starts[1].cpu(), window)]
@@ -218,81 +242,101 @@ def stages(
     for level, conv in enumerate(convs):
         axes = (plans[0][level], plans[1][level])
         pasted = [paste_targets(*prev[d], axes[d]) for d in range(2)]
+        z = F.conv2d(a, conv.weight, conv.bias, conv.stride, conv.padding)
         out.append(
             Stage(
-                table=padded_rows(a, axes[0].pad, axes[1].pad),
-                size=(axes[0].n_in + 2 * axes[0].pad, axes[1].n_in + 2 * axes[1].pad),
-                gather=(axes[0].gather().to(dev), axes[1].gather().to(dev)),
+                span=(axes[0].span, axes[1].span),
                 paste=(pasted[0][0].to(dev), pasted[1][0].to(dev)),
                 valid=(pasted[0][1].to(dev), pasted[1][1].to(dev)),
                 conv=conv,
                 weight=conv.weight.contiguous(memory_format=torch.channels_last),
+                pre=channel_rows(z),
+                out_size=(axes[0].n_out, axes[1].n_out),
+                out_rows=(axes[0].offset[:, None] + torch.arange(axes[0].width)).to(dev),
+                out_cols=(axes[1].offset[:, None] + torch.arange(axes[1].width)).to(dev),
             )
         )
-        a = torch.relu(F.conv2d(a, conv.weight, conv.bias, conv.stride, conv.padding))
+        a = torch.relu(z)
         prev = [(ax.offset, ax.width, ax.n_out) for ax in axes]
     if any(width < n_out for _, width, n_out in prev):  # paste the last window into the full map
         full = [Axis(1, 1, 0, n_out, n_out, n_out, torch.zeros_like(off)) for off, _, n_out in prev]
-        axes = (full[0], full[1])
-        pasted = [paste_targets(*prev[d], axes[d]) for d in range(2)]
+        pasted = [paste_targets(*prev[d], full[d]) for d in range(2)]
+        none = torch.zeros(0, dtype=torch.long, device=dev)
         out.append(
             Stage(
-                table=padded_rows(a, 0, 0),
-                size=(axes[0].n_out, axes[1].n_out),
-                gather=(axes[0].gather().to(dev), axes[1].gather().to(dev)),
+                span=(full[0].span, full[1].span),
                 paste=(pasted[0][0].to(dev), pasted[1][0].to(dev)),
                 valid=(pasted[0][1].to(dev), pasted[1][1].to(dev)),
                 conv=None,
                 weight=None,
+                pre=None,
+                out_size=(full[0].n_out, full[1].n_out),
+                out_rows=none,
+                out_cols=none,
             )
         )
-    return out
+    return out, a
 
 
-def patched_outputs(
+def patched_changes(
     convs: Sequence[nn.Conv2d],
     tail: Sequence[nn.Module],
-    heads: Sequence[nn.Module],
+    heads: Sequence[nn.Linear],
     x: torch.Tensor,
     row_starts: torch.Tensor,
     col_starts: torch.Tensor,
     window: int,
     *,
     chunk: int = CHUNK,
-) -> torch.Tensor:
-    """Outputs of every head for every image with a black patch at every (row, col) start.
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Outputs of every head on the images, and their changes with a black patch at every (row, col) start.
 
     Arguments:
-        convs: the leading convolutions (each followed by a ReLU), e.g. from :func:`conv_stack`.
-        tail: the trunk's modules after the last (Conv2d, ReLU) pair.
-        heads: modules applied to the trunk output; their outputs are concatenated.
+        convs, tail: the trunk, from :func:`conv_stack`.
+        heads: linear modules applied to the trunk output; their outputs are concatenated.
         x: (N, C, H, W) images.
         row_starts, col_starts: (R,), (Q,) patch starts (the patch is cut at the border).
         window: patch side, pixels.
         chunk: patch positions x images per pass.
 
-    Returns (N, R, Q, sum of head outputs).
+    Returns the unpatched outputs (N, K) and ``f(patched) - f(x)``, (N, R, Q, K), K the heads' outputs
+    in all.
     """
-    n, c = x.shape[:2]
-    plan = stages(convs, x, (row_starts, col_starts), window)
+    n, _, h, w = x.shape
+    plan, a = stages(convs, x, (row_starts, col_starts), window)
+    pre_tail: list[torch.Tensor | None] = []  # the unpatched input of every ReLU of the tail
+    for mod in tail:
+        pre_tail.append(a if isinstance(mod, nn.ReLU) else None)
+        a = mod(a)
+    base = torch.cat([head(a) for head in heads], dim=1)
     n_r, n_q = len(row_starts), len(col_starts)
     dev = x.device
     img_all = torch.arange(n, device=dev).repeat_interleave(n_r * n_q)  # every (image, row, col), image-major
     ri_all = torch.arange(n_r, device=dev).repeat_interleave(n_q).repeat(n)
     qi_all = torch.arange(n_q, device=dev).repeat(n * n_r)
+    pixels = channel_rows(x)
+    span = torch.arange(window, device=dev)
+    patch_rows = (row_starts.to(dev)[:, None] + span).clamp(max=h - 1)  # cut pixels: pasted nowhere
+    patch_cols = (col_starts.to(dev)[:, None] + span).clamp(max=w - 1)
     results: list[torch.Tensor] = []
     for start in range(0, n * n_r * n_q, chunk):
         img = img_all[start : start + chunk]
         pos = (ri_all[start : start + chunk], qi_all[start : start + chunk])
-        values = x.new_zeros(len(img) * window * window, c)  # the black patch
+        change = -pixels.index_select(0, _flat(img, patch_rows[pos[0]], patch_cols[pos[1]], (h, w)).reshape(-1))
         for stage in plan:
-            y = stage.apply(img, pos, values)
-            values = y.permute(0, 2, 3, 1).reshape(-1, y.shape[1])
-        r = y
-        for mod in tail:
-            r = mod(r)
-        results.append(torch.cat([head(r) for head in heads], dim=1))
-    return torch.cat(results).view(n, n_r, n_q, -1)
+            y = stage.apply(img, pos, change)
+            change = y.permute(0, 2, 3, 1).reshape(-1, y.shape[1])
+        d = y
+        for mod, pre in zip(tail, pre_tail, strict=True):
+            if isinstance(mod, nn.Linear):
+                d = F.linear(d, mod.weight)
+            elif isinstance(mod, nn.ReLU):
+                assert pre is not None
+                d = relu_change(pre[img], d)
+            else:
+                d = mod(d)  # Flatten
+        results.append(torch.cat([F.linear(d, head.weight) for head in heads], dim=1))
+    return base, torch.cat(results).view(n, n_r, n_q, -1)
 
 
 def coverage(size: int, starts: torch.Tensor, window: int, dtype: torch.dtype = torch.float64) -> torch.Tensor:

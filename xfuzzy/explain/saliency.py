@@ -31,13 +31,14 @@ from torch's global generator: each call runs inside ``torch.random.fork_rng`` s
 
 Speed: :meth:`CNNOcclusion.attribute` is the plain use, one Captum call per output.
 :meth:`CNNOcclusion.attribute_all` gives all outputs of both heads at once. Its default engine,
-``"incremental"`` (:mod:`xfuzzy.explain.incremental`), evaluates the network on every patched image
-but recomputes only the part of each convolution the patch can reach (a 4 x 4 window of every
-feature map for the Table I network), reusing the unpatched activations elsewhere, for all patch
-positions in large channels-last batches; patches that cover only excluded (sky) rows are skipped,
-as they only touch excluded pixels. It then averages exactly as Captum does (over the patches that
-cover each pixel). Engine ``"captum"`` is one Captum call whose forward returns the 8 values above at
-once, ``perturbations_per_eval`` patches per forward pass. All give the same maps (to float
+``"incremental"`` (:mod:`xfuzzy.explain.incremental`), propagates only the change each patch makes
+through the part of each feature map it can reach (a 4 x 4 window of every map of the Table I
+network), for all patch positions in large channels-last batches, then averages as Captum does
+(over the patches that cover each pixel); patches that cover only excluded (sky) rows are skipped, as
+they only touch excluded pixels. The change of each output comes with a rounding error proportional
+to the change rather than to the output, so these maps are at least as close to the exact ones as
+Captum's own fp32 maps. Engine ``"captum"`` is one Captum call whose forward returns the 8 values
+above at once, ``perturbations_per_eval`` patches per forward pass. All give the same maps (to float
 rounding); ``benchmarks/bench_explain.py`` measures them against each other.
 
 Sky rows: rows that only ever show sky carry no information; they are excluded from every map (set
@@ -482,10 +483,10 @@ class CNNOcclusion:
             perturbations_per_eval: patch positions per batch (default: about
                 :data:`FORWARD_BATCH` images per pass for ``"captum"``, :data:`incremental.CHUNK`
                 for ``"incremental"``).
-            engine: ``"incremental"`` (default; recomputes only what each patch can change, see the
-                module docstring; networks whose trunk does not start with Conv2d + ReLU pairs fall
-                back to ``"captum"``) or ``"captum"`` (one Captum call whose forward returns all 8
-                values, :func:`occlusion_forward_all`).
+            engine: ``"incremental"`` (default; propagates only what each patch changes, see the
+                module docstring; networks :func:`incremental.conv_stack` does not take, or with
+                non-linear heads, fall back to ``"captum"``) or ``"captum"`` (one Captum call whose
+                forward returns all 8 values, :func:`occlusion_forward_all`).
 
         The maps equal :meth:`attribute`'s (to float rounding). Returns
         ``{"regression": ..., "classification": ...}`` (only regression for a regression-only network).
@@ -495,8 +496,10 @@ class CNNOcclusion:
         x, regression, in_range = self._prepare(images, window, stride)
         n, _, h, w = x.shape
         stack = incremental.conv_stack(self.model.trunk)
-        if engine == "incremental" and stack is not None:
-            raw = self._incremental(x, regression, in_range, stack, window, stride, perturbations_per_eval)
+        heads = [self.model.regression] + ([self.model.classifier] if self.model.classifier is not None else [])
+        linear_heads = [m for m in heads if isinstance(m, torch.nn.Linear)]
+        if engine == "incremental" and stack is not None and len(linear_heads) == len(heads):
+            raw = self._incremental(x, in_range, stack, linear_heads, window, stride, perturbations_per_eval)
         else:
             if perturbations_per_eval is None:
                 perturbations_per_eval = batched_perturbations(n, occlusion_patches(h, w, window, stride))
@@ -522,9 +525,9 @@ class CNNOcclusion:
     def _incremental(
         self,
         x: torch.Tensor,
-        regression: torch.Tensor,
         in_range: torch.Tensor,
         stack: tuple[list[torch.nn.Conv2d], list[torch.nn.Module]],
+        heads: list[torch.nn.Linear],
         window: int,
         stride: int,
         perturbations_per_eval: int | None,
@@ -532,7 +535,6 @@ class CNNOcclusion:
         """Captum's attributions (N, 4 or 8, H, W) of both heads, from :mod:`xfuzzy.explain.incremental`."""
         n, _, h, w = x.shape
         convs, tail = stack
-        heads = [self.model.regression] + ([self.model.classifier] if self.model.classifier is not None else [])
         rows = incremental.patch_starts(h, window, stride)
         cols = incremental.patch_starts(w, window, stride)
         excluded = torch.from_numpy(resolve_excluded_rows(self.sky_rows, h))
@@ -543,13 +545,13 @@ class CNNOcclusion:
             needed[0] = True  # keep one row of patches: every map is NaN anyway
         chunk = max(1, perturbations_per_eval or max(1, incremental.CHUNK // n)) * n
         with torch.inference_mode():
-            outputs = incremental.patched_outputs(
+            base, change = incremental.patched_changes(
                 convs, tail, heads, x, rows[needed].to(x.device), cols.to(x.device), window, chunk=chunk
-            )  # (N, R', Q, 4 or 8)
-            k = regression.shape[1]
-            values = [(outputs[..., :k] - regression[:, None, None, :]) ** 2]  # squared change
-            if len(heads) > 1:
-                values.append(torch.sigmoid(outputs[..., k : 2 * k]))  # in-range probability
+            )  # (N, 4 or 8), (N, R', Q, 4 or 8)
+            k = self.model.regression.out_features
+            values = [change[..., :k] ** 2]  # squared change of the distance
+            if len(heads) > 1:  # in-range probability with the patch
+                values.append(torch.sigmoid(base[:, None, None, k : 2 * k] + change[..., k : 2 * k]))
             v = torch.cat(values, dim=-1).cpu()
             full = v.new_zeros(n, len(rows), len(cols), v.shape[-1])
             full[:, needed] = v  # skipped rows add only to excluded pixels

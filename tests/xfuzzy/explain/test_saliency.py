@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 from collections.abc import Callable
@@ -29,14 +30,14 @@ from xfuzzy.vision.models import CNNConfig, DistanceCNN
 SIZE = 16
 
 
-def small_net(seed: int = 1, multitask: bool = True, size: int = SIZE) -> DistanceCNN:
+def small_net(seed: int = 1, multitask: bool = True, size: int = SIZE, gain: float = 3.0) -> DistanceCNN:
     net = DistanceCNN(
         CNNConfig(image_size=size, filters=8, hidden=16, multitask=multitask),
         generator=torch.Generator().manual_seed(seed),
     )
     with torch.no_grad():  # larger weights: outputs that visibly depend on the patches
         for p in net.parameters():
-            p.mul_(3.0)
+            p.mul_(gain)
     return net
 
 
@@ -138,7 +139,7 @@ def captum_all_outputs(net: DistanceCNN, x: torch.Tensor, window: int, stride: i
 
 def test_incremental_occlusion_equals_captum_at_stride_1_for_all_8_outputs():
     size = 32  # windowed feature maps at three of the four convolutions (16, 8 and 4 pixels a side)
-    net = small_net(seed=4, size=size)
+    net = small_net(seed=4, size=size, gain=2.5)  # outputs of a few units, like distances in metres
     assert next(net.parameters()).dtype == torch.float32
     x = torch.rand(2, 3, size, size, generator=torch.Generator().manual_seed(5))
     expected = captum_all_outputs(net, x, 4, 1)
@@ -146,7 +147,17 @@ def test_incremental_occlusion_equals_captum_at_stride_1_for_all_8_outputs():
     got = np.concatenate([maps["regression"].maps[:, :4], maps["classification"].maps], axis=1)
     np.testing.assert_allclose(got, expected, atol=1e-6, rtol=0)
     np.testing.assert_allclose(maps["regression"].maps[:, 4], expected[:, :4].mean(axis=1), atol=1e-6, rtol=0)
-    assert expected[:, :4].max() > 1e-2 and np.ptp(expected[:, 4:]) > 1e-2  # the maps are not flat
+    assert expected[:, :4].max() > 1e-2 and np.ptp(expected[:, 4:]) > 0.1  # the maps are not flat
+    # And to the exact maps (float64 network, hand loop over the patches).
+    net64 = copy.deepcopy(net).double()
+    x64 = x.double()
+    with torch.no_grad():
+        reg0 = net64(x64)[0]
+        exact_reg = hand_occlusion(lambda xp: (net64(xp)[0] - reg0) ** 2, x64, 4, 1)
+        exact_cls = hand_occlusion(lambda xp: torch.sigmoid(net64(xp)[1]), x64, 4, 1)
+    exact = torch.cat([exact_reg, exact_cls], dim=1).numpy()
+    np.testing.assert_allclose(got, exact, atol=1e-6, rtol=0)
+    np.testing.assert_allclose(expected, exact, atol=1e-6, rtol=0)  # Captum's fp32 rounding stays below 1e-6 too
 
 
 @pytest.mark.parametrize(
@@ -171,21 +182,44 @@ def test_incremental_engine_equals_the_captum_engine(size, window, stride, sky):
         np.testing.assert_allclose(fast[head].offset, base[head].offset, atol=1e-7)
 
 
-def test_incremental_outputs_are_the_network_on_the_patched_images():
+def test_incremental_changes_are_the_network_on_the_patched_images_minus_on_the_image():
     net = small_net(seed=3, size=32)
     x = torch.rand(1, 3, 32, 32, generator=torch.Generator().manual_seed(0))
     stack = incremental.conv_stack(net.trunk)
-    assert stack is not None
+    assert stack is not None and net.classifier is not None
     rows, cols = torch.tensor([0, 7, 29]), torch.tensor([1, 16, 30])  # the last ones cut at the border
     with torch.no_grad():
-        assert net.classifier is not None
-        got = incremental.patched_outputs(*stack, [net.regression, net.classifier], x, rows, cols, 4, chunk=4)
+        reg0, logits0 = net(x)
+        base, got = incremental.patched_changes(*stack, [net.regression, net.classifier], x, rows, cols, 4, chunk=4)
+        torch.testing.assert_close(base, torch.cat([reg0, logits0], dim=1), atol=1e-6, rtol=0)
         for i, r in enumerate(rows.tolist()):
             for j, c in enumerate(cols.tolist()):
                 xp = x.clone()
                 xp[:, :, r : r + 4, c : c + 4] = 0.0
                 reg, logits = net(xp)
-                torch.testing.assert_close(got[:, i, j], torch.cat([reg, logits], dim=1), atol=1e-6, rtol=0)
+                want = torch.cat([reg - reg0, logits - logits0], dim=1)
+                torch.testing.assert_close(got[:, i, j], want, atol=1e-5, rtol=0)
+                assert want.abs().max() > 1e-2
+
+
+def test_incremental_changes_are_accurate_beyond_fp32_outputs():
+    """The changes are propagated, not differenced: in fp32 they match a float64 net far below the outputs' rounding."""
+    net = small_net(seed=6, size=32)
+    with torch.no_grad():
+        net.regression.bias.add_(1e4)  # outputs of 1e4: their fp32 rounding (~1e-3) would swamp a difference
+    x = torch.rand(1, 3, 32, 32, generator=torch.Generator().manual_seed(1))
+    rows, cols = incremental.patch_starts(32, 4, 4), incremental.patch_starts(32, 4, 4)
+    with torch.no_grad():
+        stack = incremental.conv_stack(net.trunk)
+        assert stack is not None and net.classifier is not None
+        _, got = incremental.patched_changes(*stack, [net.regression, net.classifier], x, rows, cols, 4)
+        net64 = copy.deepcopy(net).double()
+        stack64 = incremental.conv_stack(net64.trunk)
+        assert stack64 is not None and net64.classifier is not None
+        _, want = incremental.patched_changes(*stack64, [net64.regression, net64.classifier], x.double(), rows, cols, 4)
+    assert got.dtype == torch.float32
+    np.testing.assert_allclose(got.double().numpy(), want.numpy(), atol=2e-5, rtol=0)
+    assert want[..., :4].abs().max() > 0.1
 
 
 def test_other_trunks_are_not_taken_for_a_conv_stack():
@@ -195,6 +229,8 @@ def test_other_trunks_are_not_taken_for_a_conv_stack():
     assert incremental.conv_stack(nn.Sequential(nn.Conv2d(4, 4, 3, groups=2), nn.ReLU())) is None
     assert incremental.conv_stack(nn.Sequential(nn.Conv2d(4, 4, 3, padding="same"), nn.ReLU())) is None
     assert incremental.conv_stack(conv) is None
+    assert incremental.conv_stack(nn.Sequential(conv, nn.ReLU(), nn.Flatten(), nn.Sigmoid())) is None
+    assert incremental.conv_stack(nn.Sequential(conv, nn.ReLU(), nn.Flatten(start_dim=2))) is None
     with pytest.raises(ValueError, match="engine"):
         CNNOcclusion(small_net()).attribute_all(np.zeros((1, SIZE, SIZE, 3), np.uint8), engine="loop")
 
