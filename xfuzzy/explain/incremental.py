@@ -172,6 +172,19 @@ def relu_change(pre: torch.Tensor, change: torch.Tensor) -> torch.Tensor:
     return torch.where(pre > 0, torch.maximum(change, -pre), (pre + change).clamp(min=0))
 
 
+def relu_parts(pre: torch.Tensor, dim: int = 1) -> torch.Tensor:
+    """``min(pre, 0)`` and ``-relu(pre)`` side by side along ``dim``: ``relu_change(pre, d) = max(d + first, second)``.
+
+    (``pre > 0``: ``max(d, -pre)``; else ``max(pre + d, 0)``, the cases of :func:`relu_change`.)
+
+    >>> pre, d = torch.tensor([1e8, 2.0, -1.0, -1.0]), torch.tensor([1.0, -3.0, 0.5, 3.0])
+    >>> below, neg = relu_parts(pre, dim=0).chunk(2)
+    >>> torch.equal(torch.maximum(d + below, neg), relu_change(pre, d))
+    True
+    """
+    return torch.cat([pre.clamp(max=0), -torch.relu(pre)], dim=dim)
+
+
 def _flat(img: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     """Row numbers in a channels-last table of (N, size) maps: image b, rows[b, i], cols[b, j] -> (b, i, j)."""
     return (img * (size[0] * size[1]))[:, None, None] + rows[:, :, None] * size[1] + cols[:, None, :]
@@ -187,7 +200,8 @@ class Stage:
         valid: per axis, (P, prev width) whether it lands inside the window (and the image).
         conv: the convolution (its bias cancels in a change); None: the pasted window is the result.
         weight: ``conv``'s weight, channels-last (a copy: the model is left as it is).
-        pre: the unpatched pre-activations of ``conv``'s output as channels-last rows, or None.
+        pre: :func:`relu_parts` of the unpatched pre-activations of ``conv``'s output, as channels-last
+            rows (2 C' columns), or None.
         out_size: (rows, cols) of ``conv``'s output.
         out_rows, out_cols: (P, width) output coordinates of the window.
     """
@@ -202,14 +216,26 @@ class Stage:
     out_rows: torch.Tensor
     out_cols: torch.Tensor
 
-    def apply(self, img: torch.Tensor, pos: tuple[torch.Tensor, torch.Tensor], change: torch.Tensor) -> torch.Tensor:
+    def apply(
+        self,
+        img: torch.Tensor,
+        pos: tuple[torch.Tensor, torch.Tensor],
+        change: torch.Tensor,
+        buffer: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """The change (b, C', width rows, width cols) for positions ``pos`` (row, col indices) of images ``img``.
 
         ``change``: the layer below's window change as (b * prev rows * prev cols, C) channels-last rows.
+        ``buffer``: zeros of at least (b * span rows * span cols + 1, C), used for the input windows
+        and left zero again (a convolution stage only); default: fresh zeros.
         """
         ri, qi = pos
         b, (span_r, span_c) = len(img), self.span
-        x = change.new_zeros(b * span_r * span_c + 1, change.shape[1])  # last row: scratch
+        n_rows = b * span_r * span_c + 1  # last row: scratch
+        if buffer is None or self.conv is None:
+            x = change.new_zeros(n_rows, change.shape[1])
+        else:
+            x = buffer[:n_rows]
         t_r, t_c = self.paste[0][ri], self.paste[1][qi]
         ok = self.valid[0][ri][:, :, None] & self.valid[1][qi][:, None, :]
         base = torch.arange(b, device=img.device)[:, None, None] * (span_r * span_c)
@@ -219,10 +245,12 @@ class Stage:
         if self.conv is None or self.weight is None or self.pre is None:
             return window
         dz = F.conv2d(window, self.weight, None, self.conv.stride, 0)  # (b, C', w_r, w_c)
+        x.index_fill_(0, target.reshape(-1), 0.0)  # zeros again for the next chunk
         rows, cols = self.out_rows[ri], self.out_cols[qi]
-        z = self.pre.index_select(0, _flat(img, rows, cols, self.out_size).reshape(-1))
-        z = z.view(b, rows.shape[1], cols.shape[1], -1).permute(0, 3, 1, 2)
-        return relu_change(z, dz)
+        parts = self.pre.index_select(0, _flat(img, rows, cols, self.out_size).reshape(-1))
+        parts = parts.view(b, rows.shape[1], cols.shape[1], -1).permute(0, 3, 1, 2)  # (b, 2 C', w_r, w_c)
+        below, neg_act = parts.chunk(2, dim=1)
+        return torch.maximum(dz.add_(below), neg_act)  # = relu_change, from the precomputed parts
 
 
 def stages(
@@ -250,7 +278,7 @@ def stages(
                 valid=(pasted[0][1].to(dev), pasted[1][1].to(dev)),
                 conv=conv,
                 weight=conv.weight.contiguous(memory_format=torch.channels_last),
-                pre=channel_rows(z),
+                pre=channel_rows(relu_parts(z)),
                 out_size=(axes[0].n_out, axes[1].n_out),
                 out_rows=(axes[0].offset[:, None] + torch.arange(axes[0].width)).to(dev),
                 out_cols=(axes[1].offset[:, None] + torch.arange(axes[1].width)).to(dev),
@@ -318,13 +346,17 @@ def patched_changes(
     span = torch.arange(window, device=dev)
     patch_rows = (row_starts.to(dev)[:, None] + span).clamp(max=h - 1)  # cut pixels: pasted nowhere
     patch_cols = (col_starts.to(dev)[:, None] + span).clamp(max=w - 1)
+    width = min(chunk, n * n_r * n_q)
+    buffers = [
+        x.new_zeros(width * st.span[0] * st.span[1] + 1, st.conv.in_channels) if st.conv else None for st in plan
+    ]
     results: list[torch.Tensor] = []
     for start in range(0, n * n_r * n_q, chunk):
         img = img_all[start : start + chunk]
         pos = (ri_all[start : start + chunk], qi_all[start : start + chunk])
         change = -pixels.index_select(0, _flat(img, patch_rows[pos[0]], patch_cols[pos[1]], (h, w)).reshape(-1))
-        for stage in plan:
-            y = stage.apply(img, pos, change)
+        for stage, buffer in zip(plan, buffers, strict=True):
+            y = stage.apply(img, pos, change, buffer)
             change = y.permute(0, 2, 3, 1).reshape(-1, y.shape[1])
         d = y
         for mod, pre in zip(tail, pre_tail, strict=True):
