@@ -107,10 +107,6 @@ class Axis:
         """Input window size (padded coordinates) that the output window reads."""
         return (self.width - 1) * self.stride + self.kernel
 
-    def gather(self) -> torch.Tensor:
-        """(P, span) rows of the padded input read by each window."""
-        return self.offset[:, None] * self.stride + torch.arange(self.span)
-
 
 def changed_box(
     lo: torch.Tensor, hi: torch.Tensor, k: int, s: int, p: int, n_out: int
@@ -157,10 +153,9 @@ def paste_targets(
     return target, valid
 
 
-def channel_rows(activation: torch.Tensor, pad_h: int = 0, pad_w: int = 0) -> torch.Tensor:
-    """(N, C, H, W) -> (N * (H + 2 ph) * (W + 2 pw), C): channels-last rows, zero padding."""
-    x = F.pad(activation, (pad_w, pad_w, pad_h, pad_h))
-    return x.permute(0, 2, 3, 1).reshape(-1, x.shape[1])
+def channel_rows(activation: torch.Tensor) -> torch.Tensor:
+    """(N, C, H, W) -> (N * H * W, C): one row of channels per pixel."""
+    return activation.permute(0, 2, 3, 1).reshape(-1, activation.shape[1])
 
 
 def relu_change(pre: torch.Tensor, change: torch.Tensor) -> torch.Tensor:
