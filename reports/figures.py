@@ -92,14 +92,32 @@ def membership_figure(
 
 
 @plain_text()
-def firing_figure(strengths: np.ndarray, steer: np.ndarray, path: str | Path, rule_names: Sequence[str]) -> Path:
-    """Heat map of normalised firing strengths (T, R) over time with the steering below."""
+def firing_figure(
+    strengths: np.ndarray,
+    steer: np.ndarray,
+    path: str | Path,
+    rule_names: Sequence[str],
+    log10_strongest: np.ndarray | None = None,
+    levels: Sequence[float] = (),
+) -> Path:
+    """Heat map of normalised firing strengths (T, R) over time, the strongest rule's raw firing (log10, if
+    given, with horizontal lines at ``levels``), and the steering below."""
     t = np.arange(len(steer))
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 4.2), sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
+    rows = 3 if log10_strongest is not None else 2
+    ratios = [2.2, 1, 1][:rows]
+    fig, axes = plt.subplots(rows, 1, figsize=(9, 1.6 + 1.3 * rows), sharex=True, gridspec_kw={"height_ratios": ratios})
+    a1, a2 = axes[0], axes[-1]
     im = a1.imshow(strengths.T, aspect="auto", origin="lower", cmap="viridis", vmin=0, vmax=1, interpolation="nearest")
     a1.set_yticks(range(len(rule_names)), rule_names, fontsize=7)
     a1.set_ylabel("rule")
     fig.colorbar(im, ax=a1, fraction=0.03, pad=0.01, label="normalised firing")
+    if log10_strongest is not None:
+        a3 = axes[1]
+        a3.plot(t, log10_strongest, lw=0.9, color="#3b6fb6")
+        for level in levels:
+            a3.axhline(np.log10(level), color="#b42318", lw=0.7, ls="--")
+            a3.text(0, np.log10(level), f" {level:g}", color="#b42318", fontsize=7, va="bottom")
+        a3.set_ylabel("log10 max raw\nfiring", fontsize=8)
     a2.plot(t, steer, lw=0.9, color="k")
     a2.axhline(0, color="0.6", lw=0.6)
     a2.set_ylabel("steer (rad/s)")

@@ -65,13 +65,14 @@ RULES_FIS: Final = "rules.fis"
 
 #: Default meaning and unit of the TSK's named inputs and output.
 MEANINGS: Final[Mapping[str, tuple[str, str]]] = {
-    "S1": ("left lidar sector S1 (side-most): nearest return; out of range reads the sentinel", "m"),
-    "S2": ("left lidar sector S2: nearest return; out of range reads the sentinel", "m"),
-    "S3": ("left lidar sector S3: nearest return; out of range reads the sentinel", "m"),
-    "S4": (
-        "left lidar sector S4 (front-most of the left ones): nearest return; out of range reads the sentinel",
+    "S1": (
+        "left lidar sector S1 (side-most): nearest return; out of range reads the sentinel, which the rules "
+        "read as the top of config.input_range where there is one",
         "m",
     ),
+    "S2": ("left lidar sector S2: nearest return; out of range as S1", "m"),
+    "S3": ("left lidar sector S3: nearest return; out of range as S1", "m"),
+    "S4": ("left lidar sector S4 (front-most of the left ones): nearest return; out of range as S1", "m"),
     "steer": ("steering command: yaw rate, positive turns left", "rad/s"),
 }
 

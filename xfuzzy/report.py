@@ -7,7 +7,6 @@ a hybrid CNN + TSK), the CNN bundles and their metrics, the evaluation files. Ex
 
 from __future__ import annotations
 
-import json
 import math
 import tempfile
 from dataclasses import dataclass, field
@@ -24,8 +23,36 @@ from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.rollout import InputSource
 from xfuzzy.explain.chain import decision_sensitivity
 from xfuzzy.explain.rules import check_weighted_sum, firing_trace, membership_curves, rule_usage
-from xfuzzy.fuzzy.labels import LabelScale, rule_table
+from xfuzzy.fuzzy.interpretability import COVERAGE_LEVELS, measure
+from xfuzzy.fuzzy.labels import LABEL_NAMES, default_scale, rule_table
 from xfuzzy.fuzzy.tsk import TSK
+
+#: Below this coverage (eps 0.1) the report warns that the controller is extrapolating.
+COVERAGE_WARNING = 0.9
+
+
+def sig(x: float, digits: int = 3) -> str:
+    """A number with ``digits`` significant digits: small memberships and firings stay visible.
+
+    >>> sig(0.66), sig(3.2e-7), sig(0.0), sig(1e-300)
+    ('0.660', '3.20e-07', '0', '1.00e-300')
+    """
+    if x == 0:
+        return "0"
+    if abs(x) >= 0.01:
+        return f"{x:.{digits}f}"
+    return f"{x:.{digits - 1}e}"
+
+
+def extrapolation_warning(coverage_01: float, where: str) -> str | None:
+    """The report's warning when no rule fires above 0.1 on too many steps (None when coverage is fine)."""
+    if coverage_01 >= COVERAGE_WARNING:
+        return None
+    return (
+        f"The controller is extrapolating: no rule fires above 0.1 on {1 - coverage_01:.0%} of steps ({where}). "
+        "There the normalised strengths still sum to 1, so the nearest rule decides although its labels do not "
+        "describe the input."
+    )
 
 
 @dataclass
@@ -58,21 +85,31 @@ def _fmt(x: float, d: int = 2) -> str:
 
 def rules_section(tsk: TSK, assets: dict[str, Any], tmp: Path) -> dict[str, Any]:
     """Rule table (Table II form), rules as text, membership plots."""
-    table = rule_table(tsk)
-    curves = membership_curves(tsk, x=np.linspace(0.0, 10.0, 401))
+    scale = default_scale(tsk)
+    table = rule_table(tsk, scale)
+    lo, hi = tsk.input_range if tsk.input_range is not None else (0.0, 10.0)
+    curves = membership_curves(tsk, x=np.linspace(lo, hi, 401))
     labels = [[f"{curves.rule_names[i]} {curves.text[i][j]}" for i in range(tsk.n_rules)] for j in range(tsk.n_inputs)]
-    scale = LabelScale()
-    bands = [
-        ("VS", -1.0, scale.short_from),
-        ("S", scale.short_from, scale.medium_from),
-        ("M", scale.medium_from, scale.high_from),
-        ("H", scale.high_from, 10.0),
-    ]
+    bands = [(name, max(a, lo - 1.0), min(b, hi)) for name, a, b in scale.intervals() if min(b, hi) > max(a, lo)]
     membership_figure(curves.x, curves.mu, list(curves.input_names), labels, tmp / "membership.png", bands)
     assets["membership.png"] = tmp / "membership.png"
+    cuts = " <= ".join(
+        [
+            f"{LABEL_NAMES['VS']} < {scale.short_from:g}",
+            "S < " + f"{scale.medium_from:g}",
+            "M < " + f"{scale.high_from:g}",
+        ]
+    )
+    universe = (
+        f"Every input is clamped to its universe [{lo:g}, {hi:g}] m before the rules read it (an out-of-range "
+        f"sector reads {hi:g} m); the labels cut that universe in thirds. "
+        if tsk.input_range is not None
+        else "Inputs are not clamped (out of range reads the sentinel); the labels are the paper's (Table II). "
+    )
     return {
-        "note": "Each antecedent is LABEL(centre, width) with VS < 0 <= S < 2 <= M < 4 <= H (metres); the "
-        "consequent is the steering command (rad/s, positive turns left). Membership mu = exp(-((d - m) / s)^2)"
+        "note": universe + f"Each antecedent is LABEL(centre, width) with {cuts} <= H (metres), named by the "
+        "interval that holds most of its membership function's mass; the consequent is the steering command "
+        "(rad/s, positive turns left). Membership mu = exp(-((d - m) / s)^2)"
         + (", with the lab's shoulders." if tsk.shoulders else " (no shoulders)."),
         "header": list(table.columns),
         "rows": table.cells(),
@@ -81,35 +118,86 @@ def rules_section(tsk: TSK, assets: dict[str, Any], tmp: Path) -> dict[str, Any]
     }
 
 
-def firing_section(tsk: TSK, inputs: np.ndarray, steer: np.ndarray, assets: dict[str, Any], tmp: Path) -> dict:
-    """Firing-strength traces, rule usage and the weighted-average check along one trajectory."""
+def firing_section(
+    tsk: TSK,
+    inputs: np.ndarray,
+    steer: np.ndarray,
+    assets: dict[str, Any],
+    tmp: Path,
+    interpretability: dict[str, Any] | None = None,
+) -> dict:
+    """Firing-strength traces (raw and normalised), rule usage, coverage and the eq. 3 check along one run.
+
+    ``inputs`` are as the rules read them; ``interpretability`` (the evaluation's measures over every
+    start, if known) adds the whole evaluation's coverage beside this run's.
+    """
     trace = firing_trace(tsk, inputs)
     check = check_weighted_sum(tsk, trace)
     usage = rule_usage(trace)
-    firing_figure(trace.normalised_firing_strengths, trace.outputs, tmp / "firing.png", list(trace.rule_names))
+    run = measure(tsk, [inputs], [steer])
+    log10_raw = trace.log_firing_strengths / math.log(10.0)  # (T, R)
+    firing_figure(
+        trace.normalised_firing_strengths,
+        trace.outputs,
+        tmp / "firing.png",
+        list(trace.rule_names),
+        log10_strongest=log10_raw.max(axis=1),
+        levels=COVERAGE_LEVELS,
+    )
     assets["firing.png"] = tmp / "firing.png"
     rows = [
         {
             "rule": trace.rule_names[i],
             "dominant": f"{usage.dominant_share[i]:.1%}",
             "mean": f"{usage.mean_normalised_strength[i]:.3f}",
+            "raw_median": sig(float(10 ** np.median(log10_raw[:, i]))) if len(log10_raw) else "-",
+            "raw_max": sig(float(10 ** np.max(log10_raw[:, i]))) if len(log10_raw) else "-",
         }
         for i in np.argsort(-usage.mean_normalised_strength)
     ]
     replay = float(np.max(np.abs(trace.outputs - steer))) if len(steer) else 0.0
+    cov = run.coverage
+    strongest = 10 ** np.median(log10_raw.max(axis=1)) if len(log10_raw) else float("nan")
+    measures = [
+        ("coverage (strongest raw firing >= 0.1 / >= 0.5), this run", f"{cov['0.1']:.1%} / {cov['0.5']:.1%}"),
+        ("median raw firing of the strongest rule, this run", sig(float(strongest))),
+        ("rules used (strongest on >= 1% of decisions), this run", str(run.rules_used)),
+        ("steering swings across +-0.1 rad/s, this run", f"{run.swing_rate_mean:.1%} of steps"),
+        ("mean |change| of the steering, this run", f"{run.mean_abs_change_mean:.3f} rad/s per step"),
+        (
+            "distinguishability (largest Jaccard similarity of two terms of one input)",
+            f"{run.distinguishability['max']:.2f}",
+        ),
+    ]
+    if interpretability is not None:
+        c = interpretability["coverage"]
+        measures.insert(
+            1,
+            (
+                f"coverage over every start of the evaluation ({interpretability['steps']} steps)",
+                f"{c['0.1']:.1%} / {c['0.5']:.1%}",
+            ),
+        )
+    worst = min(cov["0.1"], interpretability["coverage"]["0.1"] if interpretability else 1.0)
     return {
-        "note": f"{usage.steps} control steps of the first evaluation run. The output equals the sum of normalised "
+        "note": f"{usage.steps} control steps of the first evaluation run. Raw firing strength Phi_i = prod_j mu_ij "
+        "(eq. 4) says how well rule i describes the input; the normalised one Phi_i / sum_k Phi_k how much it "
+        "weighs in the command (it sums to 1 even when no rule fits). The output equals the sum of normalised "
         f"firing strength x consequent at every step: largest difference {check.max_abs_error:.2e} "
         f"({'passes' if check.ok else 'FAILS'} at {check.tol:g}); the steering recorded in the run differs from "
         f"the recomputed one by at most {replay:.2e}.",
+        "warning": extrapolation_warning(worst, "this run" if worst == cov["0.1"] else "the evaluation"),
+        "measures": measures,
         "usage": rows,
         "figures": [
             {
                 "file": "firing.png",
-                "caption": "normalised firing strength of each rule over time, and the steering it produced",
+                "caption": "normalised firing strength of each rule over time, the strongest rule's raw firing "
+                "(log scale, with the 0.1 and 0.5 coverage levels), and the steering it produced",
             }
         ],
         "check_max_error": check.max_abs_error,
+        "coverage": cov,
     }
 
 
@@ -125,7 +213,9 @@ def timeline_section(
     tsk = inp.controller
     trace = firing_trace(tsk, inputs)
     mu, w = trace.membership_degrees, trace.normalised_firing_strengths
-    sens = decision_sensitivity(tsk, inputs, resolution=0.02)
+    universe = tsk.input_range if tsk.input_range is not None else (0.0, 10.0)
+    sens = decision_sensitivity(tsk, inputs, resolution=0.02, search_range=universe)
+    raw = trace.firing_strengths
     overlays = inp.chain(frames) if inp.chain is not None else None
     steps = []
     for k in range(len(frames)):
@@ -137,8 +227,9 @@ def timeline_section(
             "overlay": None,
             "inputs": np.round(inputs[k], 4).tolist(),
             "lidar": np.round(lidar[k], 4).tolist(),
-            "membership": np.round(mu[k], 4).tolist(),
+            "membership": [[float(f"{v:.3g}") for v in row] for row in mu[k]],
             "firing": np.round(w[k], 5).tolist(),
+            "raw": [float(f"{v:.3g}") for v in raw[k]],
             "steer": round(float(steer[k]), 5),
             "gradient": np.round(sens.gradient[k], 4).tolist(),
             "flip": [None if not np.isfinite(v) else round(float(v), 3) for v in sens.flip_delta[k]],
@@ -155,10 +246,12 @@ def timeline_section(
             if overlays is not None
             else ""
         )
-        + f", the distances the controller read ({inp.source.name}) beside the lidar's, how much the steering "
-        "changes per metre of each input (d steer / d S), the smallest change of one input that would flip the "
-        "turn (none: no such change within 0..10 m), every rule's memberships and normalised firing strength, "
-        "and the steering.",
+        + f", the distances as the rules read them ({inp.source.name}"
+        + (f", clamped to [{universe[0]:g}, {universe[1]:g}] m" if tsk.input_range is not None else "")
+        + ") beside the lidar's, how much the steering changes per metre of each input (d steer / d S), the "
+        f"smallest change of one input that would flip the turn (none: no such change within "
+        f"{universe[0]:g}..{universe[1]:g} m), every rule's memberships, raw firing strength (prod of the "
+        "memberships, eq. 4) and normalised firing strength, and the steering.",
         "source": inp.source.name,
         "inputs": list(tsk.input_names),
         "rules": [{"name": f"R{i + 1}", "consequent": f"{tsk.consequents[i]:+.2f}"} for i in range(tsk.n_rules)],
@@ -180,15 +273,33 @@ def evaluation_section(inp: ReportInputs, assets: dict[str, Any]) -> dict[str, A
         "along wall (m)",
         "laps",
         "f1n / f2n / f3n",
+        "coverage 0.1 / 0.5",
+        "rules used",
+        "swings (worst run)",
+        "mean abs change (worst, rad/s)",
+        "notes",
     ]
     rows = []
+    warnings = []
     for m in inp.evaluations:
         mean = m["mean"]
+        i = m.get("interpretability") or {}
+        cov = i.get("coverage", {})
+        notes = []
+        if m.get("initialised_from"):
+            notes.append(f"trained from the rules of {m['initialised_from']}, not from scratch")
+        if m.get("identical_rules_to"):
+            notes.append("identical rule base to " + ", ".join(m["identical_rules_to"]))
+        held = m.get("held_out_starts", 0)
+        warn = extrapolation_warning(cov["0.1"], f"{m.get('label', m['inputs'])} in {m['world']}") if cov else None
+        if warn:
+            warnings.append(warn)
         rows.append(
             [
                 m.get("label", m["inputs"]),
                 m["world"],
-                f"{m['survived']}/{m['starts']}",
+                f"{m['survived']}/{m['starts']}"
+                + (f" ({m.get('survived_held_out', 0)}/{held} held out)" if held else ""),
                 str(m["collisions"]),
                 str(m["lost_wall"]),
                 f"{mean['steps']:.0f}",
@@ -196,6 +307,11 @@ def evaluation_section(inp: ReportInputs, assets: dict[str, Any]) -> dict[str, A
                 f"{mean['distance_along_wall']:.1f}",
                 f"{mean['laps']:+.2f}",
                 " / ".join(f"{v:.3f}" for v in m["f_normalised_mean"]),
+                f"{cov['0.1']:.2f} / {cov['0.5']:.2f}" if cov else "-",
+                str(i.get("rules_used", "-")),
+                f"{i['swing_rate_max']:.1%}" if i else "-",
+                f"{i['mean_abs_change_max']:.3f}" if i else "-",
+                "; ".join(notes) or "-",
             ]
         )
     figures = []
@@ -204,7 +320,11 @@ def evaluation_section(inp: ReportInputs, assets: dict[str, Any]) -> dict[str, A
         figures.append({"file": f"eval{k}.png", "caption": caption})
     return {
         "note": "Each controller is driven from every start pose of each world for up to "
-        f"{inp.evaluations[0]['max_steps']} steps. Wall distance: clearance of the robot centre to the nearest wall.",
+        f"{inp.evaluations[0]['max_steps']} steps; the held-out starts are random poses beside the walls drawn from "
+        "a seed that neither training nor the selection of the controller used. Wall distance: clearance of the "
+        "robot centre to the nearest wall. Coverage: share of visited inputs where the strongest rule's raw firing "
+        "reaches 0.1 / 0.5.",
+        "warnings": warnings,
         "header": header,
         "rows": rows,
         "figures": figures,
@@ -277,20 +397,26 @@ def build_report(inp: ReportInputs, out: str | Path) -> Path:
             f"{summary['mean']['wall_distance_mean']:.2f} m.",
             *inp.summary_lines,
         ]
+        firing = firing_section(
+            inp.controller, inputs, steer, assets, tmp, summary.get("interpretability") if summary else None
+        )
+        evaluation = evaluation_section(inp, assets)
+        summary_warnings = [w for w in [firing.get("warning"), *(evaluation or {}).get("warnings", [])] if w]
         data = {
             "title": inp.title,
-            "summary": {"subtitle": f"controller: {inp.label}; world: {inp.world.name}", "lines": lines, "table": None},
+            "summary": {
+                "subtitle": f"controller: {inp.label}; world: {inp.world.name}",
+                "lines": lines,
+                "table": None,
+                "warnings": summary_warnings,
+            },
             "world": world,
             "cnn": inp.cnn_section,
             "saliency": inp.saliency_section,
             "faithfulness": inp.faithfulness_section,
             "rules": rules_section(inp.controller, assets, tmp),
-            "firing": firing_section(inp.controller, inputs, steer, assets, tmp),
-            "evaluation": evaluation_section(inp, assets),
+            "firing": firing,
+            "evaluation": evaluation,
             "timeline": timeline_section(inp, frames, inputs[picks], lidar[picks], steer[picks], assets),
         }
         return render_report(data, assets, out)
-
-
-def load_json(path: Path) -> Any:
-    return json.loads(Path(path).read_text())

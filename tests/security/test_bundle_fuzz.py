@@ -144,7 +144,6 @@ def _camera_gap(model) -> bool:
     return isinstance(model, HybridController) and model.cnn.camera not in (None, model.camera)
 
 
-@pytest.mark.xfail(strict=True, reason="_read_hybrid does not compare config.camera with cnn/'s input.camera")
 def test_a_hybrid_whose_camera_is_not_its_cnn_s_is_refused(bundles, tmp_path):
     work = tmp_path / "hybrid"
     shutil.copytree(bundles / "hybrid", work)

@@ -3,6 +3,7 @@
 import json
 import re
 
+import numpy as np
 import pytest
 
 from xfuzzy.bundle import load_bundle
@@ -40,6 +41,36 @@ def test_demo_writes_every_stage_and_the_report(demo):
         assert (out / "report" / src).exists(), src
     assert summary["report"].endswith("index.html")
     assert set(summary["timings_s"]) >= {"collect", "train-cnn multitask", "evaluate", "explain"}
+
+
+def test_the_rules_fire_on_what_the_quick_baseline_visits(demo):
+    """A regression to the nearest-prototype regime (no rule fires on the visited inputs) fails here."""
+    out, _ = demo
+    table = json.loads((out / "eval" / "table.json").read_text())
+    base = next(m for m in table if m["label"] == "lidar FNN" and m["world"] == "train")
+    assert base["interpretability"]["coverage"]["0.1"] >= 0.6  # the default demo reaches >= 0.95
+    assert base["input_range"] == [0.0, 3.0] and base["held_out_starts"] == PRESETS["quick"].held_out_starts
+    # trajectory.json holds the inputs exactly as the rules read them: the coverage recomputes from it
+    tsk = load_bundle(out / "baseline" / "bundle", kind="tsk")
+    traj = json.loads((out / "eval" / "lidar_FNN" / "train" / "trajectory.json").read_text())
+    from xfuzzy.fuzzy.interpretability import coverage
+
+    x = np.concatenate([np.asarray(r["inputs"]).reshape(-1, 4) for r in traj["runs"]])
+    assert x.max() <= 3.0 and coverage(tsk, x, 0.1) == base["interpretability"]["coverage"]["0.1"]
+
+
+def test_the_hybrids_are_trained_from_scratch_and_differ_from_the_baseline(demo):
+    out, _ = demo
+    base = load_bundle(out / "baseline" / "bundle", kind="tsk")
+    for kind in ("multitask", "regression"):
+        hybrid = load_bundle(out / f"hybrid_{kind}" / "bundle", kind="hybrid")
+        assert hybrid.fnn != base and not np.array_equal(hybrid.fnn.centres, base.centres)
+        meta = json.loads((out / f"hybrid_{kind}" / "bundle" / "model.json").read_text())["metadata"]
+        assert meta["initialised_from"] is None
+    table = json.loads((out / "eval" / "table.json").read_text())
+    assert not any(m["identical_rules_to"] for m in table)
+    html = (out / "report" / "index.html").read_text()
+    assert "raw firing" in html and 'id="interpretability"' in html
 
 
 def test_explain_a_saved_hybrid_bundle_from_the_cli(demo, tmp_path, capsys):

@@ -91,6 +91,7 @@ def evaluate(
     summary = {
         "world": world.name,
         "inputs": source.name,
+        "input_range": None if controller.input_range is None else list(controller.input_range),
         "max_steps": cfg.max_steps,
         "starts": n,
         "file_starts": n_file,
@@ -131,11 +132,16 @@ def write_evaluation(summary: dict[str, Any], res: RolloutResult, world: World, 
     traj = {
         "world": world.name,
         "label": label,
+        "input_range": summary.get("input_range"),
         "runs": [
             {
                 "steps": int(res.steps[0, k]),
                 "poses": np.round(res.poses[: int(res.steps[0, k]) + 1, k], 5).tolist(),
-                "inputs": np.round(res.inputs[: int(res.steps[0, k]), k], 5).tolist(),
+                # exactly as the rule base reads them (clamped to its input universe), then the raw readings
+                "inputs": res.inputs[: int(res.steps[0, k]), k].tolist(),
+                "sensor": np.round(res.sensor[: int(res.steps[0, k]), k], 5).tolist()
+                if res.sensor is not None
+                else None,
                 "lidar": np.round(res.truth[: int(res.steps[0, k]), k], 5).tolist(),
                 "steer": np.round(res.steer[: int(res.steps[0, k]), k], 5).tolist(),
             }

@@ -129,6 +129,9 @@ def _read_hybrid(folder: Path, data: Mapping[str, Any]) -> HybridController:
     if not isinstance(selection, str):
         raise BundleError(path, "selection", "expected a string")
     cnn = load_bundle(folder / "cnn", kind="cnn")
+    cnn_camera = getattr(cnn, "camera", None)
+    if cnn_camera is not None and cnn_camera != camera:
+        raise BundleError(path, "config.camera", "differs from the camera the CNN in cnn/ was trained on")
     fnn = load_bundle(folder / "fnn", kind="tsk")
     if fnn.n_inputs != cnn.cfg.outputs:
         raise BundleError(path, "fnn", f"the FNN reads {fnn.n_inputs} inputs, the CNN gives {cnn.cfg.outputs}")

@@ -159,9 +159,9 @@ def rollout(
         x = np.where(running[:, None], x, 0.0)
         out, strongest = swarm.output_and_strongest(x.reshape(p, k, -1))
         steer = np.asarray(out).reshape(p * k)
-        measures.add(steer, np.asarray(strongest).reshape(p * k), running)
         obs = sim.step(np.where(running, steer, 0.0))
         acc.add(obs.aux, obs.alive)  # a step counts when the robot is still running after it
+        measures.add(steer, np.asarray(strongest).reshape(p * k), obs.alive)  # so does its decision
         if record:
             traj.append(obs.poses.copy())
             raw_ins.append(x)

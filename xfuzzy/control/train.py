@@ -20,7 +20,8 @@ and changes of the command), so the swarm is pushed towards rule bases that fire
 
 **Picking one controller from the Pareto front.** Archive members are ranked by survival (f1), then by
 f2n + f3n (smooth and close). The top candidates are driven again for a full episode from every start
-pose of the world; the chosen controller is the first that survives them all and meets the
+pose of the world file and every random start training used (none of the held-out evaluation starts);
+the chosen controller is the first that survives them all and meets the
 interpretability targets on every start (factor 1), else the first that survives them all, else the
 one surviving longest on average. The s-metric is the hypervolume of the normalised objectives
 (bounds [0, 1], reference point 1.1 after the conversion to minimisation; ``xfuzzy.optim.indicators``).
@@ -100,7 +101,9 @@ def select_controller(
 ) -> tuple[int, list[dict[str, Any]]]:
     """Pick the archive member to keep (see the module docstring); returns its index and the checks."""
     order = rank_archive(objectives)[: config.verify_candidates]
-    all_starts = start_set(world, len(world.start_poses))
+    # every start pose of the world file and the random ones training used (never held-out ones)
+    r = config.rollout
+    all_starts = start_set(world, len(world.start_poses), r.random_starts, r.start_seed, r.sim)
     verify = RolloutConfig(
         max_steps=config.verify_steps,
         n_starts=len(all_starts),

@@ -31,3 +31,15 @@ def test_accumulator_multiplies_by_survival_time():
     for _ in range(10):
         perfect.add(np.array([[1.0, 0.8, 1.0, 0.8]]), np.array([True]))
     assert perfect.normalised(10)[0].tolist() == pytest.approx([1.0, 1.0, 1.0])
+
+
+def test_interpretability_pressure_by_hand():
+    from xfuzzy.control.objectives import InterpretabilityPressure
+
+    p = InterpretabilityPressure(coverage_target=0.8, swing_target=0.05, change_target=0.2)
+    f = p.factor(np.array([0.8, 0.4, 1.0, 1.0]), np.array([0.0, 0.05, 0.1, 0.0]), np.array([0.2, 0.0, 0.0, 0.8]))
+    assert f.tolist() == pytest.approx([1.0, 0.5, 0.5, 0.25])
+    off = InterpretabilityPressure(enabled=False)
+    assert off.factor(np.array([0.0]), np.array([1.0]), np.array([9.0])).tolist() == [1.0]
+    with pytest.raises(ValueError):
+        InterpretabilityPressure(coverage_target=0.0)

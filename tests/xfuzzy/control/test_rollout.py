@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from sim2d import BatchSim, load_world
 from xfuzzy.control.rollout import RolloutConfig, WallFollowProblem, rollout, start_set
@@ -41,3 +42,33 @@ def test_problem_is_deterministic_and_ranks_a_wall_follower_first():
     a, b = prob(x), prob(x)
     assert np.array_equal(a, b) and a.shape == (8, 3)
     assert np.all((a >= 0) & (a <= 1))
+
+
+def test_rollout_measures_match_the_offline_measures_of_its_recording():
+    from xfuzzy.fuzzy.interpretability import chattering, coverage
+
+    world = load_world("train")
+    tsk = TSK.from_particles(ParticleBounds(centres=(0, 3), widths=(0.3, 1.5)).sample(np.random.default_rng(2), 3))
+    tsk = TSK(tsk.centres, tsk.widths, tsk.consequents, input_range=(0.0, 3.0))
+    res = rollout(tsk, world, config=RolloutConfig(max_steps=120, n_starts=2), record=True)
+    assert res.inputs is not None and res.sensor is not None and res.steer is not None
+    assert res.inputs.max() <= 3.0 and res.sensor.max() == 10.0  # the rules read the clamp, the sensor the sentinel
+    np.testing.assert_array_equal(res.inputs, np.minimum(res.sensor, 3.0))
+    for p in range(3):
+        for k in range(2):
+            r = p * 2 + k
+            n = int(res.steps[p, k])
+            one = tsk.controller(p)
+            assert res.coverage[p, k] == coverage(one, res.inputs[:n, r], 0.1)
+            assert (res.swing_rate[p, k], res.mean_abs_change[p, k]) == pytest.approx(chattering(res.steer[:n, r]))
+    expected = RolloutConfig().pressure.factor(res.coverage, res.swing_rate, res.mean_abs_change)
+    np.testing.assert_array_equal(res.pressure, expected)
+    np.testing.assert_allclose(res.mean_scaled, (res.normalised * expected[..., None]).mean(axis=1))
+
+
+def test_random_starts_extend_the_file_starts():
+    world = load_world("train")
+    s = start_set(world, 2, random_starts=3, seed=5)
+    assert s.shape == (5, 3)
+    np.testing.assert_array_equal(s[:2], start_set(world, 2))
+    assert not np.array_equal(s[2:], start_set(world, 2, random_starts=3, seed=6)[2:])
