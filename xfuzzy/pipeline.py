@@ -200,6 +200,7 @@ def run_demo(
         controllers[f"hybrid FNN ({kind})"] = (hybrid.fnn, hybrid.source(DistanceEstimator(hybrid.cnn)))
         done()
 
+    offline = {f"hybrid FNN ({kind})": offline_accuracy(trained.metrics) for kind, trained in cnns.items()}
     initialised = {
         label: ("the lidar FNN" if preset.hybrid_from_baseline and label != "lidar FNN" else None)
         for label in controllers
@@ -218,6 +219,8 @@ def run_demo(
             summary["label"] = label
             summary["initialised_from"] = initialised.get(label)
             summary["identical_rules_to"] = [o for o, (t, _) in controllers.items() if o != label and t == tsk]
+            if label in offline:
+                summary["offline"] = offline[label]
             slug = label.replace(" ", "_").replace("(", "").replace(")", "")
             write_evaluation(summary, roll, w, out / "eval" / slug / wname, label)
             evaluations.append(summary)
@@ -227,7 +230,7 @@ def run_demo(
         trajectory_figure(w, first_runs, png, title=f"three controllers in '{wname}' (first start pose)")
         figures.append((str(png), f"lidar baseline vs hybrid controllers in '{wname}' (the paper's Figs. 4 and 6)"))
     write_json_atomic(out / "eval" / "table.json", evaluations)
-    (out / "eval" / "table.md").write_text(evaluation_markdown(evaluations))
+    (out / "eval" / "table.md").write_text(evaluation_markdown(evaluations) + "\n" + on_policy_markdown(evaluations))
     done()
 
     done = _stage(log, timings, "generalisation (Fig. 5)")
@@ -305,6 +308,44 @@ def evaluation_markdown(evaluations: list[dict[str, Any]]) -> str:
             f"{cov.get('0.1', float('nan')):.2f} / {cov.get('0.5', float('nan')):.2f} | {i.get('rules_used', '-')} | "
             f"{i.get('swing_rate_max', float('nan')):.1%} | {i.get('mean_abs_change_max', float('nan')):.3f} | "
             f"{'; '.join(notes) or '-'} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def offline_accuracy(metrics: dict[str, Any]) -> dict[str, list[float | None]]:
+    """A CNN's test-split figures in the shape of the on-policy ones (label accuracy, eq. 9 in-range MAE)."""
+    test = metrics["test"]
+    names = ("S1", "S2", "S3", "S4")
+
+    def num(v: Any) -> float | None:
+        return None if v is None else float(v)
+
+    return {
+        "agreement": [num(test["label_accuracy"][k]) for k in names],
+        "in_range_mae": [num(test["eq9_mae_both_in_range"][k]) for k in names],
+    }
+
+
+def on_policy_markdown(evaluations: list[dict[str, Any]]) -> str:
+    """The CNN on the frames its own controller produced, per world and sector, beside its test split."""
+    lines = [
+        "| controller | world | steps | in/out agreement S1..S4 | in-range MAE S1..S4 (m) | "
+        "test split: agreement / MAE (m) |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for m in evaluations:
+        p = m.get("on_policy")
+        if not p:
+            continue
+        off = m.get("offline") or {}
+
+        def nums(values: list[float | None], fmt: str) -> str:
+            return " / ".join("-" if v is None else format(v, fmt) for v in values)
+
+        ref = f"{nums(off['agreement'], '.3f')}; {nums(off['in_range_mae'], '.3f')}" if off else "-"
+        lines.append(
+            f"| {m.get('label', m['inputs'])} | {m['world']} | {p['steps']} | {nums(p['agreement'], '.3f')} | "
+            f"{nums(p['in_range_mae'], '.3f')} | {ref} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -314,6 +314,26 @@ def evaluation_section(inp: ReportInputs, assets: dict[str, Any]) -> dict[str, A
                 "; ".join(notes) or "-",
             ]
         )
+    cnn_rows = []
+    for m in inp.evaluations:
+        p = m.get("on_policy")
+        if not p:
+            continue
+        off = m.get("offline") or {}
+
+        def nums(values: list[Any], d: int = 3) -> str:
+            return " / ".join("-" if v is None else f"{v:.{d}f}" for v in values)
+
+        cnn_rows.append(
+            [
+                m.get("label", m["inputs"]),
+                m["world"],
+                str(p["steps"]),
+                nums(p["agreement"]),
+                nums(p["in_range_mae"]),
+                (nums(off["agreement"]) + "; " + nums(off["in_range_mae"])) if off else "-",
+            ]
+        )
     figures = []
     for k, (png, caption) in enumerate(inp.evaluation_figures):
         assets[f"eval{k}.png"] = png
@@ -325,6 +345,17 @@ def evaluation_section(inp: ReportInputs, assets: dict[str, Any]) -> dict[str, A
         "robot centre to the nearest wall. Coverage: share of visited inputs where the strongest rule's raw firing "
         "reaches 0.1 / 0.5.",
         "warnings": warnings,
+        "cnn_note": "The CNN measured on the frames its own controller produced (the distribution that decides), "
+        "beside its offline test split: in/out-of-range agreement with the lidar and in-range MAE per sector.",
+        "cnn_header": [
+            "controller",
+            "world",
+            "steps",
+            "agreement S1..S4",
+            "in-range MAE S1..S4 (m)",
+            "test split: agreement; MAE",
+        ],
+        "cnn_rows": cnn_rows,
         "header": header,
         "rows": rows,
         "figures": figures,

@@ -32,6 +32,14 @@ def test_demo_writes_every_stage_and_the_report(demo):
     }
     assert all(m["inputs"].startswith("cnn") for m in table if m["label"].startswith("hybrid"))
     assert all("input_mae_vs_lidar" in m for m in table if m["label"].startswith("hybrid"))
+    for m in table:  # the CNN measured on the frames its own controller produced
+        if m["label"].startswith("hybrid"):
+            p = m["on_policy"]
+            assert p["steps"] == sum(r["steps"] for r in m["runs"])
+            assert all(0.0 <= a <= 1.0 for a in p["agreement"]) and len(m["offline"]["agreement"]) == 4
+        else:
+            assert "on_policy" not in m
+    assert "On-policy" in (out / "report" / "index.html").read_text()
     curves = json.loads((out / "generalisation" / "s_metric.json").read_text())
     assert len(curves) == 2 and all(len(v) == PRESETS["quick"].unseen.generations + 1 for v in curves.values())
     html = (out / "report" / "index.html").read_text()

@@ -120,7 +120,38 @@ def evaluate(
         mask = np.arange(len(res.sensor))[:, None] < res.steps[0][None, :]
         err = np.abs(res.sensor - res.truth)[mask]
         summary["input_mae_vs_lidar"] = err.mean(axis=0).tolist() if len(err) else None
+        summary["on_policy"] = on_policy_accuracy(res.sensor[mask], res.truth[mask], cfg.rollout.sim.lidar.max_range)
     return summary, res
+
+
+def on_policy_accuracy(estimate: np.ndarray, lidar: np.ndarray, max_range: float) -> dict[str, Any]:
+    """The CNN measured on the frames the controller itself produced, per sector (S1..S4).
+
+    ``estimate`` and ``lidar`` are (T, 4) at the same steps and poses (the CNN's eq. 9 output and the
+    lidar). A sector is in range when it reads below ``max_range`` (the sentinel otherwise).
+
+    - ``agreement``: share of steps on which the CNN's in/out-of-range call equals the lidar's;
+    - ``in_range_mae``: mean |CNN - lidar| (m) over the steps where both say in range;
+    - ``in_range_share``: share of steps on which the lidar has the sector in range.
+
+    >>> est = np.array([[0.8, 10.0], [1.0, 2.0]]); lid = np.array([[0.9, 10.0], [1.0, 10.0]])
+    >>> on_policy_accuracy(est, lid, 3.0)["agreement"]
+    [1.0, 0.5]
+    """
+    e, t = np.asarray(estimate, dtype=float), np.asarray(lidar, dtype=float)
+    e_in, t_in = e < max_range, t < max_range
+    both = e_in & t_in
+    n = max(len(e), 1)
+    mae = [
+        float(np.abs(e[both[:, j], j] - t[both[:, j], j]).mean()) if both[:, j].any() else None
+        for j in range(e.shape[1])
+    ]
+    return {
+        "steps": len(e),
+        "agreement": [float(v) for v in (e_in == t_in).sum(axis=0) / n],
+        "in_range_mae": mae,
+        "in_range_share": [float(v) for v in t_in.sum(axis=0) / n],
+    }
 
 
 def write_evaluation(summary: dict[str, Any], res: RolloutResult, world: World, out: str | Path, label: str) -> Path:
