@@ -43,6 +43,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_sim.py
+	$(PY) benchmarks/bench_scaling.py
 	$(PY) benchmarks/bench_camera.py
 	$(PY) benchmarks/bench_cnn.py
 	$(PY) benchmarks/bench_fnn.py

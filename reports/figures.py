@@ -75,7 +75,7 @@ def membership_figure(
     shaded linguistic ranges (name, low, high).
     """
     n = len(input_names)
-    fig, axes = plt.subplots(1, n, figsize=(3.6 * n, 3.0), sharey=True, squeeze=False)
+    fig, axes = plt.subplots(1, n, figsize=(3.6 * n, 4.2), sharey=True, squeeze=False)
     colours = plt.get_cmap("tab10")
     for j, ax in enumerate(axes[0]):
         for name, lo, hi in bands:
@@ -86,7 +86,7 @@ def membership_figure(
         ax.set_title(input_names[j], fontsize=9)
         ax.set_xlabel("distance (m)")
         ax.set_ylim(0, 1.1)
-        ax.legend(fontsize=5, loc="upper right")
+        ax.legend(fontsize=5.5, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2, frameon=False)
     axes[0][0].set_ylabel("membership")
     return _save(fig, path, 100)
 

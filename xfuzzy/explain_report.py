@@ -274,6 +274,7 @@ def explain(
     timeline_steps: int = 50,
     seed: int = 0,
     extra_history: dict[str, list[float]] | None = None,
+    extra_budgets: dict[str, str] | None = None,
     comparison_figures: list[tuple[str, str]] | None = None,
 ) -> Path:
     """Build the report for a controller bundle or a run folder; return the path of index.html."""
@@ -282,6 +283,7 @@ def explain(
     run = target if (target / "config.json").exists() and not (target / "model.json").exists() else None
     cnn_folders: dict[str, Path] = {}
     history: dict[str, list[float]] = {}
+    budgets: dict[str, str] = {}
     evaluations: list[dict[str, Any]] = []
     if run is not None:
         bundle = next(
@@ -304,7 +306,9 @@ def explain(
         ):
             h = run / stage / "history.json"
             if h.exists():
-                history[f"{label} (training world)"] = json.loads(h.read_text())["s_metric"]
+                data = json.loads(h.read_text())
+                history[f"{label} (training world)"] = data["s_metric"]
+                budgets[f"{label} (training world)"] = str(data.get("budget", "budget not recorded"))
         table = run / "eval" / "table.json"
         if table.exists():
             evaluations = json.loads(table.read_text())
@@ -313,6 +317,7 @@ def explain(
         if not (bundle / "model.json").exists():
             raise ValueError(f"{target}: neither a run folder (config.json) nor a bundle (model.json)")
     history.update(extra_history or {})
+    budgets.update(extra_budgets or {})
     kind = read_model_json(bundle)["kind"]
     if kind == "hybrid":
         hybrid: HybridController = load_bundle(bundle, kind="hybrid")
@@ -369,6 +374,7 @@ def explain(
             world=w,
             label=label,
             history=history,
+            history_budgets=budgets,
             evaluations=evaluations,
             evaluation_figures=figures,
             cnn_section=cnn_section(cnn_folders, assets),

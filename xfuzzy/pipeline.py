@@ -235,7 +235,8 @@ def run_demo(
 
     done = _stage(log, timings, "generalisation (Fig. 5)")
     unseen_world = load_world(UNSEEN[1])
-    curves = {}
+    curves: dict[str, list[float]] = {}
+    budgets: dict[str, str] = {}
     for label, (tsk, source) in [
         ("lidar FNN", controllers["lidar FNN"]),
         ("hybrid FNN (multitask)", controllers["hybrid FNN (multitask)"]),
@@ -250,7 +251,9 @@ def run_demo(
             initial=tsk,
             metadata={"initialised_from": f"{label} trained in '{world}'"},
         )
-        curves[f"{label} in '{unseen_world.name}'"] = json.loads((folder / "history.json").read_text())["s_metric"]
+        history = json.loads((folder / "history.json").read_text())
+        curves[f"{label} in '{unseen_world.name}'"] = history["s_metric"]
+        budgets[f"{label} in '{unseen_world.name}'"] = history["budget"]
     write_json_atomic(out / "generalisation" / "s_metric.json", curves)
     done()
 
@@ -266,6 +269,7 @@ def run_demo(
         timeline_steps=preset.timeline_steps,
         seed=seed,
         extra_history=curves,
+        extra_budgets=budgets,
         comparison_figures=figures,
     )
     done()

@@ -65,6 +65,7 @@ class ReportInputs:
     world: World
     label: str
     history: dict[str, list[float]] = field(default_factory=dict)  # s-metric curves by name
+    history_budgets: dict[str, str] = field(default_factory=dict)  # curve name -> what it was measured on
     evaluations: list[dict[str, Any]] = field(default_factory=list)  # metrics.json dicts
     evaluation_figures: list[tuple[str, str]] = field(default_factory=list)  # (png path, caption)
     cnn_section: dict[str, Any] | None = None
@@ -395,10 +396,21 @@ def build_report(inp: ReportInputs, out: str | Path) -> Path:
             {"file": "world.png", "caption": f"{inp.label} from every start pose"},
             {"file": "frames.png", "caption": "what the camera saw along the first run"},
         ]
-        if inp.history:
-            s_metric_figure(inp.history, tmp / "s_metric.png", "s-metric of the training archive per generation")
-            assets["s_metric.png"] = tmp / "s_metric.png"
-            figs.append({"file": "s_metric.png", "caption": "hypervolume of the normalised objectives per generation"})
+        # curves share a figure only when they share episode length, starts, normalisation and pressure
+        groups: dict[str, dict[str, list[float]]] = {}
+        for name, curve in inp.history.items():
+            groups.setdefault(inp.history_budgets.get(name, "budget not recorded"), {})[name] = curve
+        for g, (budget, curves) in enumerate(groups.items()):
+            fname = f"s_metric_{g}.png"
+            s_metric_figure(curves, tmp / fname, "s-metric of the training archive per generation")
+            assets[fname] = tmp / fname
+            figs.append(
+                {
+                    "file": fname,
+                    "caption": f"hypervolume of the normalised objectives per generation; {budget}"
+                    + (" (one budget: comparable)" if len(curves) > 1 else ""),
+                }
+            )
         c = inp.sim.camera
         world = {
             "name": inp.world.name,

@@ -86,6 +86,16 @@ class FNNTrainConfig:
         return self.bounds if self.bounds is not None else MODE_BOUNDS[self.input_mode]
 
 
+def budget_text(cfg: FNNTrainConfig, world: str) -> str:
+    """A one-line description of what an s-metric curve was measured on (curves compare only when equal)."""
+    r = cfg.rollout
+    pressure = "interpretability pressure" if r.pressure.enabled else "no pressure"
+    return (
+        f"{world}: {r.max_steps}-step episodes from {r.n_starts} file + {r.random_starts} random starts "
+        f"(seed {r.start_seed}), {cfg.pso.n_particles} particles, inputs {cfg.input_mode}, {pressure}"
+    )
+
+
 def rank_archive(objectives: np.ndarray) -> np.ndarray:
     """Order of archive members (K, 3) by survival, then by smoothness + closeness (best first)."""
     obj = np.asarray(objectives)
@@ -215,6 +225,8 @@ def train_fnn(
         "best_objectives": h.best_objectives.tolist(),
         "n_evaluations": h.n_evaluations.tolist(),
         "normalization": {"lower": [0, 0, 0], "upper": [1, 1, 1], "reference_point": 1.1},
+        # what makes two s-metric curves comparable: same episodes, starts, normalisation and pressure
+        "budget": budget_text(cfg, world.name),
     }
     write_json_atomic(out / "history.json", history)
     s_metric_figure({f"{source.name} ({world.name})": h.s_metric.tolist()}, out / "s_metric.png")
