@@ -181,7 +181,7 @@ def firing_section(
         )
     worst = min(cov["0.1"], interpretability["coverage"]["0.1"] if interpretability else 1.0)
     return {
-        "note": f"{usage.steps} control steps of the first evaluation run. Raw firing strength Phi_i = prod_j mu_ij "
+        "note": f"{usage.steps} control steps of the longest evaluation run. Raw firing strength Phi_i = prod_j mu_ij "
         "(eq. 4) says how well rule i describes the input; the normalised one Phi_i / sum_k Phi_k how much it "
         "weighs in the command (it sums to 1 even when no rule fits). The output equals the sum of normalised "
         f"firing strength x consequent at every step: largest difference {check.max_abs_error:.2e} "
@@ -241,7 +241,7 @@ def timeline_section(
             entry["overlay"] = oname
         steps.append(entry)
     return {
-        "note": "Scrub through the first evaluation run. For each step: what the camera saw"
+        "note": "Scrub through the longest evaluation run. For each step: what the camera saw"
         + (
             ", the pixels that changed the steering most when occluded (through CNN, eq. 9 and the rules)"
             if overlays is not None
@@ -372,8 +372,9 @@ def build_report(inp: ReportInputs, out: str | Path) -> Path:
             inp.controller, inp.world, inp.source, EvalConfig(max_steps=inp.sim.failure.max_steps)
         )
         assert res.poses is not None and res.inputs is not None and res.steer is not None and res.truth is not None
-        n = int(res.steps[0, 0])
-        inputs, lidar, steer = res.inputs[:n, 0], res.truth[:n, 0], res.steer[:n, 0]
+        k0 = int(np.argmax(res.steps[0]))  # the traces follow the longest run (the first on ties)
+        n = int(res.steps[0, k0])
+        inputs, lidar, steer = res.inputs[:n, k0], res.truth[:n, k0], res.steer[:n, k0]
         world_fig = tmp / "trajectory.png"
         trajectory_figure(
             inp.world,
@@ -386,15 +387,15 @@ def build_report(inp: ReportInputs, out: str | Path) -> Path:
         from sim2d import Camera
 
         cam = Camera(inp.world, inp.sim.camera)
-        frames = cam.render(res.poses[picks, 0])
+        frames = cam.render(res.poses[picks, k0])
         strip = tmp / "frames.png"
         from sim2d.plots import frame_grid
 
-        frame_grid(frames[:16], strip, [f"t={t}" for t in picks[:16]], title="camera frames of the first run")
+        frame_grid(frames[:16], strip, [f"t={t}" for t in picks[:16]], title=f"camera frames of run {k0}")
         assets["frames.png"] = strip
         figs: list[dict[str, str]] = [
             {"file": "world.png", "caption": f"{inp.label} from every start pose"},
-            {"file": "frames.png", "caption": "what the camera saw along the first run"},
+            {"file": "frames.png", "caption": f"what the camera saw along run {k0} (the longest)"},
         ]
         # curves share a figure only when they share episode length, starts, normalisation and pressure
         groups: dict[str, dict[str, list[float]]] = {}
@@ -440,9 +441,18 @@ def build_report(inp: ReportInputs, out: str | Path) -> Path:
             f"{summary['mean']['wall_distance_mean']:.2f} m.",
             *inp.summary_lines,
         ]
-        firing = firing_section(
-            inp.controller, inputs, steer, assets, tmp, summary.get("interpretability") if summary else None
-        )
+        if n == 0:  # every run failed on its first step: there is no recorded decision to trace
+            firing = {
+                "note": "Every run failed on its first step: no decision was recorded.",
+                "warning": None,
+                "measures": [],
+                "usage": [],
+                "figures": [],
+            }
+        else:
+            firing = firing_section(
+                inp.controller, inputs, steer, assets, tmp, summary.get("interpretability") if summary else None
+            )
         evaluation = evaluation_section(inp, assets)
         summary_warnings = [w for w in [firing.get("warning"), *(evaluation or {}).get("warnings", [])] if w]
         data = {
@@ -460,6 +470,6 @@ def build_report(inp: ReportInputs, out: str | Path) -> Path:
             "rules": rules_section(inp.controller, assets, tmp),
             "firing": firing,
             "evaluation": evaluation,
-            "timeline": timeline_section(inp, frames, inputs[picks], lidar[picks], steer[picks], assets),
+            "timeline": timeline_section(inp, frames, inputs[picks], lidar[picks], steer[picks], assets) if n else None,
         }
         return render_report(data, assets, out)
