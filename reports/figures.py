@@ -55,7 +55,8 @@ def pareto_figure(objectives: np.ndarray, chosen: int | None, path: str | Path, 
         ax.set_xlabel(names[i])
         ax.set_ylabel(names[j])
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    if chosen is not None:
+        axes[0].legend(fontsize=8)
     fig.suptitle("final archive (normalised objectives)", fontsize=10)
     return _save(fig, path, 110)
 

@@ -441,6 +441,7 @@ def build_report(inp: ReportInputs, out: str | Path) -> Path:
             f"{summary['mean']['wall_distance_mean']:.2f} m.",
             *inp.summary_lines,
         ]
+        firing: dict[str, Any]
         if n == 0:  # every run failed on its first step: there is no recorded decision to trace
             firing = {
                 "note": "Every run failed on its first step: no decision was recorded.",

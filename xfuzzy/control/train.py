@@ -18,7 +18,9 @@ them. ``input_mode="sentinel"`` is the paper's form (unclamped, centres [0, 5], 
 :class:`~xfuzzy.control.objectives.InterpretabilityPressure` (coverage of the visited inputs, swings
 and changes of the command), so the swarm is pushed towards rule bases that fire on what they see.
 
-**Picking one controller from the Pareto front.** Archive members are ranked by survival (f1), then by
+**Picking one controller from the Pareto front.** The candidates are the archive members, then every
+particle's personal best (a pressured archive can hold very few members; indices past the archive in
+``training.json`` are personal bests). They are ranked by survival (f1), then by
 f2n + f3n (smooth and close). The top candidates are driven again for a full episode from every start
 pose of the world file and every random start training used (none of the held-out evaluation starts);
 the chosen controller is the first that survives them all and meets the
@@ -197,9 +199,19 @@ def train_fnn(
     result = opt.run(callback=progress, checkpoint=out / "checkpoint.npz", resume=resume)
     train_seconds = time.perf_counter() - t0
     positions, objectives = result.archive.positions, result.archive.objectives
-    chosen, checks = select_controller(positions, objectives, world, source, cfg)
+    # candidates: the archive, then the particles' personal bests (a pressured archive can be tiny)
+    pool_x, pool_f = positions, objectives
+    if result.pbest_positions is not None and result.pbest_objectives is not None:
+        pool_x = np.concatenate([positions, result.pbest_positions])
+        pool_f = np.concatenate([objectives, result.pbest_objectives])
+        _, first = np.unique(pool_x, axis=0, return_index=True)
+        keep = np.sort(first)
+        pool_x, pool_f = pool_x[keep], pool_f[keep]
+    chosen, checks = select_controller(pool_x, pool_f, world, source, cfg)
+    for c in checks:
+        c["candidate"] = "archive" if c["archive_index"] < len(positions) else "personal best"
     controller = TSK.from_particles(
-        positions[chosen : chosen + 1], shoulders=cfg.shoulders, input_range=cfg.input_range
+        pool_x[chosen : chosen + 1], shoulders=cfg.shoulders, input_range=cfg.input_range
     ).controller(0)
     meta = {
         "inputs": source.name,
@@ -208,7 +220,7 @@ def train_fnn(
         "input_mode": cfg.input_mode,
         "interpretability_pressure": asdict(cfg.rollout.pressure),
         "objectives": list(OBJECTIVE_NAMES),
-        "archive_objectives": objectives[chosen].tolist(),
+        "archive_objectives": pool_f[chosen].tolist(),
         **(metadata or {}),
     }
     # from scratch (None) unless a controller seeded the swarm; the caller may name it
@@ -230,7 +242,7 @@ def train_fnn(
     }
     write_json_atomic(out / "history.json", history)
     s_metric_figure({f"{source.name} ({world.name})": h.s_metric.tolist()}, out / "s_metric.png")
-    pareto_figure(objectives, chosen, out / "pareto.png", OBJECTIVE_NAMES)
+    pareto_figure(objectives, chosen if chosen < len(positions) else None, out / "pareto.png", OBJECTIVE_NAMES)
     summary = {
         "world": world.name,
         "inputs": source.name,
@@ -243,9 +255,14 @@ def train_fnn(
         "episode_evaluations": int(problem.evaluations),
         "final_s_metric": float(h.s_metric[-1]),
         "archive_size": len(objectives),
-        "chosen": {"archive_index": chosen, "objectives": objectives[chosen].tolist()},
+        "chosen": {
+            "archive_index": chosen,
+            "candidate": "archive" if chosen < len(positions) else "personal best",
+            "objectives": pool_f[chosen].tolist(),
+        },
         "verification": checks,
-        "selection_rule": "rank by f1, then f2n + f3n; first of the top candidates that survives a full "
+        "selection_rule": "candidates: the archive, then the personal bests (indices past the archive); "
+        "rank by f1, then f2n + f3n; first of the top candidates that survives a full "
         "episode from every start pose and meets the interpretability targets on each, else the first "
         "that survives every start, else the longest-surviving",
     }

@@ -287,6 +287,7 @@ class PSOResult:
             largest scalar fitness. Shape (D,).
         best_fitness: its scalar fitness.
         positions: the final swarm (P, D).
+        pbest_positions, pbest_objectives: each particle's personal best (P, D) and its objectives (P, M).
     """
 
     archive: Archive
@@ -294,6 +295,8 @@ class PSOResult:
     best_position: FloatArray
     best_fitness: float
     positions: FloatArray = field(repr=False)
+    pbest_positions: FloatArray | None = field(default=None, repr=False)
+    pbest_objectives: FloatArray | None = field(default=None, repr=False)
 
 
 class MOVBPSO:
@@ -549,6 +552,8 @@ class MOVBPSO:
             best_position=best_position.copy(),
             best_fitness=best_fitness,
             positions=state.positions.copy(),
+            pbest_positions=state.pbest_positions.copy(),
+            pbest_objectives=state.pbest_objectives.copy(),
         )
 
     # ----------------------------------------------------------------------------- checkpoints
