@@ -216,3 +216,21 @@ def test_fis_evaluates_like_the_tsk(shoulders: bool) -> None:
     y = (phi @ np.asarray(consequents)) / phi.sum(-1)
     np.testing.assert_allclose(y[ok], tsk.output(x)[ok], rtol=0, atol=1e-12)
     np.testing.assert_allclose(phi, tsk.firing_strengths(x), rtol=0, atol=1e-12)
+
+
+def test_where_every_firing_underflows_pyfuzzylite_fails_and_the_file_says_so() -> None:
+    """Narrow widths, inputs far from every rule: every Phi_i underflows in float64. pyfuzzylite's weighted
+    average is then 0/0 (nan) while xfuzzy's log-space eq. 3 stays exact; the exported description warns."""
+    tsk = TSK(centres=[[0.5, 0.5], [1.0, 1.0]], widths=[[0.05, 0.05], [0.05, 0.05]], consequents=[1.0, -1.0])
+    text = to_fll(tsk)
+    assert "underflows" in text.splitlines()[1] and "nan" in text.splitlines()[1]
+    engine = fuzzylite_engine(text)
+    x = np.array([[9.0, 9.0], [9.0, 0.5], [6.0, 7.0]])
+    y_ref, phi_ref = fuzzylite_evaluate(engine, x)
+    assert (phi_ref == 0.0).all()  # every firing strength underflowed in pyfuzzylite too
+    assert np.isnan(y_ref).all()
+    ours = tsk.output(x)
+    assert np.isfinite(ours).all()
+    # the exact limit: the rule with the larger log-firing wins (rule 2's centre 1.0 is nearer to 9 and 6, 7)
+    log_phi = tsk.log_firing_strengths(x)
+    assert (ours == np.where(log_phi[:, 1] > log_phi[:, 0], -1.0, 1.0)).all()
