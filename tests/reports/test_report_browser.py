@@ -60,6 +60,13 @@ def test_report_renders_without_errors_and_the_slider_scrubs(browser, report, tm
     shown = page.evaluate("JSON.parse(document.getElementById('timeline-data').textContent)[7]")
     assert page.inner_text("#tl-steer") == f"{shown['steer']:.3f}"
     assert page.inner_text("#frame-label") == "8"
+    # the rule rows show raw firing strengths and memberships with significant digits, from the step's data
+    row = page.query_selector_all("#tl-rules tr")[1]
+    raw = row.query_selector("td.raw").inner_text()
+    assert raw and float(raw) == pytest.approx(shown["raw"][0], rel=0.01, abs=1e-300)
+    mus = [float(v) for v in row.query_selector("td.mu").inner_text().split(" / ")]
+    assert mus == pytest.approx(shown["membership"][0], rel=0.01, abs=1e-300)
+    assert page.query_selector("#interpretability") is not None
     page.screenshot(path=str(tmp_path / "report.png"), full_page=True)
     assert (tmp_path / "report.png").stat().st_size > 10_000
 
