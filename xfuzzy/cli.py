@@ -57,32 +57,28 @@ def _progress(args: argparse.Namespace, total: int, desc: str) -> Any:
     return tqdm(total=total, desc=desc, disable=args.quiet or not sys.stderr.isatty(), leave=False)
 
 
-def _positive(name: str) -> Callable[[str], int]:
+def _integer(name: str, least: int, wanted: str) -> Callable[[str], int]:
+    """An argparse type for an integer of at least ``least`` (``wanted`` says so in the error)."""
+
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name}: expected an integer, got {text!r}") from None
-        if v < 1:
-            raise argparse.ArgumentTypeError(f"{name}: expected a positive integer, got {v}")
+        if v < least:
+            raise argparse.ArgumentTypeError(f"{name}: expected {wanted}, got {v}")
         return v
 
     return parse
+
+
+def _positive(name: str) -> Callable[[str], int]:
+    return _integer(name, 1, "a positive integer")
 
 
 def _count(name: str) -> Callable[[str], int]:
     """An argparse type for a count of 0 or more."""
-
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: expected an integer, got {text!r}") from None
-        if v < 0:
-            raise argparse.ArgumentTypeError(f"{name}: expected 0 or more, got {v}")
-        return v
-
-    return parse
+    return _integer(name, 0, "0 or more")
 
 
 # ------------------------------------------------------------------------------------------ commands

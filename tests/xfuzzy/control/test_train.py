@@ -66,3 +66,21 @@ def test_cli_errors_are_one_line_with_exit_code_2(tmp_path, capsys):
     assert main(["train-fnn", "--out", str(tmp_path / "theirs"), "--generations", "1", "--particles", "2"]) == 2
     assert (tmp_path / "theirs" / "notes.txt").read_text() == "keep me"
     assert main(["train-fnn", "--particles", "0", "--out", str(tmp_path / "z")]) == 2
+
+
+def test_cli_new_flags(tmp_path, capsys):
+    from xfuzzy.bundle import save_bundle
+    from xfuzzy.fuzzy.tsk import TSK
+
+    assert main(["train-fnn", "--random-starts", "-1", "--out", str(tmp_path / "x")]) == 2
+    assert "--random-starts: expected 0 or more" in capsys.readouterr().err
+    rng = np.random.default_rng(0)
+    tsk = TSK(rng.uniform(0, 3, (10, 4)), rng.uniform(0.3, 1.5, (10, 4)), rng.uniform(-3, 3, 10), input_range=(0, 3))
+    save_bundle(tsk, tmp_path / "fnn")
+    rc = main(["evaluate", str(tmp_path / "fnn"), "--steps", "30", "--held-out", "2", "--out", str(tmp_path / "e")])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "held out" in out and "interpretability: coverage" in out
+    metrics = json.loads((tmp_path / "e" / "metrics.json").read_text())
+    assert metrics["held_out_starts"] == 2 and metrics["starts"] == len(load_world("train").start_poses) + 2
+    assert metrics["input_range"] == [0.0, 3.0] and "interpretability" in metrics
