@@ -334,16 +334,8 @@ def cast_rays(
         best = np.inf
         kbest = -1
         for j in range(s):
-            w = walls[j]
-            ex = w[2]
-            ey = w[3]
-            den = dx * ey - dy * ex
-            inv = 1.0 / den
-            rx = w[0] - x
-            ry = w[1] - y
-            t = (rx * ey - ry * ex) * inv
-            u = (rx * dy - ry * dx) * inv
-            if (abs(den) > w[4]) & (t > 0.0) & (u >= -END_TOL) & (u <= 1.0 + END_TOL) & (t < best):
+            t = _pair(walls[j], x, y, dx, dy)  # inf for a miss
+            if t < best:
                 best = t
                 kbest = j
         if best <= max_range:

@@ -58,7 +58,7 @@ def test_identical_membership_functions_are_indistinguishable():
     assert d["max"] == pytest.approx(1.0)
 
 
-def test_jaccard_of_two_far_apart_functions_is_zero_and_of_nested_boxes_is_known():
+def test_jaccard_of_far_apart_functions_is_zero_and_of_flat_shoulders_is_one():
     far = TSK(centres=[[0.0], [30.0]], widths=[[0.3], [0.3]], consequents=[0.0, 1.0])
     assert distinguishability(far)["max"] < 1e-12
     # with shoulders "both" a one-input rule base has mu = 1 everywhere: every pair is identical
