@@ -342,7 +342,7 @@ def explain(
     w: World = (
         load_world(world)
         if world
-        else load_world(json.loads((bundle / "model.json").read_text()).get("metadata", {}).get("trained_in", "train"))
+        else load_world(_trained_in(json.loads((bundle / "model.json").read_text()).get("metadata", {})))
     )
     camera = Camera(w, camera_cfg)
     assets: dict[str, Any] = {}
@@ -391,3 +391,11 @@ def explain(
 def explain_run(run: str | Path, out: str | Path, **kwargs: Any) -> Path:
     """The report of a whole run folder (see :func:`explain`)."""
     return explain(run, out, **kwargs)
+
+
+def _trained_in(metadata: dict[str, Any]) -> str:
+    """The (first) world a bundle was trained in, by its metadata."""
+    worlds = metadata.get("trained_in_worlds")
+    if isinstance(worlds, list) and worlds and isinstance(worlds[0], str):
+        return worlds[0]
+    return str(metadata.get("trained_in", "train"))

@@ -9,6 +9,7 @@ operation, and steps the simulation. A rollout ends when every robot has failed 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -192,24 +193,48 @@ def rollout(
     return res
 
 
+def as_worlds(world: World | Sequence[World]) -> tuple[World, ...]:
+    """One world or several, as a non-empty tuple of worlds with distinct names."""
+    worlds = (world,) if isinstance(world, World) else tuple(world)
+    if not worlds:
+        raise ValueError("worlds: expected at least one training world")
+    names = [w.name for w in worlds]
+    if len(set(names)) != len(names):
+        raise ValueError(f"worlds: expected distinct worlds, got {names}")
+    return worlds
+
+
+def merge_results(results: Sequence[RolloutResult]) -> RolloutResult:
+    """Results of the same P controllers in several worlds as one result over all their starts
+    (K = the sum of the worlds' starts, in order); recordings are not merged (their lengths differ)."""
+    if len(results) == 1:
+        return results[0]
+    names = ("raw", "normalised", "steps", "collision", "lost_wall", "coverage", "swing_rate", "mean_abs_change")
+    merged = {n: np.concatenate([getattr(r, n) for r in results], axis=1) for n in (*names, "pressure")}
+    return RolloutResult(**merged)
+
+
 class WallFollowProblem:
     """The objective function MO-VBPSO maximises: particles (P, 90) -> normalised f1..f3 (P, 3).
 
     Each particle is a 10-rule TSK (layout of :meth:`TSK.from_particles`) reading its inputs clamped
     to ``input_range``; its objectives are the mean over the configured start poses of each episode's
-    normalised objectives times its interpretability factor (``config.pressure``).
+    normalised objectives times its interpretability factor (``config.pressure``). With several
+    training worlds every world gives the configured start poses (its own file starts and random
+    starts) and the mean runs over all of them.
     Deterministic: the same particles give the same values.
     """
 
     def __init__(
         self,
-        world: World,
+        world: World | Sequence[World],
         source: InputSource | None = None,
         config: RolloutConfig | None = None,
         shoulders: bool = False,
         input_range: tuple[float, float] | None = None,
     ) -> None:
-        self.world = world
+        self.worlds = as_worlds(world)
+        self.world = self.worlds[0]
         self.source = source or LidarInput()
         self.config = config or RolloutConfig()
         self.shoulders = shoulders
@@ -218,6 +243,6 @@ class WallFollowProblem:
 
     def __call__(self, particles: np.ndarray) -> np.ndarray:
         swarm = TSK.from_particles(np.atleast_2d(particles), shoulders=self.shoulders, input_range=self.input_range)
-        res = rollout(swarm, self.world, self.source, self.config)
-        self.evaluations += len(particles) * (self.config.n_starts + self.config.random_starts)
+        res = merge_results([rollout(swarm, w, self.source, self.config) for w in self.worlds])
+        self.evaluations += len(particles) * (self.config.n_starts + self.config.random_starts) * len(self.worlds)
         return res.mean_scaled

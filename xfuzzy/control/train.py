@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,7 +43,16 @@ import numpy as np
 from reports.figures import pareto_figure, s_metric_figure
 from sim2d import World
 from xfuzzy.bundle import save_bundle, write_json_atomic
-from xfuzzy.control.rollout import InputSource, LidarInput, RolloutConfig, WallFollowProblem, rollout, start_set
+from xfuzzy.control.rollout import (
+    InputSource,
+    LidarInput,
+    RolloutConfig,
+    WallFollowProblem,
+    as_worlds,
+    merge_results,
+    rollout,
+    start_set,
+)
 from xfuzzy.fuzzy.tsk import TSK, ParticleBounds
 from xfuzzy.optim.indicators import Normalization
 from xfuzzy.optim.movbpso import MOVBPSO, GenerationInfo, PSOConfig, write_npz_atomically
@@ -107,24 +116,27 @@ def rank_archive(objectives: np.ndarray) -> np.ndarray:
 def select_controller(
     positions: np.ndarray,
     objectives: np.ndarray,
-    world: World,
+    world: World | Sequence[World],
     source: InputSource,
     config: FNNTrainConfig,
 ) -> tuple[int, list[dict[str, Any]]]:
     """Pick the archive member to keep (see the module docstring); returns its index and the checks."""
     order = rank_archive(objectives)[: config.verify_candidates]
-    # every start pose of the world file and the random ones training used (never held-out ones)
     r = config.rollout
-    all_starts = start_set(world, len(world.start_poses), r.random_starts, r.start_seed, r.sim)
-    verify = RolloutConfig(
-        max_steps=config.verify_steps,
-        n_starts=len(all_starts),
-        objectives=config.rollout.objectives,
-        sim=config.rollout.sim,
-        pressure=config.rollout.pressure,
-    )
     swarm = TSK.from_particles(positions[order], shoulders=config.shoulders, input_range=config.input_range)
-    res = rollout(swarm, world, source, verify, starts=all_starts)
+    results = []
+    for w in as_worlds(world):
+        # every start pose of the world file and the random ones training used (never held-out ones)
+        all_starts = start_set(w, len(w.start_poses), r.random_starts, r.start_seed, r.sim)
+        verify = RolloutConfig(
+            max_steps=config.verify_steps,
+            n_starts=len(all_starts),
+            objectives=r.objectives,
+            sim=r.sim,
+            pressure=r.pressure,
+        )
+        results.append(rollout(swarm, w, source, verify, starts=all_starts))
+    res = merge_results(results)
     checks = [
         {
             "archive_index": int(i),
@@ -147,7 +159,7 @@ def select_controller(
 
 
 def train_fnn(
-    world: World,
+    world: World | Sequence[World],
     out: str | Path,
     *,
     config: FNNTrainConfig | None = None,
@@ -163,7 +175,8 @@ def train_fnn(
     """Train a TSK controller in ``world`` with MO-VBPSO and write the results to ``out``.
 
     Args:
-        world: the training world.
+        world: the training world, or several (every world gives the configured starts; the bundle
+            records them all in ``metadata.trained_in_worlds``).
         out: output folder (created).
         config: PSO, rollout and selection settings.
         source: where the inputs come from (default the lidar).
@@ -187,8 +200,10 @@ def train_fnn(
     source = source or LidarInput()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    worlds = as_worlds(world)
+    names = [w.name for w in worlds]
     problem = problem or WallFollowProblem(
-        world, source, cfg.rollout, shoulders=cfg.shoulders, input_range=cfg.input_range
+        worlds, source, cfg.rollout, shoulders=cfg.shoulders, input_range=cfg.input_range
     )
     lower, upper = cfg.particle_bounds.arrays()
     init = None
@@ -207,7 +222,7 @@ def train_fnn(
         _, first = np.unique(pool_x, axis=0, return_index=True)
         keep = np.sort(first)
         pool_x, pool_f = pool_x[keep], pool_f[keep]
-    chosen, checks = select_controller(pool_x, pool_f, world, source, cfg)
+    chosen, checks = select_controller(pool_x, pool_f, worlds, source, cfg)
     for c in checks:
         c["candidate"] = "archive" if c["archive_index"] < len(positions) else "personal best"
     controller = TSK.from_particles(
@@ -215,7 +230,8 @@ def train_fnn(
     ).controller(0)
     meta = {
         "inputs": source.name,
-        "trained_in": world.name,
+        "trained_in": "+".join(names),
+        "trained_in_worlds": names,
         "seed": seed,
         "input_mode": cfg.input_mode,
         "interpretability_pressure": asdict(cfg.rollout.pressure),
@@ -238,13 +254,14 @@ def train_fnn(
         "n_evaluations": h.n_evaluations.tolist(),
         "normalization": {"lower": [0, 0, 0], "upper": [1, 1, 1], "reference_point": 1.1},
         # what makes two s-metric curves comparable: same episodes, starts, normalisation and pressure
-        "budget": budget_text(cfg, world.name),
+        "budget": budget_text(cfg, "+".join(names)),
     }
     write_json_atomic(out / "history.json", history)
-    s_metric_figure({f"{source.name} ({world.name})": h.s_metric.tolist()}, out / "s_metric.png")
+    s_metric_figure({f"{source.name} ({'+'.join(names)})": h.s_metric.tolist()}, out / "s_metric.png")
     pareto_figure(objectives, chosen if chosen < len(positions) else None, out / "pareto.png", OBJECTIVE_NAMES)
     summary = {
-        "world": world.name,
+        "world": "+".join(names),
+        "worlds": names,
         "inputs": source.name,
         "seed": seed,
         "input_mode": cfg.input_mode,

@@ -84,3 +84,30 @@ def test_cli_new_flags(tmp_path, capsys):
     metrics = json.loads((tmp_path / "e" / "metrics.json").read_text())
     assert metrics["held_out_starts"] == 2 and metrics["starts"] == len(load_world("train").start_poses) + 2
     assert metrics["input_range"] == [0.0, 3.0] and "interpretability" in metrics
+
+
+def test_several_training_worlds_average_their_starts_and_are_recorded(tmp_path):
+    from xfuzzy.control.rollout import WallFollowProblem
+
+    worlds = [load_world("train"), load_world("train_cross")]
+    cfg = RolloutConfig(max_steps=60, n_starts=2, random_starts=1)
+    rng = np.random.default_rng(0)
+    lower, upper = FNNTrainConfig().particle_bounds.arrays()
+    particles = rng.uniform(lower, upper, size=(3, len(lower)))
+    both = WallFollowProblem(worlds, config=cfg, input_range=(0.0, 3.0))(particles)
+    each = [WallFollowProblem(w, config=cfg, input_range=(0.0, 3.0))(particles) for w in worlds]
+    np.testing.assert_allclose(both, (each[0] + each[1]) / 2, rtol=1e-12)  # equal starts per world
+    with pytest.raises(ValueError, match="distinct"):
+        WallFollowProblem([worlds[0], worlds[0]])
+
+    small = FNNTrainConfig(
+        pso=PSOConfig(n_particles=6, n_generations=1),
+        rollout=RolloutConfig(max_steps=50, n_starts=1),
+        verify_steps=50,
+        verify_candidates=2,
+    )
+    summary = train_fnn(worlds, tmp_path / "fnn", config=small, seed=0)
+    meta = json.loads((tmp_path / "fnn" / "bundle" / "model.json").read_text())["metadata"]
+    assert meta["trained_in_worlds"] == ["train", "train_cross"] and summary["worlds"] == meta["trained_in_worlds"]
+    # the verification drove every file start of both worlds (4 + 4)
+    assert all(len(c["steps"]) == 8 for c in summary["verification"])
