@@ -1,4 +1,4 @@
-"""``python -m sim2d.aim``: how much of what S1..S4 measure can a camera aimed this way see?
+"""``python benchmarks/camera_aim.py``: how much of what S1..S4 measure can a camera aimed this way see?
 
 For poses along noisy scripted wall-following runs in every shipped world, each lidar beam of S1..S4
 that hits a wall within range marks the point the sector reads. The camera sits above the lidar, so
@@ -7,6 +7,8 @@ lies within its horizontal field of view and the wall's foot at that depth falls
 The printed table gives that visible fraction per sector for several aims and fields of view, and
 the pixels per degree each spends; the default (45 degrees left, 90 degree FOV) is the narrowest
 set-up that sees all four sectors whole.
+
+A measurement, not world code: it lived in ``sim2d/aim.py`` before (``python -m sim2d.aim``).
 """
 
 from __future__ import annotations

@@ -22,8 +22,8 @@ The built-in kinds ("tsk", "cnn" in :mod:`xfuzzy.vision.io`, "hybrid" in :mod:`x
 are known here by name: each one's :class:`BundleKind` is imported the first time a bundle of that kind
 is read or written, so loading works in a fresh interpreter whatever was imported before, and a tsk
 bundle never imports torch. Other kinds plug in with :func:`register_kind`: a name, the model type, and
-a ``write``/``read`` pair; the generic helpers :func:`write_json_atomic`, :func:`save_tensors_atomic`,
-:func:`load_tensors` and :func:`read_model_json` serve them too.
+a ``write``/``read`` pair; the generic helpers :func:`load_tensors`, :func:`read_model_json` and the atomic
+writers of :mod:`xfuzzy.fsio` (re-exported here) serve them too.
 
 >>> import tempfile
 >>> tsk = TSK(centres=[[0.6, 2.1]], widths=[[1.2, 0.5]], consequents=[-0.3])
@@ -38,9 +38,6 @@ from __future__ import annotations
 import importlib
 import json
 import math
-import os
-import shutil
-import uuid
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,6 +48,12 @@ import safetensors
 import safetensors.numpy
 
 import xfuzzy
+from xfuzzy.fsio import FieldError, ForeignFolderError, atomic_folder, refuse_foreign_folder
+
+# the atomic writers live in xfuzzy.fsio; kinds written elsewhere import them from here too
+from xfuzzy.fsio import save_tensors_atomic as save_tensors_atomic
+from xfuzzy.fsio import write_json_atomic as write_json_atomic
+from xfuzzy.fsio import write_text_atomic as write_text_atomic
 from xfuzzy.fuzzy.export import from_fll, to_fis, to_fll
 from xfuzzy.fuzzy.labels import LabelScale, default_scale, rule_table
 from xfuzzy.fuzzy.tsk import TSK
@@ -77,53 +80,8 @@ MEANINGS: Final[Mapping[str, tuple[str, str]]] = {
 }
 
 
-class BundleError(ValueError):
+class BundleError(FieldError):
     """A bundle that cannot be read or written; the message names the file and the field."""
-
-    def __init__(self, file: Path | str, field: str | None, problem: str) -> None:
-        self.file = str(file)
-        self.field = field
-        self.problem = problem
-        where = f"{self.file}: field '{field}'" if field else self.file
-        super().__init__(f"{where}: {problem}")
-
-
-# ----------------------------------------------------------------------------------------------
-# Generic atomic helpers
-# ----------------------------------------------------------------------------------------------
-
-
-def _write_bytes_atomic(path: Path, data: bytes) -> None:
-    """Write to a temporary sibling, fsync, then rename over ``path``."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex}")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def write_json_atomic(path: Path | str, data: Any) -> None:
-    """Write JSON (indented, UTF-8, no NaN or inf allowed) atomically."""
-    text = json.dumps(data, indent=2, allow_nan=False, ensure_ascii=False) + "\n"
-    _write_bytes_atomic(Path(path), text.encode("utf-8"))
-
-
-def write_text_atomic(path: Path | str, text: str) -> None:
-    """Write UTF-8 text atomically."""
-    _write_bytes_atomic(Path(path), text.encode("utf-8"))
-
-
-def save_tensors_atomic(
-    path: Path | str, tensors: Mapping[str, np.ndarray], metadata: Mapping[str, str] | None = None
-) -> None:
-    """Write numpy arrays as a safetensors file atomically (data only: no pickle)."""
-    arrays = {k: np.ascontiguousarray(v) for k, v in tensors.items()}
-    _write_bytes_atomic(Path(path), safetensors.numpy.save(arrays, dict(metadata) if metadata else None))
 
 
 def load_tensors(path: Path | str) -> dict[str, np.ndarray]:
@@ -316,30 +274,19 @@ def save_bundle(model: Any, folder: Path | str, *, force: bool = False, **option
     kind = _kind_of(model)
     if kind is None:
         raise TypeError(f"no bundle kind saves a {type(model).__name__}; known kinds: {bundle_kinds()}")
-    if folder.exists():
-        if not folder.is_dir():
-            raise BundleError(folder, None, "exists and is not a folder")
-        if any(folder.iterdir()) and not is_bundle(folder) and not force:
-            raise BundleError(folder, None, "is a non-empty folder that is not a bundle; pass force=True to replace it")
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = folder.with_name(f".{folder.name}.tmp-{uuid.uuid4().hex}")
-    tmp.mkdir()
     try:
+        refuse_foreign_folder(
+            folder,
+            ours=is_bundle,
+            force=force,
+            not_ours="is a non-empty folder that is not a bundle; pass force=True to replace it",
+        )
+    except ForeignFolderError as exc:
+        raise BundleError(folder, None, exc.problem) from None
+    with atomic_folder(folder) as tmp:
         fields = kind.write(model, tmp, **options)
         write_json_atomic(tmp / MODEL_JSON, {"schema_version": SCHEMA_VERSION, "kind": kind.name, **fields})
         kind.read(tmp, read_model_json(tmp))  # never publish a bundle that does not load back
-        old = folder.with_name(f".{folder.name}.old-{uuid.uuid4().hex}")
-        if folder.exists():
-            os.replace(folder, old)
-        try:
-            os.replace(tmp, folder)
-        except OSError:
-            if old.exists():
-                os.replace(old, folder)  # put the previous bundle back
-            raise
-        shutil.rmtree(old, ignore_errors=True)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return given
 
 

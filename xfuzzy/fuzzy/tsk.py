@@ -59,6 +59,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from xfuzzy.fuzzy.kernels import _gradient, _log_firing, _normalised, _standardised_distances, _z_cap
+from xfuzzy.fuzzy.kernels import shoulder_masks as shoulder_masks
+
+# the particle layout lives in xfuzzy.fuzzy.particles; importing it from here keeps working
+from xfuzzy.fuzzy.particles import ParticleBounds as ParticleBounds
+from xfuzzy.fuzzy.particles import parameters_to_particles as parameters_to_particles
+from xfuzzy.fuzzy.particles import particle_length as particle_length
+from xfuzzy.fuzzy.particles import particles_to_parameters as particles_to_parameters
+
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
@@ -75,166 +84,6 @@ def default_input_names(n_inputs: int) -> tuple[str, ...]:
     ('S1', 'S2', 'S3', 'S4')
     """
     return tuple(f"{INPUT_PREFIX}{j + 1}" for j in range(n_inputs))
-
-
-# ----------------------------------------------------------------------------------------------
-# Particle layout and bounds
-# ----------------------------------------------------------------------------------------------
-
-
-def particle_length(n_rules: int = 10, n_inputs: int = 4) -> int:
-    """Return the length of one particle: ``n_rules * (2 * n_inputs + 1)``.
-
-    >>> particle_length(10, 4)
-    90
-    """
-    return n_rules * (2 * n_inputs + 1)
-
-
-def particles_to_parameters(particles: ArrayLike, n_inputs: int = 4) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Split particles (..., R*(2n+1)) into centres (..., R, n), widths (..., R, n), consequents (..., R).
-
-    For each rule in turn a particle holds its n centres, its n widths, then its consequent.
-
-    >>> m, s, a = particles_to_parameters(np.arange(9.0), n_inputs=4)
-    >>> m, s, a
-    (array([[0., 1., 2., 3.]]), array([[4., 5., 6., 7.]]), array([8.]))
-    """
-    x = np.asarray(particles, dtype=np.float64)
-    per_rule = 2 * n_inputs + 1
-    if x.ndim == 0 or x.shape[-1] % per_rule != 0 or x.shape[-1] == 0:
-        raise ValueError(
-            f"a particle must have R * (2 * n_inputs + 1) = R * {per_rule} entries for n_inputs="
-            f"{n_inputs}; got shape {x.shape}"
-        )
-    rules = x.reshape(*x.shape[:-1], x.shape[-1] // per_rule, per_rule)  # (..., R, 2n+1)
-    return (
-        rules[..., :n_inputs].copy(),
-        rules[..., n_inputs : 2 * n_inputs].copy(),
-        rules[..., 2 * n_inputs].copy(),
-    )
-
-
-def parameters_to_particles(centres: ArrayLike, widths: ArrayLike, consequents: ArrayLike) -> FloatArray:
-    """Join centres (..., R, n), widths (..., R, n), consequents (..., R) into particles (..., R*(2n+1)).
-
-    The inverse of :func:`particles_to_parameters`.
-
-    >>> parameters_to_particles([[0.0, 1.0]], [[2.0, 3.0]], [4.0])
-    array([0., 1., 2., 3., 4.])
-    """
-    m = np.asarray(centres, dtype=np.float64)
-    s = np.asarray(widths, dtype=np.float64)
-    a = np.asarray(consequents, dtype=np.float64)
-    if m.ndim < 2 or s.shape != m.shape or a.shape != m.shape[:-1]:
-        raise ValueError(
-            f"expected centres and widths (..., R, n) and consequents (..., R); got {m.shape}, {s.shape}, {a.shape}"
-        )
-    rules = np.concatenate([m, s, a[..., None]], axis=-1)  # (..., R, 2n+1)
-    return rules.reshape(*m.shape[:-2], -1)
-
-
-@dataclass(frozen=True)
-class ParticleBounds:
-    """Box bounds of the trainable TSK parameters (PAPER.md, "TSK bounds").
-
-    >>> lo, hi = ParticleBounds().arrays(n_rules=1, n_inputs=2)
-    >>> lo, hi
-    (array([ 0. ,  0. ,  0.3,  0.3, -3. ]), array([5., 5., 1., 1., 3.]))
-    """
-
-    centres: tuple[float, float] = (0.0, 5.0)  # m, sector distances the rules can centre on
-    widths: tuple[float, float] = (0.3, 1.0)  # m (another lab version uses (0.1, 2.0))
-    consequents: tuple[float, float] = (-3.0, 3.0)  # rad/s yaw-rate command, positive turns left
-
-    def __post_init__(self) -> None:
-        for name in ("centres", "widths", "consequents"):
-            lo, hi = getattr(self, name)
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise ValueError(f"ParticleBounds.{name} must be finite with low < high; got {(lo, hi)}")
-        if self.widths[0] <= 0:
-            raise ValueError(f"ParticleBounds.widths must be positive; got {self.widths}")
-
-    def arrays(self, n_rules: int = 10, n_inputs: int = 4) -> tuple[FloatArray, FloatArray]:
-        """Return the lower and upper bounds (D,) in the particle layout."""
-        ones = np.ones((n_rules, n_inputs))
-        lower = parameters_to_particles(
-            ones * self.centres[0], ones * self.widths[0], np.full(n_rules, self.consequents[0])
-        )
-        upper = parameters_to_particles(
-            ones * self.centres[1], ones * self.widths[1], np.full(n_rules, self.consequents[1])
-        )
-        return lower, upper
-
-    def sample(self, rng: np.random.Generator, n_particles: int, n_rules: int = 10, n_inputs: int = 4) -> FloatArray:
-        """Draw particles (n_particles, D) uniformly inside the bounds."""
-        lower, upper = self.arrays(n_rules, n_inputs)
-        return rng.uniform(lower, upper, size=(n_particles, lower.size))
-
-
-# ----------------------------------------------------------------------------------------------
-# The maths, written once for numpy and torch (``xp`` is the numpy or the torch module)
-# ----------------------------------------------------------------------------------------------
-
-
-def _z_cap(xp: Any, x: Any, n_inputs: int) -> float:
-    """Largest |z| whose square summed over the inputs (times 2) stays finite in x's dtype."""
-    info = np.finfo(np.float64) if xp is np else xp.finfo(x.dtype)
-    return math.sqrt(float(info.max) / (2 * n_inputs))
-
-
-def _standardised_distances(xp: Any, x: Any, m: Any, s: Any, above: Any, below: Any) -> Any:
-    """Return z = (d - m) / s (..., R, n), 0 where a shoulder holds mu at 1, capped (see module doc)."""
-    d = x[..., None, :]  # lead + batch + (1, n)
-    if xp is np:
-        with np.errstate(over="ignore"):  # an overflow to inf is capped below
-            z = (d - m) / s  # lead + batch + (R, n)
-    else:
-        z = (d - m) / s
-    if above is not None:
-        flat = (above & (d > m)) | (below & (d < m))
-        z = xp.where(flat, 0.0, z)
-    cap = _z_cap(xp, x, m.shape[-1])
-    return xp.clip(z, -cap, cap)
-
-
-def _log_firing(z: Any) -> Any:
-    """log Phi_i = sum_j log mu_ij = -sum_j z_ij^2 (eqs. 2 and 4): (..., R)."""
-    return -(z * z).sum(-1)
-
-
-def _normalised(xp: Any, log_phi: Any) -> Any:
-    """w_i = Phi_i / sum_k Phi_k as a softmax of log Phi (exact under underflow): (..., R)."""
-    e = xp.exp(log_phi - xp.amax(log_phi, -1)[..., None])  # the largest term is exp(0) = 1
-    return e / e.sum(-1)[..., None]
-
-
-def _gradient(z: Any, s: Any, w: Any, a: Any, y: Any, cap: float) -> Any:
-    """d y / d d_j = sum_i w_i (a_i - y) d log Phi_i / d d_j, with d log Phi_i / d d_j = -2 z_ij / s_ij."""
-    dlog = -2.0 * z / s  # lead + batch + (R, n); 0 where a shoulder holds mu at 1 (z is 0 there)
-    dlog = dlog * ((z < cap) & (z > -cap))  # the cap is flat: no slope beyond it
-    coeff = w * (a - y[..., None])  # lead + batch + (R,)
-    return (coeff[..., None] * dlog).sum(-2)  # lead + batch + (n,)
-
-
-def shoulder_masks(centres: ArrayLike) -> tuple[BoolArray, BoolArray]:
-    """Return (above, below) masks (..., R, n): which input of each rule gets each shoulder.
-
-    ``above`` marks, per rule, the input with the largest centre (the last one on ties): its
-    membership is 1 for d above the centre. ``below`` marks the input with the smallest centre (the
-    first one on ties): its membership is 1 for d below the centre. Each rule is looked at on its
-    own. With one input, that input gets both (its membership is then 1 everywhere).
-
-    >>> above, below = shoulder_masks([[1.0, 3.0, 2.0], [4.0, 0.0, 4.0]])
-    >>> above.astype(int), below.astype(int)
-    (array([[0, 1, 0], [0, 0, 1]]), array([[1, 0, 0], [0, 1, 0]]))
-    """
-    m = np.asarray(centres, dtype=np.float64)
-    n = m.shape[-1]
-    last_max = n - 1 - np.argmax(m[..., ::-1], axis=-1)  # (..., R)
-    first_min = np.argmin(m, axis=-1)  # (..., R)
-    j = np.arange(n)
-    return j == last_max[..., None], j == first_min[..., None]
 
 
 # ----------------------------------------------------------------------------------------------

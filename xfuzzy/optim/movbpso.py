@@ -41,262 +41,40 @@ run resumed from generation k ends exactly where an uninterrupted one does.
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+# the settings, operators and state live in their own modules; importing them from here keeps working
+from xfuzzy.fsio import write_npz_atomic
 from xfuzzy.optim.archive import Archive, dominates
+from xfuzzy.optim.config import MODES as MODES
+from xfuzzy.optim.config import PSOConfig as PSOConfig
+from xfuzzy.optim.config import constriction as constriction
 from xfuzzy.optim.indicators import Normalization, s_metric
+from xfuzzy.optim.operators import FloatArray as FloatArray
+from xfuzzy.optim.operators import ObjectiveFn as ObjectiveFn
+from xfuzzy.optim.operators import Scalarize as Scalarize
+from xfuzzy.optim.operators import negated as negated
+from xfuzzy.optim.operators import normalized_sum as normalized_sum
+from xfuzzy.optim.operators import reflect as reflect
+from xfuzzy.optim.operators import vibration_amplitude as vibration_amplitude
+from xfuzzy.optim.operators import vibration_perturbation as vibration_perturbation
+from xfuzzy.optim.state import CHECKPOINT_FORMAT as CHECKPOINT_FORMAT
+from xfuzzy.optim.state import CHECKPOINT_VERSION as CHECKPOINT_VERSION
+from xfuzzy.optim.state import GenerationInfo as GenerationInfo
+from xfuzzy.optim.state import History as History
+from xfuzzy.optim.state import PSOResult as PSOResult
+from xfuzzy.optim.state import SwarmState as SwarmState
+from xfuzzy.optim.state import load_checkpoint, save_checkpoint
 
-FloatArray = NDArray[np.float64]
-ObjectiveFn = Callable[[FloatArray], ArrayLike]
-"""Maps positions (P, D) to maximised objectives (P, M) (or (P,) when M = 1)."""
-Scalarize = Callable[[FloatArray], FloatArray]
-"""Maps maximised objectives (P, M) to a scalar fitness (P,), larger is better."""
-
-CHECKPOINT_FORMAT = "xfuzzy.optim.movbpso/checkpoint"
-CHECKPOINT_VERSION = 1
-MODES = ("multi", "single")
-
-
-def constriction(phi: float) -> float:
-    """Clerc's constriction factor ``2 / |2 - phi - sqrt(phi^2 - 4 phi)|`` for ``phi > 4``.
-
-    >>> round(constriction(4.1), 4)
-    0.7298
-    """
-    if phi <= 4.0:
-        raise ValueError(f"constriction: phi = phi1 + phi2 must be > 4, got {phi}")
-    return 2.0 / abs(2.0 - phi - math.sqrt(phi * phi - 4.0 * phi))
-
-
-@dataclass(frozen=True)
-class PSOConfig:
-    """Settings of MO-VBPSO; the defaults follow the lab controller where it gives a value.
-
-    Measured on ZDT1 and DTLZ2 (benchmarks/bench_optimizers_zdt.py, 10,050 evaluations): Clerc's
-    phi1 = phi2 = 2.05 (chi = 0.730) keeps the swarm too energetic to converge (HV ratio 0.17 and
-    0.72), phi1 = phi2 = 2.3 (chi = 0.469) reaches 0.92 and 0.93; 2.5 (chi = 0.382) collapses early
-    on ZDT1.
-
-    >>> config = PSOConfig(n_particles=20)
-    >>> round(config.chi, 4), config.n_evaluations
-    (0.7298, 4020)
-    """
-
-    n_particles: int = 50  # P, swarm size (one simulator episode per particle and generation)
-    n_generations: int = 200  # T, update steps after the initial evaluation
-    phi1: float = 2.05  # cognitive acceleration (towards pbest)
-    phi2: float = 2.05  # social acceleration (towards the leader)
-    velocity_clamp: float = 0.5  # |v_d| <= velocity_clamp * (upper_d - lower_d)
-    initial_velocity: float = 0.0  # v0 ~ U(-a, a) * range with a = initial_velocity; 0: v0 = 0
-    archive_capacity: int = 100  # most non-dominated points kept
-    vibration_probability: float = 0.1  # p, chance per particle and generation to vibrate
-    vibration_weight: float = 0.5  # g in v <- (1 - g) v + g r (our choice: the draft gives none)
-    vibration_floor: float = 0.1  # lowest amplitude factor max(exp(-t^2/T^2), floor)
-    vibration_scale: float = 0.8  # r spans scale * [-delta, delta]
-    mode: Literal["multi", "single"] = "multi"  # archive leaders, or classic gbest on a scalar fitness
-
-    def __post_init__(self) -> None:
-        checks = {
-            "n_particles": self.n_particles >= 1,
-            "n_generations": self.n_generations >= 0,
-            "phi1": self.phi1 >= 0,
-            "phi2": self.phi2 >= 0,
-            "velocity_clamp": self.velocity_clamp > 0,
-            "initial_velocity": self.initial_velocity >= 0,
-            "archive_capacity": self.archive_capacity >= 1,
-            "vibration_probability": 0 <= self.vibration_probability <= 1,
-            "vibration_weight": 0 <= self.vibration_weight <= 1,
-            "vibration_floor": 0 <= self.vibration_floor <= 1,
-            "vibration_scale": self.vibration_scale >= 0,
-            "mode": self.mode in MODES,
-        }
-        for name, ok in checks.items():
-            if not ok:
-                raise ValueError(f"PSOConfig.{name}: invalid value {getattr(self, name)!r}")
-        if self.phi <= 4:
-            raise ValueError(f"PSOConfig: phi1 + phi2 must be > 4 for the constriction factor, got {self.phi}")
-
-    @property
-    def phi(self) -> float:
-        """Total acceleration phi1 + phi2."""
-        return self.phi1 + self.phi2
-
-    @property
-    def chi(self) -> float:
-        """Constriction factor of phi (about 0.7298 for the defaults)."""
-        return constriction(self.phi)
-
-    @property
-    def n_evaluations(self) -> int:
-        """Objective evaluations of a full run: P * (T + 1)."""
-        return self.n_particles * (self.n_generations + 1)
-
-
-def vibration_amplitude(generation: int, n_generations: int, floor: float = 0.1) -> float:
-    """Amplitude factor ``max(exp(-t^2 / T^2), floor)`` of the vibration at generation t.
-
-    Args:
-        generation: t, 0 at the initial evaluation.
-        n_generations: T, the run's number of generations (>= 1 for any decay).
-        floor: the smallest factor, default 0.1.
-
-    >>> vibration_amplitude(0, 100), round(vibration_amplitude(100, 100), 4), vibration_amplitude(300, 100)
-    (1.0, 0.3679, 0.1)
-    """
-    if n_generations <= 0:
-        return 1.0
-    return max(math.exp(-((generation / n_generations) ** 2)), floor)
-
-
-def vibration_perturbation(uniform: FloatArray, spread: FloatArray, amplitude: float, scale: float = 0.8) -> FloatArray:
-    """The random velocity ``r = amplitude * scale * (2 u delta - delta)`` (P, D), in ±amplitude*scale*delta.
-
-    Args:
-        uniform: u ~ U(0, 1), shape (P, D).
-        spread: delta, the swarm's spread per dimension, shape (D,).
-        amplitude: factor from :func:`vibration_amplitude`.
-        scale: default 0.8.
-
-    >>> vibration_perturbation(np.array([[0.0, 0.5, 1.0]]), np.array([1.0, 1.0, 2.0]), 0.5)
-    array([[-0.4,  0. ,  0.8]])
-    """
-    return amplitude * scale * (2.0 * uniform * spread - spread)
-
-
-def negated(objective_fn: ObjectiveFn) -> ObjectiveFn:
-    """Turn a minimisation objective function into the maximised one this module expects.
-
-    >>> negated(lambda x: x.sum(axis=1, keepdims=True))(np.ones((2, 3)))
-    array([[-3.],
-           [-3.]])
-    """
-
-    def maximised(positions: FloatArray) -> FloatArray:
-        return -np.asarray(objective_fn(positions), dtype=float)
-
-    return maximised
-
-
-def normalized_sum(normalization: Normalization | None) -> Scalarize:
-    """Default scalar fitness: the sum of the objectives mapped to [0, 1] (raw sum without bounds)."""
-
-    def fitness(objectives: FloatArray) -> FloatArray:
-        f = objectives if normalization is None else normalization.normalize(objectives)
-        return np.asarray(f, dtype=float).sum(axis=1)
-
-    return fitness
-
-
-@dataclass
-class History:
-    """Per-generation record, one row per generation 0..t (generation 0 is the initial swarm).
-
-    Attributes:
-        s_metric: hypervolume of the archive under the run's normalisation (NaN without one), (G,).
-        archive_size: archive members, (G,).
-        best_objectives: best value of each objective found so far, (G, M).
-        best_fitness: best scalar fitness found so far, (G,).
-        n_evaluations: objective evaluations so far, (G,).
-    """
-
-    s_metric: FloatArray
-    archive_size: NDArray[np.int64]
-    best_objectives: FloatArray
-    best_fitness: FloatArray
-    n_evaluations: NDArray[np.int64]
-
-    @classmethod
-    def empty(cls, n_objectives: int) -> History:
-        """A history with no generation yet."""
-        return cls(
-            s_metric=np.empty(0),
-            archive_size=np.empty(0, dtype=np.int64),
-            best_objectives=np.empty((0, n_objectives)),
-            best_fitness=np.empty(0),
-            n_evaluations=np.empty(0, dtype=np.int64),
-        )
-
-    def __len__(self) -> int:
-        return int(self.s_metric.shape[0])
-
-    def append(
-        self,
-        s_metric: float,
-        archive_size: int,
-        best_objectives: FloatArray,
-        best_fitness: float,
-        n_evaluations: int,
-    ) -> None:
-        """Add the row of one generation."""
-        self.s_metric = np.append(self.s_metric, s_metric)
-        self.archive_size = np.append(self.archive_size, np.int64(archive_size))
-        self.best_objectives = np.vstack([self.best_objectives, best_objectives[None, :]])
-        self.best_fitness = np.append(self.best_fitness, best_fitness)
-        self.n_evaluations = np.append(self.n_evaluations, np.int64(n_evaluations))
-
-    def copy(self) -> History:
-        """An independent copy."""
-        return History(**{name: value.copy() for name, value in asdict(self).items()})
-
-
-@dataclass
-class SwarmState:
-    """Everything that evolves during a run (the generator's state aside)."""
-
-    generation: int
-    positions: FloatArray  # (P, D)
-    velocities: FloatArray  # (P, D)
-    objectives: FloatArray  # (P, M)
-    pbest_positions: FloatArray  # (P, D)
-    pbest_objectives: FloatArray  # (P, M)
-    pbest_fitness: FloatArray  # (P,)
-    archive: Archive
-    history: History
-    n_evaluations: int = 0
-
-
-@dataclass(frozen=True)
-class GenerationInfo:
-    """What a callback sees after each generation (copies: changing them changes nothing)."""
-
-    generation: int
-    positions: FloatArray  # (P, D)
-    velocities: FloatArray  # (P, D)
-    objectives: FloatArray  # (P, M)
-    archive: Archive
-    history: History
-
-
-@dataclass(frozen=True)
-class PSOResult:
-    """Outcome of a run.
-
-    Attributes:
-        archive: the final non-dominated set (positions (K, D), maximised objectives (K, M)).
-        history: per-generation record (generations 0..T).
-        best_position: mode "single": the global best; mode "multi": the archive member with the
-            largest scalar fitness. Shape (D,).
-        best_fitness: its scalar fitness.
-        positions: the final swarm (P, D).
-        pbest_positions, pbest_objectives: each particle's personal best (P, D) and its objectives (P, M).
-    """
-
-    archive: Archive
-    history: History
-    best_position: FloatArray
-    best_fitness: float
-    positions: FloatArray = field(repr=False)
-    pbest_positions: FloatArray | None = field(default=None, repr=False)
-    pbest_objectives: FloatArray | None = field(default=None, repr=False)
+write_npz_atomically = write_npz_atomic  # the old name of xfuzzy.fsio.write_npz_atomic
 
 
 class MOVBPSO:
@@ -573,90 +351,7 @@ class MOVBPSO:
         }
 
     def _save_checkpoint(self, path: Path, state: SwarmState, rng: np.random.Generator) -> None:
-        header = {
-            "format": CHECKPOINT_FORMAT,
-            "version": CHECKPOINT_VERSION,
-            **self._identity(),
-            "generation": state.generation,
-            "n_evaluations": state.n_evaluations,
-            "n_objectives": state.archive.n_objectives,
-            "bit_generator_state": rng.bit_generator.state,
-        }
-        arrays = {
-            "header": np.array(json.dumps(header)),
-            "positions": state.positions,
-            "velocities": state.velocities,
-            "objectives": state.objectives,
-            "pbest_positions": state.pbest_positions,
-            "pbest_objectives": state.pbest_objectives,
-            "pbest_fitness": state.pbest_fitness,
-            "archive_positions": state.archive.positions,
-            "archive_objectives": state.archive.objectives,
-            **{f"history_{name}": value for name, value in asdict(state.history).items()},
-        }
-        write_npz_atomically(path, arrays)
+        save_checkpoint(path, self._identity(), state, rng)
 
     def _load_checkpoint(self, path: Path, rng: np.random.Generator) -> SwarmState:
-        if not path.is_file():
-            raise FileNotFoundError(f"MOVBPSO: no checkpoint to resume at {path}")
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {name: data[name] for name in data.files}
-        header = json.loads(str(arrays.pop("header")))
-        if header.get("format") != CHECKPOINT_FORMAT or header.get("version") != CHECKPOINT_VERSION:
-            raise ValueError(f"{path}: not a MO-VBPSO checkpoint of version {CHECKPOINT_VERSION}")
-        for key, expected in self._identity().items():
-            if header.get(key) != expected:
-                raise ValueError(
-                    f"{path}: checkpoint field {key!r} is {header.get(key)!r}, "
-                    f"this optimiser has {expected!r}; "
-                    "resume only with the same config, seed, bounds, normalisation and initial positions"
-                )
-        rng.bit_generator.state = header["bit_generator_state"]
-        archive = Archive(self.config.archive_capacity, self.n_dimensions, int(header["n_objectives"]))
-        archive.positions, archive.objectives = arrays["archive_positions"], arrays["archive_objectives"]
-        history = History(**{name: arrays[f"history_{name}"] for name in History.__dataclass_fields__})
-        return SwarmState(
-            generation=int(header["generation"]),
-            positions=arrays["positions"],
-            velocities=arrays["velocities"],
-            objectives=arrays["objectives"],
-            pbest_positions=arrays["pbest_positions"],
-            pbest_objectives=arrays["pbest_objectives"],
-            pbest_fitness=arrays["pbest_fitness"],
-            archive=archive,
-            history=history,
-            n_evaluations=int(header["n_evaluations"]),
-        )
-
-
-def reflect(
-    positions: FloatArray, velocities: FloatArray, lower: FloatArray, upper: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """Put components (P, D) outside [lower, upper] on the bound and negate their velocity.
-
-    >>> reflect(np.array([[1.5, -0.2, 0.5]]), np.array([[0.7, -0.3, 0.1]]), np.zeros(3), np.ones(3))
-    (array([[1. , 0. , 0.5]]), array([[-0.7,  0.3,  0.1]]))
-    """
-    outside = (positions < lower) | (positions > upper)  # (P, D)
-    return np.clip(positions, lower, upper), np.where(outside, -velocities, velocities)
-
-
-def write_npz_atomically(path: str | os.PathLike[str], arrays: dict[str, NDArray[Any]]) -> None:
-    """Write arrays to ``path`` (.npz) via a temp file in the same folder, fsync, then os.replace."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    temp = target.with_name(f".{target.name}.tmp-{os.getpid()}")
-    try:
-        with open(temp, "wb") as handle:
-            np.savez(handle, **arrays)  # type: ignore[arg-type]
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(temp, target)
-    finally:
-        temp.unlink(missing_ok=True)
-    if hasattr(os, "O_DIRECTORY"):  # make the rename itself durable (POSIX)
-        directory = os.open(target.parent, os.O_RDONLY | os.O_DIRECTORY)
-        try:
-            os.fsync(directory)
-        finally:
-            os.close(directory)
+        return load_checkpoint(path, self._identity(), self.config.archive_capacity, rng)
