@@ -1,0 +1,279 @@
+"""More saliency methods through Captum's own classes, and the registry behind ``--methods``.
+
+Every method explains, for each head, the same function as SmoothGrad (:func:`smoothgrad_forward`):
+the distance ``f_k`` (regression) and the out-of-range probability ``1 - sigma(l_k)``
+(classification), one Captum call per sector. Maps are :class:`SaliencyMaps` with the sky rows
+excluded (NaN).
+
+- ``saliency``: ``captum.attr.Saliency``, ``|d g_k / d x|`` (Simonyan et al.), channels by maximum.
+- ``ig``: ``captum.attr.IntegratedGradients`` from the black image, ``n_steps`` points of the
+  Gauss-Legendre rule (Captum's default); signed, channels summed (completeness holds per pixel
+  sum).
+- ``gradientshap``: ``captum.attr.GradientShap`` against a black and a white baseline plus
+  ``n_baselines - 2`` uniform-noise images, ``n_samples`` random points per image with
+  ``stdevs`` Gaussian noise; signed, channels summed. Seeded through ``torch.random.fork_rng``.
+- ``gradcam``: ``captum.attr.LayerGradCam`` on the output of the last convolution's ReLU (the
+  4 x 4 feature maps of the Table I network for 64 x 64 frames), ReLU applied to the map as in
+  Grad-CAM, upsampled bilinearly to the image (``LayerAttribution.interpolate``). Being
+  class-discriminative and positive only, it explains the in-range probability ``sigma(l_k)`` for
+  the classification head (the class whose evidence the masks show), not the out-of-range one.
+- ``occlusion`` and ``smoothgrad``: the paper's, :class:`CNNOcclusion` (4 x 4 black patch, all
+  outputs of both heads in one pass) and :class:`CNNSmoothGrad` (10 samples).
+
+:func:`explain_methods` is what ``xfuzzy explain --methods`` calls; :func:`parse_methods` checks the
+flag's value.
+
+>>> parse_methods("occlusion, ig,gradcam")
+('occlusion', 'ig', 'gradcam')
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from captum.attr import GradientShap, IntegratedGradients, LayerAttribution, LayerGradCam, Saliency
+from numpy.typing import ArrayLike
+
+from xfuzzy.explain.maps import (
+    HEADS,
+    OCCLUSION_WINDOW,
+    SaliencyMaps,
+    _check_head,
+    _targets,
+    as_image_batch,
+    reduce_channels,
+    resolve_excluded_rows,
+    saliency_maps,
+    smoothgrad_forward,
+)
+from xfuzzy.explain.saliency import CNNOcclusion, CNNSmoothGrad
+from xfuzzy.fuzzy.tsk import default_input_names
+from xfuzzy.vision.models import DistanceCNN
+
+#: Integrated Gradients: points of the path integral.
+IG_STEPS: int = 32
+#: GradientShap: random points per image and baselines (black, white, then uniform noise).
+SHAP_SAMPLES: int = 16
+SHAP_BASELINES: int = 8
+SHAP_STDEV: float = 0.05
+
+
+@dataclass(frozen=True)
+class Method:
+    """One saliency method of the registry: its name, what it computes, its map's sign."""
+
+    name: str
+    title: str
+    signed: bool  # the map has both signs (the localisation metrics use its absolute value)
+    captum: str  # the Captum class(es)
+
+
+#: Every method, in the order of the tables. ``xfuzzy explain --methods`` takes these names.
+METHODS: Mapping[str, Method] = {
+    m.name: m
+    for m in (
+        Method("occlusion", "Occlusion (4x4 black, paper)", False, "Occlusion"),
+        Method("smoothgrad", "SmoothGrad (10 samples, paper)", False, "NoiseTunnel(Saliency)"),
+        Method("saliency", "Saliency (|gradient|)", False, "Saliency"),
+        Method("ig", "Integrated Gradients (black baseline)", True, "IntegratedGradients"),
+        Method("gradientshap", "GradientShap", True, "GradientShap"),
+        Method("gradcam", "Grad-CAM (last conv, upsampled)", False, "LayerGradCam"),
+    )
+}
+#: The paper's two, the default of ``xfuzzy explain``.
+DEFAULT_METHODS: tuple[str, ...] = ("occlusion", "smoothgrad")
+ALIASES: Mapping[str, str] = {
+    "integrated_gradients": "ig",
+    "integratedgradients": "ig",
+    "gradient_shap": "gradientshap",
+    "shap": "gradientshap",
+    "layergradcam": "gradcam",
+    "grad-cam": "gradcam",
+    "gradient": "saliency",
+}
+
+QUANTITIES: Mapping[tuple[str, str], str] = {
+    ("saliency", "regression"): "|d distance / d pixel|, m per unit intensity",
+    ("saliency", "classification"): "|d out-of-range probability / d pixel|",
+    ("ig", "regression"): "integrated gradient of the distance from black, m (sums to f(x) - f(black))",
+    ("ig", "classification"): "integrated gradient of the out-of-range probability from black",
+    ("gradientshap", "regression"): "expected gradient x (input - baseline) of the distance, m",
+    ("gradientshap", "classification"): "expected gradient x (input - baseline) of the out-of-range probability",
+    ("gradcam", "regression"): "Grad-CAM of the distance on the last conv features, upsampled",
+    ("gradcam", "classification"): "Grad-CAM of the in-range probability on the last conv features, upsampled",
+}
+
+
+def parse_methods(value: str | Iterable[str]) -> tuple[str, ...]:
+    """Return the method names of a comma-separated list (or an iterable), checked, aliases resolved.
+
+    ``"all"`` gives every method. Raises ValueError naming the unknown ones.
+    """
+    items = value.split(",") if isinstance(value, str) else list(value)
+    names = [s.strip().lower() for s in items if s.strip()]
+    if names == ["all"]:
+        return tuple(METHODS)
+    out: list[str] = []
+    for s in names:
+        name = ALIASES.get(s, s)
+        if name not in METHODS:
+            raise ValueError(f"methods: unknown method {s!r}; expected some of {', '.join(METHODS)} (or 'all')")
+        if name not in out:
+            out.append(name)
+    if not out:
+        raise ValueError("methods: expected at least one method")
+    return tuple(out)
+
+
+def last_conv_layer(model: DistanceCNN) -> torch.nn.Module:
+    """The module whose output Grad-CAM uses: the ReLU after the last convolution of the trunk."""
+    modules = list(model.trunk)
+    convs = [i for i, m in enumerate(modules) if isinstance(m, torch.nn.Conv2d)]
+    if not convs:
+        raise ValueError("gradcam: the network has no convolution")
+    i = convs[-1]
+    nxt = modules[i + 1] if i + 1 < len(modules) else None
+    return nxt if isinstance(nxt, torch.nn.ReLU) else modules[i]
+
+
+class CNNAttribution:
+    """Saliency, Integrated Gradients, GradientShap and Grad-CAM maps of a :class:`DistanceCNN`.
+
+    >>> from xfuzzy.vision.models import CNNConfig
+    >>> net = DistanceCNN(CNNConfig(image_size=32, filters=8, hidden=16))
+    >>> m = CNNAttribution(net, sky_rows=8).attribute(torch.rand(2, 3, 32, 32), "gradcam", head="regression")
+    >>> m.maps.shape, m.method
+    ((2, 4, 32, 32), 'gradcam')
+    """
+
+    def __init__(self, model: DistanceCNN, sky_rows: ArrayLike | int | None = None) -> None:
+        self.model = model
+        self.sky_rows = sky_rows
+
+    def attribute(
+        self,
+        images: Any,
+        method: str,
+        *,
+        head: str = "regression",
+        targets: Sequence[int] | None = None,
+        seed: int = 0,
+        ig_steps: int = IG_STEPS,
+        shap_samples: int = SHAP_SAMPLES,
+        shap_baselines: int = SHAP_BASELINES,
+        internal_batch_size: int | None = None,
+    ) -> SaliencyMaps:
+        """Return the maps of one method (``saliency``, ``ig``, ``gradientshap``, ``gradcam``) and head."""
+        _check_head(self.model, head)
+        if method not in ("saliency", "ig", "gradientshap", "gradcam"):
+            raise ValueError(f"method: expected saliency, ig, gradientshap or gradcam, got {method!r}")
+        x = as_image_batch(images, self.model).detach().requires_grad_(True)
+        forward = smoothgrad_forward(self.model, head)
+        with torch.no_grad():
+            n_outputs = forward(x[:1]).shape[1]
+        chosen = _targets(targets, n_outputs)
+        params: dict[str, Any] = {"targets": tuple(chosen)}
+        compute: Callable[[int], torch.Tensor]
+        if method == "saliency":
+            sal = Saliency(forward)
+
+            def compute(k: int) -> torch.Tensor:
+                return reduce_channels(sal.attribute(x, target=k, abs=True), "max")
+
+            params["channels"] = "max"
+        elif method == "ig":
+            ig = IntegratedGradients(forward)
+
+            def compute(k: int) -> torch.Tensor:
+                a = ig.attribute(x, baselines=0.0, target=k, n_steps=ig_steps, internal_batch_size=internal_batch_size)
+                return a.sum(dim=1)
+
+            params.update(n_steps=ig_steps, baseline="black", channels="sum")
+        elif method == "gradientshap":
+            shap = GradientShap(forward)
+            gen = torch.Generator().manual_seed(seed)
+            noise = torch.rand(max(shap_baselines - 2, 0), *x.shape[1:], generator=gen)
+            base = torch.cat([torch.zeros(1, *x.shape[1:]), torch.ones(1, *x.shape[1:]), noise])
+            base = base.to(dtype=x.dtype, device=x.device)
+            devices = [x.device.index or 0] if x.device.type == "cuda" else []
+
+            def compute(k: int) -> torch.Tensor:
+                with torch.random.fork_rng(devices=devices):
+                    torch.manual_seed(seed)
+                    a = shap.attribute(x, baselines=base, n_samples=shap_samples, stdevs=SHAP_STDEV, target=k)
+                return a.sum(dim=1)
+
+            params.update(n_samples=shap_samples, baselines=len(base), stdevs=SHAP_STDEV, seed=seed, channels="sum")
+        else:
+            cam = LayerGradCam(smoothgrad_forward(self.model, head, in_range=True), last_conv_layer(self.model))
+            size = (x.shape[2], x.shape[3])
+
+            def compute(k: int) -> torch.Tensor:
+                a = cam.attribute(x, target=k, relu_attributions=True)  # (N, 1, h, w)
+                return LayerAttribution.interpolate(a, size, interpolate_mode="bilinear")[:, 0]
+
+            params.update(layer="ReLU after the last conv", upsample="bilinear")
+        raw = torch.stack([compute(k).detach() for k in chosen], dim=1)  # (N, K, H, W)
+        names = tuple(default_input_names(n_outputs)[k] for k in chosen)
+        excluded = resolve_excluded_rows(self.sky_rows, x.shape[2])
+        offset = torch.zeros(raw.shape[:2], dtype=raw.dtype)
+        return saliency_maps(
+            raw,
+            offset,
+            excluded,
+            method=method,
+            head=head,
+            outputs=names,
+            params=params,
+            quantity=QUANTITIES[(method, head)],
+        )
+
+
+def model_heads(model: DistanceCNN) -> tuple[str, ...]:
+    """The heads a network has: both for a multi-task network, else regression only."""
+    return HEADS if model.classifier is not None else ("regression",)
+
+
+def explain_methods(
+    model: DistanceCNN,
+    images: Any,
+    methods: str | Iterable[str] = DEFAULT_METHODS,
+    *,
+    heads: Sequence[str] | None = None,
+    sky_rows: ArrayLike | int | None = None,
+    stride: int = OCCLUSION_WINDOW,
+    seed: int = 0,
+) -> dict[str, dict[str, SaliencyMaps]]:
+    """Maps of every chosen method and head: ``{method: {head: SaliencyMaps}}`` (what ``--methods`` runs).
+
+    Arguments:
+        model: the CNN (left as it is).
+        images: uint8 frames (N, H, W, 3) or float (N, 3, H, W) in [0, 1].
+        methods: names of :data:`METHODS` (a comma-separated string or a list); default the paper's two.
+        heads: heads to explain (default every head the network has).
+        sky_rows: rows excluded from every map (mask, number of top rows, or None).
+        stride: occlusion stride (the paper's 4 by default).
+        seed: seed of SmoothGrad's and GradientShap's noise.
+
+    The occlusion maps of the regression head carry a fifth ``mean`` map (see :class:`CNNOcclusion`).
+    """
+    chosen = parse_methods(methods)
+    have = model_heads(model)
+    use = tuple(have if heads is None else heads)
+    for h in use:
+        _check_head(model, h)
+    out: dict[str, dict[str, SaliencyMaps]] = {}
+    attr = CNNAttribution(model, sky_rows)
+    for name in chosen:
+        if name == "occlusion":
+            maps = CNNOcclusion(model, sky_rows).attribute_all(images, stride=stride)
+            out[name] = {h: maps[h] for h in use}
+        elif name == "smoothgrad":
+            sg = CNNSmoothGrad(model, sky_rows)
+            out[name] = {h: sg.attribute(images, head=h, seed=seed) for h in use}
+        else:
+            out[name] = {h: attr.attribute(images, name, head=h, seed=seed) for h in use}
+    return out
