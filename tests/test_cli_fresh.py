@@ -34,7 +34,9 @@ EXPLAIN = ["--images", "1", "--timeline-steps", "5"]
 SWEEP = ["--seeds", "0", "--particles", "2", "--generations", "1", "--steps", "5", "--eval-steps", "5"]
 TRAIN = ["--particles", "2", "--generations", "1", "--steps", "5", "--verify-steps", "5", "--starts", "1"]
 #: Verbs that read no bundle (they make data sets, CNN bundles or a whole run from scratch).
-NO_BUNDLE_VERBS = {"demo", "collect", "train-cnn"}
+NO_BUNDLE_VERBS = {"demo"}
+#: A tiny collection (60 frames: enough episodes for the three splits).
+COLLECT = ["--n", "60", "--robots", "8", "--episode-steps", "40", "--quiet"]
 
 
 def _tiny_net(camera: CameraConfig) -> DistanceCNN:
@@ -58,6 +60,9 @@ def bundles(tmp_path_factory: pytest.TempPathFactory) -> Path:
         net = _tiny_net(camera)
         save_bundle(net, root / f"cnn{suffix}")
         save_bundle(HybridController(cnn=net, fnn=tsk, camera=camera), root / f"hybrid{suffix}")
+    from xfuzzy.vision.dataset import CollectSettings, collect_dataset
+
+    collect_dataset("train", 60, root / "data", settings=CollectSettings(robots=8, episode_steps=40))
     return root
 
 
@@ -111,6 +116,17 @@ def _check_training(kind: str, bundle: Path, out: Path, stdout: str) -> None:
     assert f"wrote {out / 'bundle'}" in stdout
 
 
+def _check_collect(kind: str, bundle: Path, out: Path, stdout: str) -> None:
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert [d["name"].split(" (")[0] for d in manifest["drivers"]] == ["lidar FNN" if kind == "tsk" else "hybrid FNN"]
+    assert manifest["counts"]["by_mode"]["controller"] > 0
+
+
+def _check_cnn(kind: str, bundle: Path, out: Path, stdout: str) -> None:
+    assert isinstance(load_bundle(out), DistanceCNN)
+    assert json.loads((out / "metrics.json").read_text())["settings"]["initialised_from"]
+
+
 def _check_sweep(kind: str, bundle: Path, out: Path, stdout: str) -> None:
     rows = json.loads((out / "sweep.json").read_text())["rows"]
     assert [(r["seed"], r["world"], r["inputs"]) for r in rows] == [(0, "train", "cnn")]
@@ -133,6 +149,14 @@ VERBS: dict[str, Verb] = {
     "train-fnn --cnn": Verb(
         lambda b, o: ["train-fnn", "--inputs", "cnn", "--cnn", b, *TRAIN, "--out", o], ("cnn",), _check_training
     ),
+    "collect --controller": Verb(
+        lambda b, o: ["collect", "--controller", b, *COLLECT, "--out", o], ("tsk", "hybrid"), _check_collect
+    ),
+    "train-cnn --init": Verb(
+        lambda b, o: ["train-cnn", "--init", b, "--dataset", b.parent / "data", "--epochs", "1", "--quiet", "--out", o],
+        ("cnn",),
+        _check_cnn,
+    ),
     "sweep --cnn": Verb(
         lambda b, o: ["sweep", "--inputs", "cnn", "--cnn", b, *SWEEP, "--out", o],
         ("cnn",),
@@ -150,7 +174,7 @@ def test_every_verb_that_reads_a_bundle_is_in_the_matrix() -> None:
     assert verbs == covered | NO_BUNDLE_VERBS
     for verb, p in sub.choices.items():  # type: ignore[union-attr]
         options = {o for a in p._actions for o in a.option_strings}
-        for option in ("--init", "--cnn"):
+        for option in ("--init", "--cnn", "--controller"):
             if option in options:
                 assert any(name.startswith(verb) and option in name for name in VERBS), (verb, option)
 

@@ -191,42 +191,112 @@ def interpretability_line(i: dict[str, Any]) -> str:
 
 def cmd_collect(args: argparse.Namespace) -> int:
     from xfuzzy.vision.dataset import collect_dataset
+    from xfuzzy.vision.driving import CollectSettings
 
-    world = _world(args.world)
+    worlds = [_world(w) for w in (args.world or ["train"])]
     out = Path(args.out)
     _guard_out(out, args.force, ours=lambda p: (p / "manifest.json").exists() or (p / "parts").exists())
+    drivers = [_driver(path) for path in args.controller or []]
+    share = args.controller_share if args.controller_share is not None else (0.5 if drivers else 0.0)
     try:
+        base = CollectSettings()
+        rest = 1.0 - share
+        settings = CollectSettings(
+            robots=args.robots,
+            episode_steps=args.episode_steps,
+            follow=base.follow * rest,
+            restart=base.restart * rest,
+            drift=base.drift * rest,
+            controller=share,
+            appearance=args.appearance,
+        )
         manifest = collect_dataset(
-            world, args.n, out, seed=args.seed, resume=args.resume, overwrite=not args.resume, progress=_bars(args)
+            worlds,
+            args.n,
+            out,
+            seed=args.seed,
+            settings=settings,
+            drivers=drivers,
+            resume=args.resume,
+            overwrite=not args.resume,
+            progress=_bars(args),
         )
     except ValueError as e:
         raise UsageError(str(e)) from None
     counts = manifest.get("counts", {})
-    print(f"collected {manifest.get('frames', args.n)} frames in '{world.name}' ({counts}); wrote {out}")
+    names = "', '".join(w.name for w in worlds)
+    print(f"collected {manifest.get('n', args.n)} frames in '{names}' ({counts}); wrote {out}")
     return 0
 
 
+def _driver(path: str) -> Any:
+    """A controller bundle as a driver of data collection (``xfuzzy collect --controller``)."""
+    import hashlib
+
+    from xfuzzy.vision.driving import ControllerDriver
+
+    tsk, source, label, camera = _load_controller(path)
+    h = hashlib.sha256()
+    folder = _bundle_folder(path)
+    for f in sorted(p for p in folder.rglob("*") if p.is_file()):
+        h.update(str(f.relative_to(folder)).encode())
+        h.update(f.read_bytes())
+    return ControllerDriver(tsk, source, f"{label} ({folder})", identity=h.hexdigest(), camera=camera)
+
+
+def _share(name: str) -> Callable[[str], float]:
+    """An argparse type for a share in [0, 1]."""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected a number in [0, 1], got {text!r}") from None
+        if not 0.0 <= v <= 1.0:
+            raise argparse.ArgumentTypeError(f"{name}: expected a number in [0, 1], got {v}")
+        return v
+
+    return parse
+
+
 def cmd_train_cnn(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from xfuzzy.vision.dataset import merge_datasets
     from xfuzzy.vision.inference import configure_allocator
     from xfuzzy.vision.train import describe, train_cnn
 
     configure_allocator()
-    _refuse_pickle(args.dataset)
-    if not (Path(args.dataset) / "manifest.json").exists():
-        raise UsageError(f"--dataset {args.dataset}: no manifest.json (make one with xfuzzy collect)")
+    for d in args.dataset:
+        _refuse_pickle(d)
+        if not (Path(d) / "manifest.json").exists():
+            raise UsageError(f"--dataset {d}: no manifest.json (make one with xfuzzy collect)")
     out = Path(args.out)
     _guard_out(out, args.force, ours=lambda p: (p / "model.json").exists() or (p / "checkpoint").exists())
-    res = train_cnn(
-        args.dataset,
-        args.kind,
-        out,
-        seed=args.seed,
-        epochs=args.epochs,
-        batch_size=args.batch_size,
-        lr=args.lr,
-        resume=args.resume,
-        progress=_bars(args),
-    )
+    init = _load_cnn(args.init, "--init") if args.init else None
+    with tempfile.TemporaryDirectory(prefix="xfuzzy-merged-") as tmp:
+        dataset = args.dataset[0]
+        if len(args.dataset) > 1:  # aggregated data: one data set of all (each frame keeps its split)
+            dataset = str(Path(tmp) / "merged")
+            try:
+                merge_datasets(args.dataset, dataset)
+            except ValueError as e:
+                raise UsageError(str(e)) from None
+        try:
+            res = train_cnn(
+                dataset,
+                args.kind,
+                out,
+                seed=args.seed,
+                epochs=args.epochs,
+                batch_size=args.batch_size,
+                lr=args.lr,
+                resume=args.resume,
+                progress=_bars(args),
+                init=init,
+            )
+        except ValueError as e:
+            raise UsageError(str(e)) from None
     print(describe(res.metrics))
     print(f"wrote {out}")
     return 0
@@ -399,10 +469,10 @@ def _estimator(net: Any) -> Any:
     return torch_estimator(net)
 
 
-def _load_cnn(path: str | Path) -> Any:
+def _load_cnn(path: str | Path, flag: str = "--cnn") -> Any:
     from xfuzzy.bundle import load_bundle
 
-    folder, _ = _bundle_kind(path, ("cnn",), "is not a CNN", "--cnn")
+    folder, _ = _bundle_kind(path, ("cnn",), "is not a CNN", flag)
     return load_bundle(folder, kind="cnn")
 
 
@@ -540,14 +610,41 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("collect", help="record a camera data set with lidar distances and in-range labels")
     common(p, None)
-    p.add_argument("--world", default="train")
+    p.add_argument("--world", action="append", help="a world to drive in (repeat for several; default train)")
     p.add_argument("--n", type=_positive("--n"), default=20000, help="frames (default 20000)")
+    p.add_argument("--robots", type=_positive("--robots"), default=64, help="episodes driven at once (one part)")
+    p.add_argument("--episode-steps", type=_positive("--episode-steps"), default=240, help="control steps per episode")
+    p.add_argument(
+        "--controller",
+        action="append",
+        metavar="BUNDLE",
+        help="a controller bundle (lidar or hybrid) that drives a share of the episodes: data aggregation "
+        "along its own trajectories (repeat for several)",
+    )
+    p.add_argument(
+        "--controller-share",
+        type=_share("--controller-share"),
+        help="share of the episodes the controllers drive (default 0.5 with --controller)",
+    )
+    p.add_argument(
+        "--appearance",
+        type=_share("--appearance"),
+        default=0.0,
+        help="share of the episodes drawn in a random look (floor, walls, sky, light: sim2d.appearance); "
+        "default 0, the world file's own colours",
+    )
     p.add_argument("--resume", action="store_true", help="reuse the parts a killed collection left")
     p.set_defaults(func=cmd_collect)
 
     p = sub.add_parser("train-cnn", help="train the distance CNN (multi-task or regression)")
     common(p, None)
-    p.add_argument("--dataset", required=True, help="a data set folder from xfuzzy collect")
+    p.add_argument(
+        "--dataset",
+        required=True,
+        action="append",
+        help="a data set folder from xfuzzy collect (repeat to train on several, e.g. aggregated data)",
+    )
+    p.add_argument("--init", metavar="CNN_BUNDLE", help="start from this CNN's weights (fine-tuning)")
     p.add_argument("--kind", choices=["multitask", "regression"], default="multitask")
     p.add_argument("--epochs", type=_positive("--epochs"), default=20)
     p.add_argument("--batch-size", type=_positive("--batch-size"), default=64)

@@ -1,17 +1,11 @@
 """The CNN's data set: camera images with the lidar's S1..S4 and in-range labels, recorded while driving.
 
-:func:`collect_dataset` drives batches of robots through a world with a mix of policies that covers
-what the hybrid controller will see (one policy per episode, drawn with :class:`CollectSettings`'
-shares):
-
-- ``follow``: start 0.55-1.5 m from a wall with the wall on the left (heading +-20 degrees off the
-  tangent) and run the scripted wall follower (``sim2d.follower.scripted_steer``, a target distance
-  drawn per episode) with correlated steering noise;
-- ``restart``: a random free pose anywhere in the arena at any heading, then a wander: a constant
-  turn drawn per episode plus the noise, turning right only when a wall is close ahead (so far
-  walls and out-of-range sectors are seen from every side);
-- ``drift``: like ``follow``, then from a random step on it stops following and drifts away from the
-  wall (a steady right turn or a straight line), so every sector is out of range in part of the data.
+:func:`collect_dataset` drives batches of robots through one world or several (part ``i`` in world
+``i mod W``) with a mix of policies that covers what the hybrid controller will see, one policy per
+episode drawn with :class:`CollectSettings`' shares (``follow``, ``restart``, ``drift`` and, with
+given controllers, ``controller``: see :mod:`xfuzzy.vision.driving`), each episode in the world
+file's own look or, for a share of them, in a look drawn from documented ranges
+(:mod:`sim2d.appearance`).
 
 Robots are simulated with the lidar's "lost the wall" failure switched off (drifting runs go on);
 collisions still end an episode (the failing frame is kept). One frame is kept every
@@ -22,7 +16,10 @@ Files in the data set folder (written atomically; ``manifest.json`` last, it mar
 - ``data.safetensors``: ``images`` (N, H, W, 3) uint8 camera frames; ``distances`` (N, 4) float32
   S1..S4 in metres, the sentinel (10) where out of range; ``in_range`` (N, 4) bool; ``poses`` (N, 3)
   float64 x, y (m), heading (rad); ``episode`` (N,) int64; ``step`` (N,) int32 control step in the
-  episode; ``mode`` (N,) uint8 index into ``MODES``; ``split`` (N,) uint8 index into ``SPLITS``.
+  episode; ``mode`` (N,) uint8 index into ``MODES``; ``split`` (N,) uint8 index into ``SPLITS``;
+  ``look`` (N, 15) float32, the look of the frame (``sim2d.appearance.LOOK_FIELDS``); ``world``
+  (N,) uint8 index into the manifest's ``worlds``; ``driver`` (N,) int16 index into the manifest's
+  ``drivers`` (-1: a scripted policy). Data sets of format 1 have none of the last three.
 - ``manifest.json``: counts, label balance per sector and split, world, seed, camera, settings.
 - ``samples.png``: a grid of frames with their distances.
 
@@ -45,9 +42,8 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import math
 import shutil
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -55,19 +51,32 @@ from typing import Any, Final
 import numpy as np
 from tqdm import tqdm
 
-from sim2d.batch import BatchSim
+from sim2d.appearance import LOOK_FIELDS, Look
 from sim2d.config import CameraConfig, FailureConfig, SimConfig
-from sim2d.follower import scripted_steer
 from sim2d.world import World, load_world
 from xfuzzy.bundle import BundleError, load_tensors, save_tensors_atomic, write_json_atomic
+from xfuzzy.vision.driving import MODES, CollectSettings, Driver, collect_part
+
+__all__ = [
+    "ARRAYS",
+    "EXTRA_ARRAYS",
+    "MODES",
+    "SPLITS",
+    "CollectSettings",
+    "Dataset",
+    "DatasetError",
+    "collect_dataset",
+    "load_dataset",
+    "merge_datasets",
+]
 
 FORMAT: Final = "xfuzzy-cnn-dataset"
-FORMAT_VERSION: Final = 1
+FORMAT_VERSION: Final = 2
+READABLE_VERSIONS: Final = (1, 2)
 MANIFEST: Final = "manifest.json"
 DATA: Final = "data.safetensors"
 SAMPLES: Final = "samples.png"
 PARTS: Final = "parts"
-MODES: Final = ("follow", "restart", "drift")
 SPLITS: Final = ("train", "val", "test")
 SECTORS: Final = ("S1", "S2", "S3", "S4")
 ARRAYS: Final[Mapping[str, tuple[str, str]]] = {
@@ -80,57 +89,18 @@ ARRAYS: Final[Mapping[str, tuple[str, str]]] = {
     "mode": ("uint8", "driving policy (N,): index into manifest.modes"),
     "split": ("uint8", "(N,) index into manifest.splits"),
 }
+#: Arrays of format 2 (a format 1 data set reads as: its world's own look, world 0, no driver).
+EXTRA_ARRAYS: Final[Mapping[str, tuple[str, str]]] = {
+    "look": ("float32", "look of each frame (N, 15): sim2d.appearance.LOOK_FIELDS"),
+    "world_index": ("uint8", "(N,) index into manifest.worlds"),
+    "driver": ("int16", "(N,) index into manifest.drivers; -1 a scripted policy"),
+}
 
 ProgressCallback = Callable[[int, int], None]
 
 
 class DatasetError(ValueError):
     """A data set folder that cannot be read; the message names the file and the field."""
-
-
-@dataclass(frozen=True)
-class CollectSettings:
-    """How the robots are driven while the data set is recorded (see the module docstring)."""
-
-    robots: int = 64  # robots driven in lockstep; one part = this many episodes
-    episode_steps: int = 240  # control steps per episode (12 s at 20 Hz)
-    record_every: int = 4  # keep one frame every this many control steps (about 8 cm apart)
-    follow: float = 0.4  # share of episodes of each policy (normalised to sum 1)
-    restart: float = 0.3
-    drift: float = 0.3
-    steer_noise: float = 0.5  # rad/s, standard deviation of the correlated steering noise
-    noise_correlation: float = 0.9  # AR(1) coefficient of the noise from one step to the next
-    target_range: tuple[float, float] = (0.6, 1.3)  # m, wall distance the follower holds, per episode
-    start_clearance: tuple[float, float] = (0.55, 1.5)  # m, wall distance of follow/drift starts
-    free_clearance: float = 0.55  # m, least wall distance of a restart pose (collision is at 0.5)
-    heading_noise_deg: float = 20.0  # spread of follow/drift start headings about the wall tangent
-    split: tuple[float, float, float] = (0.8, 0.1, 0.1)  # train / val / test shares of the frames
-
-    def validate(self) -> None:
-        """Raise a one-line ValueError on a setting out of its range."""
-        if self.robots < 1 or self.episode_steps < 1 or self.record_every < 1:
-            raise ValueError("robots, episode_steps and record_every: expected positive integers")
-        shares = (self.follow, self.restart, self.drift)
-        if min(shares) < 0 or sum(shares) <= 0:
-            raise ValueError(f"follow/restart/drift: expected non-negative shares with a positive sum, got {shares}")
-        if len(self.split) != 3 or min(self.split) < 0 or not math.isclose(sum(self.split), 1.0):
-            raise ValueError(f"split: expected three non-negative shares summing to 1, got {self.split}")
-        if self.split[0] <= 0:
-            raise ValueError("split: the train share must be positive")
-        if not 0 <= self.noise_correlation < 1 or self.steer_noise < 0:
-            raise ValueError("noise_correlation must be in [0, 1) and steer_noise non-negative")
-        lo, hi = self.start_clearance
-        if not 0.5 < lo < hi:
-            raise ValueError(f"start_clearance: expected 0.5 < low < high (m), got {self.start_clearance}")
-        if self.free_clearance <= 0.5:
-            raise ValueError(
-                f"free_clearance: expected more than the 0.5 m collision distance, got {self.free_clearance}"
-            )
-        if not 0 < self.target_range[0] <= self.target_range[1]:
-            raise ValueError(f"target_range: expected 0 < low <= high (m), got {self.target_range}")
-
-    def to_dict(self) -> dict[str, Any]:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
 
 
 @dataclass(frozen=True)
@@ -146,6 +116,9 @@ class Dataset:
     mode: np.ndarray
     split: np.ndarray
     manifest: dict[str, Any]
+    look: np.ndarray  # (N, 15) float32 (format 1: the world's own look)
+    world_index: np.ndarray  # (N,) uint8 into manifest["worlds"] (format 1: 0)
+    driver: np.ndarray  # (N,) int16 into manifest["drivers"], -1 scripted (format 1: -1)
 
     def __len__(self) -> int:
         return len(self.images)
@@ -163,110 +136,6 @@ class Dataset:
 
 
 # ----------------------------------------------------------------------------------------------
-# Driving
-# ----------------------------------------------------------------------------------------------
-
-
-def _nearest_wall_points(world: World, points: np.ndarray) -> np.ndarray:
-    """The closest point (P, 2) on any wall segment to each of the points (P, 2)."""
-    seg = world.segments  # (S, 4)
-    a, d = seg[None, :, :2], seg[None, :, 2:] - seg[None, :, :2]  # (1, S, 2)
-    t = np.clip(np.sum((points[:, None, :] - a) * d, axis=2) / np.sum(d * d, axis=2), 0.0, 1.0)  # (P, S)
-    q = a + t[..., None] * d  # (P, S, 2)
-    nearest = np.argmin(np.sum((points[:, None, :] - q) ** 2, axis=2), axis=1)
-    return q[np.arange(len(points)), nearest]
-
-
-def _sample_points(world: World, rng: np.random.Generator, n: int, lo: float, hi: float) -> np.ndarray:
-    """``n`` points (n, 2) in free space whose wall clearance lies in [lo, hi] m (rejection sampling)."""
-    x0, y0, x1, y1 = world.bounds
-    out: list[np.ndarray] = []
-    have = 0
-    for _ in range(1000):
-        cand = rng.uniform((x0, y0), (x1, y1), size=(4096, 2))
-        c = world.clearance(cand)
-        ok = cand[(c >= lo) & (c <= hi)]
-        out.append(ok)
-        have += len(ok)
-        if have >= n:
-            return np.concatenate(out)[:n]
-    raise ValueError(f"world {world.name!r}: no free space with wall clearance in [{lo}, {hi}] m")
-
-
-def _start_poses(world: World, modes: np.ndarray, rng: np.random.Generator, s: CollectSettings) -> np.ndarray:
-    """Start poses (R, 3) for the episodes' policies ``modes`` (R,)."""
-    r = len(modes)
-    near = _sample_points(world, rng, r, *s.start_clearance)
-    wall = _nearest_wall_points(world, near) - near  # (R, 2) towards the wall
-    along = np.arctan2(wall[:, 1], wall[:, 0]) - np.pi / 2  # the wall on the left
-    along += rng.normal(0.0, np.deg2rad(s.heading_noise_deg), r)
-    free = _sample_points(world, rng, r, s.free_clearance, math.inf)
-    free_heading = rng.uniform(-np.pi, np.pi, r)
-    restart = modes == MODES.index("restart")
-    xy = np.where(restart[:, None], free, near)
-    heading = np.where(restart, free_heading, along)
-    return np.column_stack([xy, np.angle(np.exp(1j * heading))])
-
-
-def _collect_part(
-    world: World, part: int, seed: int, s: CollectSettings, camera: CameraConfig
-) -> dict[str, np.ndarray]:
-    """Drive one part (``s.robots`` episodes) and return its frames; a pure function of its arguments."""
-    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0, part)))
-    r = s.robots
-    shares = np.array([s.follow, s.restart, s.drift], dtype=float)
-    modes = rng.choice(len(MODES), size=r, p=shares / shares.sum()).astype(np.uint8)
-    poses = _start_poses(world, modes, rng, s)
-    targets = rng.uniform(*s.target_range, r)  # (R,) m
-    drift_start = rng.integers(0, max(s.episode_steps // 2, 1), r)  # (R,) step
-    drift_bias = np.where(rng.random(r) < 0.5, rng.uniform(-0.6, -0.15, r), rng.uniform(-0.05, 0.05, r))
-    noise_scale = np.where(modes == MODES.index("restart"), 1.5, 1.0) * s.steer_noise
-    drifting = modes == MODES.index("drift")
-    wandering = modes == MODES.index("restart")
-    wander_bias = rng.uniform(-0.8, 0.8, r)  # (R,) rad/s
-
-    cfg = SimConfig(camera=camera, failure=FailureConfig(lost_distance=math.inf))
-    sim = BatchSim(world, poses, cfg)
-    obs = sim.last
-    frames: dict[str, list[np.ndarray]] = {k: [] for k in ("images", "distances", "in_range", "poses", "step", "robot")}
-
-    def record(mask: np.ndarray, t: int) -> None:
-        if not mask.any():
-            return
-        frames["images"].append(np.ascontiguousarray(sim.camera.render(obs.poses[mask])))
-        frames["distances"].append(obs.lidar.left[mask].astype(np.float32))
-        frames["in_range"].append(obs.lidar.in_range[mask, :4].copy())
-        frames["poses"].append(obs.poses[mask].copy())
-        frames["step"].append(np.full(int(mask.sum()), t, dtype=np.int32))
-        frames["robot"].append(np.flatnonzero(mask))
-
-    record(obs.alive, 0)
-    noise = np.zeros(r)
-    rho = s.noise_correlation
-    for t in range(1, s.episode_steps):
-        before = obs.alive
-        if not before.any():
-            break
-        noise = rho * noise + math.sqrt(1 - rho * rho) * noise_scale * rng.standard_normal(r)
-        follow = scripted_steer(obs.lidar.sectors, target=targets)  # type: ignore[arg-type]  # (R,) elementwise
-        ahead = np.minimum.reduce([obs.lidar.sectors[:, 2] * 0.6, obs.lidar.sectors[:, 3], obs.lidar.sectors[:, 4]])
-        wander = np.where(ahead < 1.1, -2.0, wander_bias)  # the follower's own "wall ahead" test
-        steer = np.where(drifting & (t >= drift_start), drift_bias, np.where(wandering, wander, follow)) + noise
-        obs = sim.step(steer)
-        if t % s.record_every == 0:
-            record(before, t)  # a robot that failed on this step is kept once, then it is frozen
-
-    robot = np.concatenate(frames.pop("robot"))
-    out = {k: np.concatenate(v) for k, v in frames.items()}
-    order = np.lexsort((out["step"], robot))  # episode-major order
-    out = {k: v[order] for k, v in out.items()}
-    robot = robot[order]
-    out["episode"] = (part * r + robot).astype(np.int64)
-    out["mode"] = modes[robot]
-    return out
-
-
-# ----------------------------------------------------------------------------------------------
 # The data set folder
 # ----------------------------------------------------------------------------------------------
 
@@ -277,7 +146,7 @@ def _world_sha256(world: World) -> str:
 
 def _content_sha256(arrays: Mapping[str, np.ndarray]) -> str:
     h = hashlib.sha256()
-    for key in ARRAYS:
+    for key in (*ARRAYS, *(k for k in EXTRA_ARRAYS if k in arrays)):
         h.update(key.encode())
         h.update(np.ascontiguousarray(arrays[key]).tobytes())
     return h.hexdigest()
@@ -355,11 +224,15 @@ def _sample_grid(arrays: Mapping[str, np.ndarray], path: Path, seed: int, count:
     )
 
 
-def _identity(world: World, seed: int, s: CollectSettings, camera: CameraConfig) -> dict[str, Any]:
+def _identity(
+    worlds: tuple[World, ...], seed: int, s: CollectSettings, camera: CameraConfig, drivers: tuple[Driver, ...]
+) -> dict[str, Any]:
     """What the parts depend on; a resumed collection must match it exactly."""
     return {
-        "world": world.name,
-        "world_sha256": _world_sha256(world),
+        "world": worlds[0].name,
+        "world_sha256": _world_sha256(worlds[0]),
+        "worlds": [{"name": w.name, "sha256": _world_sha256(w)} for w in worlds],
+        "drivers": [{"name": d.name, "identity": d.identity} for d in drivers],
         "seed": seed,
         "settings": s.to_dict(),
         "camera": dataclasses.asdict(camera),
@@ -367,14 +240,28 @@ def _identity(world: World, seed: int, s: CollectSettings, camera: CameraConfig)
     }
 
 
+def _as_worlds(world: World | str | Sequence[World | str]) -> tuple[World, ...]:
+    items = [world] if isinstance(world, World | str) else list(world)
+    worlds = tuple(w if isinstance(w, World) else load_world(w) for w in items)
+    if not worlds:
+        raise ValueError("world: expected at least one world")
+    for w in worlds:
+        if len(w.segments) == 0:
+            raise ValueError(f"world {w.name!r}: has no walls to follow")
+    if len({w.name for w in worlds}) != len(worlds):
+        raise ValueError(f"world: expected distinct worlds, got {[w.name for w in worlds]}")
+    return worlds
+
+
 def collect_dataset(
-    world: World | str,
+    world: World | str | Sequence[World | str],
     n: int,
     out_dir: Path | str,
     seed: int = 0,
     *,
     settings: CollectSettings | None = None,
     camera: CameraConfig | None = None,
+    drivers: Sequence[Driver] = (),
     resume: bool = False,
     overwrite: bool = False,
     progress: bool = False,
@@ -384,12 +271,15 @@ def collect_dataset(
     """Drive robots, record ``n`` camera frames with S1..S4 and in-range labels; return the manifest.
 
     Arguments:
-        world: a :class:`sim2d.World` or a shipped world's name ("train", "unseen_l", ...).
+        world: a :class:`sim2d.World` or a shipped world's name ("train", "unseen_l", ...), or several
+            (part ``i`` is driven in world ``i mod W``).
         n: frames in the data set (at least 30: train, val and test each need whole episodes).
         out_dir: the data set folder (created; see the module docstring for its files).
         seed: the only source of randomness; the same seed gives the same data set.
         settings: how robots are driven (default :class:`CollectSettings`).
         camera: camera settings (default ``sim2d.CameraConfig()``: 64x64, 45 degrees left, FOV 90).
+        drivers: controllers that drive the ``controller`` share of the episodes
+            (:class:`xfuzzy.vision.driving.ControllerDriver`), in turn.
         resume: reuse the parts a killed collection left in ``out_dir/parts`` (same settings only).
         overwrite: replace an existing data set in ``out_dir`` (otherwise that is an error).
         progress: show a tqdm bar of frames recorded.
@@ -403,16 +293,16 @@ def collect_dataset(
     if resume and overwrite:
         raise ValueError("resume and overwrite: choose one")
     s = settings or CollectSettings()
-    s.validate()
+    drivers = tuple(drivers)
+    s.validate(len(drivers))
     cam = camera or CameraConfig()
-    w = world if isinstance(world, World) else load_world(world)
-    if len(w.segments) == 0:
-        raise ValueError(f"world {w.name!r}: has no walls to follow")
+    worlds = _as_worlds(world)
+    w = worlds[0]
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ValueError(f"out_dir: {out} exists and is not a folder")
     parts_dir = out / PARTS
-    identity = _identity(w, int(seed), s, cam)
+    identity = _identity(worlds, int(seed), s, cam, drivers)
     if out.is_dir() and any(out.iterdir()):
         ours = {MANIFEST, DATA, SAMPLES, PARTS}
         if overwrite:
@@ -445,7 +335,8 @@ def collect_dataset(
             path = parts_dir / f"part-{part:05d}.safetensors"
             chunk = load_tensors(path) if (resume and path.is_file()) else None
             if chunk is None:
-                chunk = _collect_part(w, part, int(seed), s, cam)
+                chunk = collect_part(worlds[part % len(worlds)], part, int(seed), s, cam, drivers)
+                chunk["world_index"] = np.full(len(chunk["images"]), part % len(worlds), dtype=np.uint8)
                 save_tensors_atomic(path, chunk)
             chunks.append(chunk)
             got = min(len(chunk["images"]), n - have)
@@ -467,6 +358,14 @@ def collect_dataset(
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "world": {"name": w.name, "source": w.source, "sha256": identity["world_sha256"]},
+        "worlds": [{"name": x.name, "source": x.source, "sha256": _world_sha256(x)} for x in worlds],
+        "drivers": identity["drivers"],
+        "looks": {
+            "fields": list(LOOK_FIELDS),
+            "share_drawn": s.appearance,
+            "ranges": s.ranges.to_dict(),
+            "world_own": {x.name: Look.of(x, cam).to_array().tolist() for x in worlds},
+        },
         "seed": int(seed),
         "n": n,
         "identity": identity,
@@ -483,7 +382,8 @@ def collect_dataset(
         "split": {"by": "episode", "shares": list(s.split), "seed": "SeedSequence(seed, spawn_key=(1,))"},
         "files": {"data": DATA, "samples": SAMPLES},
         "arrays": {
-            k: {"dtype": dt, "shape": list(arrays[k].shape), "meaning": meaning} for k, (dt, meaning) in ARRAYS.items()
+            k: {"dtype": dt, "shape": list(arrays[k].shape), "meaning": meaning}
+            for k, (dt, meaning) in {**ARRAYS, **EXTRA_ARRAYS}.items()
         },
         **_summary(arrays),
         "content_sha256": _content_sha256(arrays),
@@ -510,14 +410,18 @@ def load_dataset(folder: Path | str) -> Dataset:
         raise DatasetError(f"{mpath}: not valid JSON ({exc})") from exc
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         raise DatasetError(f"{mpath}: field 'format': expected {FORMAT!r}")
-    if manifest.get("format_version") != FORMAT_VERSION:
-        raise DatasetError(f"{mpath}: field 'format_version': expected {FORMAT_VERSION}")
+    version = manifest.get("format_version")
+    if version not in READABLE_VERSIONS:
+        raise DatasetError(f"{mpath}: field 'format_version': expected one of {list(READABLE_VERSIONS)}")
     try:
         arrays = load_tensors(folder / DATA)
     except BundleError as exc:
         raise DatasetError(str(exc)) from exc
     n = manifest.get("counts", {}).get("frames")
-    for key, (dtype, _) in ARRAYS.items():
+    if not isinstance(n, int) or isinstance(n, bool) or n < 0:
+        raise DatasetError(f"{mpath}: field 'counts.frames': expected a non-negative integer")
+    expected = {**ARRAYS, **EXTRA_ARRAYS} if version >= 2 else ARRAYS
+    for key, (dtype, _) in expected.items():
         if key not in arrays:
             raise DatasetError(f"{folder / DATA}: array '{key}' missing")
         a = arrays[key]
@@ -532,4 +436,103 @@ def load_dataset(folder: Path | str) -> Dataset:
             raise DatasetError(f"{folder / DATA}: array '{key}': expected (N, 4), got {arrays[key].shape}")
     if "camera" not in manifest:
         raise DatasetError(f"{mpath}: field 'camera': missing")
-    return Dataset(**{k: arrays[k] for k in ARRAYS}, manifest=manifest)
+    if version >= 2:
+        if arrays["look"].shape[1:] != (len(LOOK_FIELDS),):
+            shape = arrays["look"].shape
+            raise DatasetError(f"{folder / DATA}: array 'look': expected (N, {len(LOOK_FIELDS)}), got {shape}")
+        worlds, drivers = manifest.get("worlds"), manifest.get("drivers")
+        if not isinstance(worlds, list) or not worlds or not isinstance(drivers, list):
+            raise DatasetError(f"{mpath}: fields 'worlds' and 'drivers': expected lists (worlds not empty)")
+        if n and (int(arrays["world_index"].max()) >= len(worlds) or int(arrays["driver"].max()) >= len(drivers)):
+            raise DatasetError(f"{folder / DATA}: arrays 'world_index'/'driver': index past the manifest's lists")
+        extra = {k: arrays[k] for k in EXTRA_ARRAYS}
+    else:
+        own = _v1_look(manifest)
+        extra = {
+            "look": np.tile(own, (n, 1)),
+            "world_index": np.zeros(n, np.uint8),
+            "driver": np.full(n, -1, np.int16),
+        }
+    return Dataset(**{k: arrays[k] for k in ARRAYS}, **extra, manifest=manifest)
+
+
+def _v1_look(manifest: dict[str, Any]) -> np.ndarray:
+    """The look of every frame of a format 1 data set: its world's own (the world file by name, if shipped)."""
+    try:
+        cam = CameraConfig(**manifest["camera"])
+        return Look.of(load_world(manifest["world"]["name"]), cam).to_array()
+    except Exception:  # a world that is not shipped: the look is unknown
+        return np.full(len(LOOK_FIELDS), np.nan, dtype=np.float32)
+
+
+def merge_datasets(folders: Sequence[Path | str], out_dir: Path | str, *, overwrite: bool = False) -> dict[str, Any]:
+    """One data set of several (data aggregation): every frame keeps its split, episodes are numbered
+    anew, worlds and drivers are listed once; the camera and the lidar must be the same. Returns the
+    manifest written to ``out_dir``."""
+    if len(folders) < 1:
+        raise ValueError("merge: expected at least one data set folder")
+    sets = [load_dataset(f) for f in folders]
+    first = sets[0].manifest
+    for f, d in zip(folders, sets, strict=True):
+        if d.manifest["camera"] != first["camera"] or d.manifest.get("lidar") != first.get("lidar"):
+            raise ValueError(f"merge: {f} was recorded with another camera or lidar than {folders[0]}")
+    out = Path(out_dir)
+    if out.is_dir() and any(out.iterdir()):
+        if not overwrite:
+            raise ValueError(f"out_dir: {out} is not empty; pass overwrite=True to replace")
+        if not {p.name for p in out.iterdir()} <= {MANIFEST, DATA, SAMPLES}:
+            raise ValueError(f"out_dir: {out} holds files that are not a data set's; refusing to overwrite")
+    worlds: list[dict[str, Any]] = []
+    drivers: list[dict[str, Any]] = []
+    parts: list[dict[str, np.ndarray]] = []
+    offset = 0
+    for d in sets:
+        w_map = []
+        for w in d.manifest.get("worlds") or [d.manifest["world"]]:
+            if w not in worlds:
+                worlds.append(w)
+            w_map.append(worlds.index(w))
+        d_map = []
+        for x in d.manifest.get("drivers") or []:
+            if x not in drivers:
+                drivers.append(x)
+            d_map.append(drivers.index(x))
+        arrays = {k: getattr(d, k) for k in (*ARRAYS, *EXTRA_ARRAYS)}
+        _, episode = np.unique(arrays["episode"], return_inverse=True)
+        arrays["episode"] = (episode + offset).astype(np.int64)
+        offset += int(episode.max()) + 1 if len(episode) else 0
+        arrays["world_index"] = np.asarray(w_map, np.uint8)[arrays["world_index"]]
+        arrays["driver"] = np.where(
+            arrays["driver"] >= 0, np.asarray([*d_map, -1], np.int16)[arrays["driver"]], -1
+        ).astype(np.int16)
+        parts.append(arrays)
+    merged = {k: np.concatenate([a[k] for a in parts]) for k in parts[0]}
+    out.mkdir(parents=True, exist_ok=True)
+    save_tensors_atomic(out / DATA, merged)
+    _sample_grid(merged, out / SAMPLES, int(first["seed"]))
+    kept: dict[str, Any] = {
+        k: first[k] for k in ("format", "camera", "lidar", "failure", "splits", "seed") if k in first
+    }
+    manifest: dict[str, Any] = {
+        **kept,
+        "modes": list(MODES),
+        "format_version": FORMAT_VERSION,
+        "world": worlds[0],
+        "worlds": worlds,
+        "drivers": drivers,
+        "n": len(merged["images"]),
+        "merged_from": [
+            {"folder": str(f), "content_sha256": d.manifest.get("content_sha256"), "frames": len(d)}
+            for f, d in zip(folders, sets, strict=True)
+        ],
+        "split": {"by": "episode", "kept": "every frame keeps the split of its source data set"},
+        "files": {"data": DATA, "samples": SAMPLES},
+        "arrays": {
+            k: {"dtype": dt, "shape": list(merged[k].shape), "meaning": meaning}
+            for k, (dt, meaning) in {**ARRAYS, **EXTRA_ARRAYS}.items()
+        },
+        **_summary(merged),
+        "content_sha256": _content_sha256(merged),
+    }
+    write_json_atomic(out / MANIFEST, manifest)
+    return manifest

@@ -331,6 +331,7 @@ def train_cnn(
     resume: bool = False,
     progress: bool = True,
     on_epoch: EpochCallback | None = None,
+    init: DistanceCNN | None = None,
 ) -> TrainResult:
     """Train the Table I network on a data set and write a cnn bundle with metrics; return the result.
 
@@ -353,6 +354,9 @@ def train_cnn(
             with the same settings is returned as it is.
         progress: show a tqdm bar per epoch with the running loss.
         on_epoch: called as ``on_epoch(epoch, record)`` after each epoch's checkpoint is written.
+        init: start from this network's weights (fine-tuning, e.g. after data aggregation) instead
+            of a seeded initialisation; it must have the same architecture and head. ``metrics.json``
+            records a hash of its weights under ``settings.initialised_from``.
     """
     if kind not in KINDS:
         raise ValueError(f"kind: expected one of {KINDS}, got {kind!r}")
@@ -403,7 +407,21 @@ def train_cnn(
         "channels_last": channels_last,
         "optimizer": "Adam",
         "dataset_sha256": data.manifest.get("content_sha256"),  # the data itself, wherever it lies
+        "initialised_from": None if init is None else _weights_sha256(init),
     }
+    if init is not None:  # fine-tuning keeps the architecture of the network it starts from
+        same = (init.cfg.image_size, init.cfg.multitask, init.cfg.sentinel, init.cfg.max_range) == (
+            cfg.image_size,
+            cfg.multitask,
+            cfg.sentinel,
+            cfg.max_range,
+        )
+        if not same:
+            raise ValueError(
+                f"init: the network to start from ({init.cfg.image_size} px, multitask {init.cfg.multitask}) does not "
+                f"fit this data set and kind ({cfg.image_size} px, multitask {cfg.multitask})"
+            )
+        cfg = init.cfg
 
     out = Path(out_dir)
     ckpt = out / CHECKPOINT
@@ -421,6 +439,8 @@ def train_cnn(
 
     with _torch_settings(threads):
         net = DistanceCNN(cfg, generator=torch.Generator().manual_seed(seed))
+        if init is not None:
+            net.load_state_dict(init.state_dict())
         net.camera = data.camera
         net.channels_last(channels_last)
         opt = torch.optim.Adam(net.parameters(), lr=lr)
@@ -569,3 +589,14 @@ def describe(metrics: Mapping[str, Any]) -> str:
         f"  test eq. 9 MAE (both in range): {e9} m\n"
         f"  test loss {t['loss']:.4f} ({parts})"
     )
+
+
+def _weights_sha256(net: DistanceCNN) -> str:
+    """A hash of a network's weights (names, shapes and values)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name, t in sorted(net.state_dict().items()):
+        h.update(name.encode())
+        h.update(t.detach().contiguous().cpu().float().numpy().tobytes())
+    return h.hexdigest()

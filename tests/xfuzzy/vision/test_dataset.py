@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 import sim2d
+from sim2d.appearance import AppearanceRanges, Look
+from sim2d.camera import Camera
 from sim2d.config import CameraConfig
 from xfuzzy.vision.dataset import ARRAYS, CollectSettings, DatasetError, collect_dataset, load_dataset
 
@@ -91,7 +93,11 @@ def test_split_is_by_episode_and_the_manifest_counts(small: Path) -> None:
         assert m["label_balance"]["all"][s] == pytest.approx(data.in_range[:, j].mean(), abs=1e-4)
     assert m["world"]["name"] == "train" and m["seed"] == 0 and m["camera"]["width"] == 32
     assert (small / "samples.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert set(m["counts"]["by_mode"]) == {"follow", "restart", "drift"}
+    assert set(m["counts"]["by_mode"]) == {"follow", "restart", "drift", "controller"}
+    assert m["counts"]["by_mode"]["controller"] == 0 and (data.driver == -1).all()
+    # without appearance randomisation every frame shows the world file's own look
+    own = Look.of(sim2d.load_world("train"), CAMERA).to_array()
+    assert (data.look == own).all() and (data.world_index == 0).all()
     # episodes are contiguous and steps increase within one
     starts = np.flatnonzero(np.diff(data.episode)) + 1
     assert len(starts) + 1 == len(np.unique(data.episode))
@@ -144,3 +150,97 @@ def test_loading_checks_the_files(small: Path, tmp_path: Path) -> None:
     (bad / "data.safetensors").write_bytes((small / "data.safetensors").read_bytes())
     with pytest.raises(DatasetError, match="301 rows"):
         load_dataset(bad)
+
+
+def _look(row: np.ndarray) -> Look:
+    v = row.tolist()
+    rgb = [tuple(int(c) for c in v[i : i + 3]) for i in (0, 3, 7, 10)]
+    return Look((rgb[0], rgb[1]), v[6], rgb[2], rgb[3], v[13], v[14])
+
+
+def test_appearance_randomisation_renders_each_episode_in_its_recorded_look(tmp_path: Path) -> None:
+    settings = CollectSettings(robots=6, episode_steps=30, record_every=5, appearance=0.7)
+    collect_dataset("train", 60, tmp_path / "a", 0, settings=settings, camera=CAMERA)
+    data = load_dataset(tmp_path / "a")
+    world = sim2d.load_world("train")
+    own = Look.of(world, CAMERA).to_array()
+    drawn = ~(data.look == own).all(axis=1)
+    assert 0 < drawn.mean() < 1  # some episodes in the world's own look, the others not
+    for ep in np.unique(data.episode):  # one look per episode
+        assert len(np.unique(data.look[data.episode == ep], axis=0)) == 1
+    ranges = AppearanceRanges()
+    for i in np.flatnonzero(drawn)[:: max(1, drawn.sum() // 6)]:
+        look = _look(data.look[i])
+        assert ranges.outside(look) == []
+        # an independent re-render from the stored pose and look gives the stored frame
+        w2, cam2 = look.apply(world, CAMERA)
+        np.testing.assert_array_equal(Camera(w2, cam2).render(data.poses[i : i + 1])[0], data.images[i])
+    # labels do not depend on the look: the same seed without looks gives the same lidar and poses
+    plain = CollectSettings(robots=6, episode_steps=30, record_every=5)
+    collect_dataset("train", 60, tmp_path / "b", 0, settings=plain, camera=CAMERA)
+    other = load_dataset(tmp_path / "b")
+    np.testing.assert_array_equal(other.distances, data.distances)
+    np.testing.assert_array_equal(other.poses, data.poses)
+    assert not np.array_equal(other.images, data.images)
+
+
+def test_the_recoloured_unseen_world_lies_outside_the_ranges() -> None:
+    r = AppearanceRanges()
+    for name in ("train", "train_cross", "unseen_hex", "unseen_l"):
+        assert r.outside(Look.of(sim2d.load_world(name), CameraConfig())) == [], name
+    assert {"floor_saturation", "wall_saturation", "sky_hue_deg"} <= set(
+        r.outside(Look.of(sim2d.load_world("unseen_hex_green"), CameraConfig()))
+    )
+    with pytest.raises(ValueError, match=r"appearance\.floor_value"):
+        AppearanceRanges(floor_value=(0.9, 0.2))
+
+
+def test_several_worlds_and_a_controller_driver(tmp_path: Path) -> None:
+    from xfuzzy.vision.driving import ControllerDriver
+
+    class Lidar:
+        name = "lidar"
+
+        def __call__(self, sim, obs, running):
+            return obs.lidar.left
+
+    class Follow:  # a stand-in rule base: steer towards 0.8 m on S1 (anything with output())
+        def output(self, x):
+            return np.clip(1.5 * (np.minimum(x[:, 0], 3.0) - 0.8), -1.0, 1.0)
+
+        def to_particles(self):
+            return np.array([1.5, 0.8])
+
+    settings = CollectSettings(robots=4, episode_steps=40, record_every=4, controller=0.5)
+    drivers = [ControllerDriver(Follow(), Lidar(), "follow-s1")]
+    with pytest.raises(ValueError, match="controller"):
+        collect_dataset("train", 60, tmp_path / "x", 0, settings=settings, camera=CAMERA)
+    args = dict(settings=settings, camera=CAMERA, drivers=drivers)
+    m = collect_dataset(["train", "train_cross"], 80, tmp_path / "a", 1, **args)
+    data = load_dataset(tmp_path / "a")
+    assert [w["name"] for w in m["worlds"]] == ["train", "train_cross"] and m["drivers"][0]["name"] == "follow-s1"
+    assert set(np.unique(data.world_index).tolist()) == {0, 1}
+    for k, name in enumerate(("train", "train_cross")):  # every pose lies in the free space of its own world
+        mine = data.world_index == k
+        assert (sim2d.load_world(name).clearance(data.poses[mine, :2]) > 0.2).all()
+    driven = data.mode == list(m["modes"]).index("controller")
+    assert driven.any() and (data.driver[driven] == 0).all() and (data.driver[~driven] == -1).all()
+    again = collect_dataset(["train", "train_cross"], 80, tmp_path / "b", 1, **args)
+    assert again["content_sha256"] == m["content_sha256"]
+
+
+def test_a_format_1_data_set_still_loads(small: Path, tmp_path: Path) -> None:
+    import shutil
+
+    from xfuzzy.bundle import load_tensors, save_tensors_atomic
+
+    old = tmp_path / "v1"
+    shutil.copytree(small, old)
+    arrays = {k: v for k, v in load_tensors(old / "data.safetensors").items() if k in ARRAYS}
+    save_tensors_atomic(old / "data.safetensors", arrays)
+    m = json.loads((old / "manifest.json").read_text())
+    m["format_version"] = 1
+    (old / "manifest.json").write_text(json.dumps(m))
+    data = load_dataset(old)
+    assert (data.driver == -1).all() and (data.world_index == 0).all()
+    assert (data.look == Look.of(sim2d.load_world("train"), CAMERA).to_array()).all()
