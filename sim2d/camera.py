@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from sim2d.config import CameraConfig
-from sim2d.raycast import cast_rays
+from sim2d.raycast import as_walls, cast_rays, resolve_backend
 from sim2d.world import World
 
 
@@ -39,6 +39,9 @@ class Camera:
     Args:
         world: the world to draw.
         cfg: image size, field of view, aim (yaw left of the heading), mounting height.
+        backend: "numpy" (the reference) or "numba" (the compiled pixel pass of
+            :mod:`sim2d.camera_numba` and the compiled column caster), default
+            :func:`sim2d.raycast.default_backend`. Both give the same images, bit for bit.
 
     >>> from sim2d.world import load_world
     >>> cam = Camera(load_world("train"), CameraConfig(width=32, height=24))
@@ -46,9 +49,10 @@ class Camera:
     (1, 24, 32, 3)
     """
 
-    def __init__(self, world: World, cfg: CameraConfig | None = None) -> None:
+    def __init__(self, world: World, cfg: CameraConfig | None = None, *, backend: str | None = None) -> None:
         self.world = world
         self.cfg = cfg = cfg or CameraConfig()
+        self.backend = resolve_backend(backend)
         ss = cfg.supersample
         self.w, self.h = cfg.width * ss, cfg.height * ss
         self.f = cfg.focal_px * ss
@@ -66,12 +70,14 @@ class Camera:
             np.float32
         )
         self.segments = world.segments
+        self._walls = as_walls(world.segments)  # the caster's wall table, built once
         shade = face_shades(world.segment_normals, cfg)
         self.wall_colors = (shade[:, None] * np.asarray(world.wall_color, dtype=float)[None, :]).astype(np.float32)
         self.wall_top_height = world.segment_heights - cfg.mount_height  # (S,) m above the lens
         self.floor_colors = np.asarray(world.floor_colors, dtype=np.float32)
         self.sky = np.asarray(world.sky_color, dtype=np.float32)
         rgb = np.clip(np.rint(self.palette), 0, 255).astype(np.uint8)
+        self._palette_rgb = rgb
         self._palette_rgba = np.concatenate([rgb, np.zeros((len(rgb), 1), np.uint8)], axis=1).view(np.uint32)[:, 0]
 
     def camera_poses(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -86,7 +92,7 @@ class Camera:
         xy, aim = self.camera_poses(poses)
         n = len(xy)
         angles = (aim[:, None] + self.col_angles[None, :]).reshape(-1)
-        dist, seg = cast_rays(np.repeat(xy, self.w, axis=0), angles, self.segments)
+        dist, seg = cast_rays(np.repeat(xy, self.w, axis=0), angles, self._walls, backend=self.backend)
         dist, seg = dist.reshape(n, self.w), seg.reshape(n, self.w)
         depth = dist * self.col_cos[None, :]  # perpendicular depth, avoids the fisheye bend
         hit = seg >= 0
@@ -130,15 +136,55 @@ class Camera:
         """Colours (3 + S, 3) float32 of sky, the two floor tiles and every (shaded) wall segment."""
         return np.concatenate([self.sky[None], self.floor_colors, self.wall_colors]).astype(np.float32)
 
-    def render(self, poses: np.ndarray) -> np.ndarray:
-        """RGB images (N, height, width, 3) uint8 of robots at poses (N, 3) (x, y m; heading rad)."""
-        idx = self.palette_indices(poses)
+    def render(self, poses: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """RGB images (N, height, width, 3) uint8 of robots at poses (N, 3) (x, y m; heading rad).
+
+        ``out``: a C-contiguous uint8 array (N, height, width, 3) to draw into (returned), so a loop
+        that renders every step allocates no image; the numba backend draws straight into it.
+        """
         ss = self.cfg.supersample
+        if out is not None:
+            n = len(np.atleast_2d(poses))
+            shape = (n, self.cfg.height, self.cfg.width, 3)
+            if out.dtype != np.uint8 or out.shape != shape or not out.flags.c_contiguous:
+                raise ValueError(f"out: expected a C-contiguous uint8 array {shape}, got {out.dtype} {out.shape}")
+        if ss == 1 and self.backend == "numba":
+            return self._render_compiled(poses, out)
+        if out is not None:
+            out[...] = self.render(poses)
+            return out
+        idx = self.palette_indices(poses)
         if ss == 1:
             # One 4-byte word per pixel (RGB + pad) gathers much faster than (N, H, W) rows of 3 bytes.
             return np.take(self._palette_rgba, idx).view(np.uint8).reshape(*idx.shape, 4)[..., :3]
         img = self.palette[idx].reshape(len(idx), self.cfg.height, ss, self.cfg.width, ss, 3).mean(axis=(2, 4))
         return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+    def _render_compiled(self, poses: np.ndarray, out: np.ndarray | None) -> np.ndarray:
+        from sim2d.camera_numba import render_frames
+
+        xy, aim = self.camera_poses(poses)
+        if out is None:
+            out = np.empty((len(xy), self.h, self.w, 3), dtype=np.uint8)
+        ray = aim[:, None] + self.col_angles[None, :]  # (N, W): the column rays of wall_columns
+        render_frames(
+            np.ascontiguousarray(xy),
+            np.cos(ray),  # numpy's, as the caster's directions
+            np.sin(ray),
+            self._walls.table,
+            self.col_cos,
+            self.wall_top_height,
+            float(self.f),
+            float(self.cy),
+            float(self.cfg.mount_height),
+            1.0 / self.world.tile_size,
+            self._floor_reach_tiles,
+            self.row_centres,
+            self.n_upper,
+            self._palette_rgb,
+            out,
+        )
+        return out
 
     def always_sky_rows(self, min_depth: float) -> int:
         """How many top rows of the output image show only sky while every wall is at least

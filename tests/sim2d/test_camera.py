@@ -110,3 +110,26 @@ def test_supersampling_keeps_size_and_smooths():
     smooth = Camera(world, CameraConfig(supersample=2)).render(pose)
     assert plain.shape == smooth.shape
     assert len(np.unique(smooth.reshape(-1, 3), axis=0)) > len(np.unique(plain.reshape(-1, 3), axis=0))
+
+
+@pytest.mark.parametrize("name", ["train", "unseen_hex"])
+def test_compiled_render_is_bit_identical_to_numpy(name):
+    pytest.importorskip("numba")
+    world = load_world(name)
+    rng = np.random.default_rng(3)
+    lo, hi = world.segments[:, :2].min(0) - 1.0, world.segments[:, :2].max(0) + 1.0
+    n = 200  # some robots outside the walls and against them, headings well past +-pi
+    poses = np.c_[rng.uniform(lo[0], hi[0], n), rng.uniform(lo[1], hi[1], n), rng.uniform(-20, 20, n)]
+    ref = Camera(world, backend="numpy").render(poses)
+    cam = Camera(world, backend="numba")
+    np.testing.assert_array_equal(cam.render(poses), ref)
+    buf = np.full((n, *ref.shape[1:]), 7, dtype=np.uint8)
+    assert cam.render(poses, out=buf) is buf
+    np.testing.assert_array_equal(buf, ref)
+    numpy_buf = np.zeros_like(buf)
+    assert Camera(world, backend="numpy").render(poses, out=numpy_buf) is numpy_buf
+    np.testing.assert_array_equal(numpy_buf, ref)
+    with pytest.raises(ValueError, match="out"):
+        cam.render(poses, out=buf[:, :, :, :2])
+    with pytest.raises(ValueError, match="out"):
+        cam.render(poses[:3], out=buf)

@@ -46,6 +46,9 @@ def torch_estimator(net: DistanceCNN) -> Estimator:
 class CNNInput:
     """Inputs from the camera through the CNN: renders every running robot and runs one CNN batch.
 
+    The frames are drawn into one buffer reused from step to step (the estimator gets a view of it
+    and must copy what it wants to keep).
+
     Args:
         estimator: images (N, H, W, 3) uint8 -> distances (N, 4) (eq. 9).
         name: how the source is called in files and reports.
@@ -55,13 +58,21 @@ class CNNInput:
         self.estimator = estimator
         self.name = name
         self.frames = 0
+        self._images: np.ndarray | None = None  # frames are drawn into this buffer, reused every step
+
+    def _frames(self, sim: BatchSim, n: int) -> np.ndarray:
+        cfg = sim.camera.cfg
+        shape = (cfg.height, cfg.width, 3)
+        if self._images is None or len(self._images) < n or self._images.shape[1:] != shape:
+            self._images = np.empty((n, *shape), dtype=np.uint8)
+        return self._images[:n]
 
     def __call__(self, sim: BatchSim, obs: Observation, running: np.ndarray) -> np.ndarray:
         out = np.zeros((len(running), 4))
         idx = np.flatnonzero(running)
         if len(idx):
-            images = sim.camera.render(obs.poses[idx])
-            out[idx] = self.estimator(images)
+            images = sim.camera.render(obs.poses[idx], out=self._frames(sim, len(idx)))
+            out[idx] = self.estimator(images)  # the estimator must not keep ``images``: the next step redraws them
             self.frames += len(idx)
         return out
 

@@ -1,0 +1,109 @@
+"""Compiled (numba) rendering of :class:`sim2d.camera.Camera`: the same images as its numpy path, bit for bit.
+
+The lens poses and the column rays' sines and cosines stay in numpy (N x W values, and numpy's own
+sine and cosine, so the directions are the reference's). :func:`render_frames` does the rest in one
+pass per robot, where the numpy path makes several full-image passes and temporaries: it casts each
+column ray against every wall (the caster's arithmetic, :func:`sim2d.raycast_numba._pair`), finds
+the wall's top and foot rows, the floor tile parity by inverse projection and the wall band of each
+column, and writes the palette colours straight into an RGB uint8 image buffer.
+
+Every operation is the numpy path's, in the same order and precision (numba compiles without
+``fastmath``, so nothing is fused): float64 depth, top and foot rows compared with the same float64
+row centres; float32 floor arithmetic (``reach * cos`` rounded, then ``+ origin`` rounded, the two
+floors added in float32). So each pixel gets the same palette entry.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim2d.raycast_numba import _jit, _pair
+
+
+@_jit
+def render_frames(
+    xy: np.ndarray,
+    cos_ray: np.ndarray,
+    sin_ray: np.ndarray,
+    walls: np.ndarray,
+    col_cos: np.ndarray,
+    wall_top: np.ndarray,
+    f: float,
+    cy: float,
+    mount: float,
+    inv_tile: float,
+    reach: np.ndarray,
+    rows: np.ndarray,
+    n_upper: int,
+    palette: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Cast, project and draw: RGB images ``out`` (N, H, W, 3) uint8.
+
+    Args:
+        xy: (N, 2) lens positions, m.
+        cos_ray, sin_ray: (N, W) float64 direction of each column ray.
+        walls: the caster's wall table (:attr:`sim2d.raycast.Walls.table`).
+        col_cos: (W,) cosine of each column's angle to the optical axis.
+        wall_top: (S,) height of each wall's top above the lens, m.
+        f, cy, mount: focal length (px), horizon row, lens height (m).
+        inv_tile: 1 / floor tile size, 1/m.
+        reach: (H - n_upper, W) float32 ground distance of each floor pixel along its column ray, in tiles.
+        rows: (H,) float64 row centres.
+        n_upper: rows above the horizon (sky unless a wall covers them).
+        palette: (P, 3) uint8 colours: 0 sky, 1-2 floor tiles, 3 + s wall segment s.
+    """
+    n, h, w = out.shape[0], out.shape[1], out.shape[2]
+    s_count = walls.shape[0]
+    top = np.empty(w)
+    foot = np.empty(w)
+    code = np.empty(w, dtype=np.int64)
+    cos32 = np.empty(w, dtype=np.float32)
+    sin32 = np.empty(w, dtype=np.float32)
+    row = np.empty(w, dtype=np.int64)
+    for k in range(n):
+        x = xy[k, 0]
+        y0 = xy[k, 1]
+        for c in range(w):
+            dx = cos_ray[k, c]
+            dy = sin_ray[k, c]
+            best = np.inf
+            kbest = -1
+            for j in range(s_count):
+                t = _pair(walls[j], x, y0, dx, dy)
+                if t < best:
+                    best = t
+                    kbest = j
+            if kbest >= 0 and best < np.inf:
+                depth = best * col_cos[c]
+                top[c] = cy - f * wall_top[kbest] / depth
+                foot[c] = cy + f * mount / depth
+                code[c] = kbest + 3
+            else:
+                top[c] = cy
+                foot[c] = cy
+                code[c] = 3
+            cos32[c] = np.float32(dx)
+            sin32[c] = np.float32(dy)
+        ok = np.float32(x * inv_tile)
+        ak = np.float32(y0 * inv_tile)
+        for r in range(h):
+            y = rows[r]
+            fr = r - n_upper
+            if fr < 0:
+                for c in range(w):
+                    row[c] = code[c] if y >= top[c] and y < foot[c] else 0
+            else:
+                for c in range(w):
+                    gx = reach[fr, c] * cos32[c]
+                    gx = gx + ok
+                    gy = reach[fr, c] * sin32[c]
+                    gy = gy + ak
+                    s = np.floor(gx) + np.floor(gy)
+                    floor = (np.int64(np.int32(s)) & 1) + 1
+                    row[c] = code[c] if y >= top[c] and y < foot[c] else floor
+            for c in range(w):
+                p = row[c]
+                out[k, r, c, 0] = palette[p, 0]
+                out[k, r, c, 1] = palette[p, 1]
+                out[k, r, c, 2] = palette[p, 2]
