@@ -1,0 +1,396 @@
+"""Which saliency method finds the evidence? Every method's maps checked against the renderer's ground truth.
+
+For a trained multi-task CNN and test frames of the training world and of an unseen world, this
+script computes every method's maps (:mod:`xfuzzy.explain.attribution`), the evidence masks of each
+in-range sector (:mod:`sim2d.evidence`: the wall face and the foot band that the sector's beams hit),
+the localisation metrics (:mod:`xfuzzy.explain.groundtruth`: relevance mass accuracy, relevance rank
+accuracy, pointing game, beside a random and a uniform map) and the model-parameter randomisation
+test (:mod:`xfuzzy.explain.sanity`). It trains nothing.
+
+Frames: ``--frames`` test-split frames of the run's data set (``RUN/dataset``) for the training
+world, or, with ``--collect`` or when the data set cannot be read, that many frames driven afresh
+(``xfuzzy.vision.dataset.collect_dataset``, a seed the run did not use); the unseen world's frames are
+always driven afresh.
+
+Writes into ``--out``: ``saliency_groundtruth.json`` (every number, per sector too), ``table.md``
+(method x metric, mean +- standard deviation over (frame, in-range sector) pairs),
+``maps_regression.png`` and ``maps_classification.png`` (frames with the mask outlines over each
+method's map) and ``randomisation.png`` (the Spearman curve per method and head).
+
+Run: ``.venv/bin/python benchmarks/saliency_groundtruth.py --run runs/demo --out runs/demo/saliency_gt``
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import tempfile
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from sim2d.camera import Camera
+from sim2d.config import CameraConfig
+from sim2d.world import load_world
+from xfuzzy.bundle import load_bundle, load_tensors
+from xfuzzy.explain.attribution import METHODS, explain_methods, parse_methods
+from xfuzzy.explain.groundtruth import (
+    KINDS,
+    METRICS,
+    SECTORS,
+    baseline_scores,
+    frame_masks,
+    pooled,
+    sector_scores,
+    summarise,
+)
+from xfuzzy.explain.jsonable import jsonable
+from xfuzzy.explain.maps import SaliencyMaps
+from xfuzzy.explain.saliency import sky_rows_from_camera
+from xfuzzy.explain.sanity import FLAG_CORRELATION, randomisation_test
+from xfuzzy.vision.models import DistanceCNN
+
+Scores = dict[str, dict[str, np.ndarray]]  # sector -> metric -> (N,)
+
+
+@dataclasses.dataclass
+class Frames:
+    """Frames of one world: images (N, H, W, 3), poses (N, 3), the world's name, the camera, where from."""
+
+    world: str
+    images: np.ndarray
+    poses: np.ndarray
+    camera: CameraConfig
+    source: str
+
+
+def read_test_frames(folder: Path, n: int, seed: int) -> Frames:
+    """``n`` test-split frames (seeded choice) of a data set folder (format 1 or 2; frames of its first world)."""
+    manifest = json.loads((folder / "manifest.json").read_text(encoding="utf-8"))
+    arrays = load_tensors(folder / "data.safetensors")
+    camera = CameraConfig(**{k: v for k, v in manifest["camera"].items() if k != "recorded"})
+    if manifest.get("worlds"):
+        first = manifest["worlds"][0]
+        world = first["name"] if isinstance(first, Mapping) else str(first)
+        ok = arrays["world"] == 0
+    else:
+        world = manifest["world"]["name"]
+        ok = np.ones(len(arrays["poses"]), dtype=bool)
+    test = np.flatnonzero((arrays["split"] == manifest["splits"].index("test")) & ok)
+    pick = np.sort(np.random.default_rng(seed).choice(test, size=min(n, len(test)), replace=False))
+    return Frames(world, arrays["images"][pick], arrays["poses"][pick], camera, f"{folder} (test split)")
+
+
+def drive_frames(world: str, n: int, seed: int, camera: CameraConfig) -> Frames:
+    """``n`` frames driven afresh in ``world`` (many short episodes, so the frames are varied)."""
+    from xfuzzy.vision.dataset import CollectSettings, collect_dataset
+
+    robots = 50
+    settings = CollectSettings(robots=robots, episode_steps=40, record_every=10)
+    with tempfile.TemporaryDirectory() as tmp:
+        collect_dataset(world, max(n, 30), tmp, seed=seed, settings=settings, camera=camera)
+        arrays = load_tensors(Path(tmp) / "data.safetensors")
+    return Frames(world, arrays["images"][:n], arrays["poses"][:n], camera, f"collected, seed {seed}")
+
+
+def subset(maps: SaliencyMaps, k: int) -> SaliencyMaps:
+    return dataclasses.replace(maps, maps=maps.maps[:k], offset=maps.offset[:k])
+
+
+def concat(parts: Sequence[SaliencyMaps]) -> SaliencyMaps:
+    return dataclasses.replace(
+        parts[0],
+        maps=np.concatenate([p.maps for p in parts]),
+        offset=np.concatenate([p.offset for p in parts]),
+    )
+
+
+def all_maps(
+    net: DistanceCNN, frames: Frames, methods: Sequence[str], sky: np.ndarray, batch: int, seed: int
+) -> tuple[dict[str, dict[str, SaliencyMaps]], dict[str, float]]:
+    """Every method's maps of the frames, in batches of ``batch`` frames; seconds per method."""
+    out: dict[str, dict[str, SaliencyMaps]] = {}
+    seconds: dict[str, float] = {}
+    for m in methods:
+        t0 = time.perf_counter()
+        parts = [
+            explain_methods(net, frames.images[s : s + batch], [m], sky_rows=sky, seed=seed)[m]
+            for s in range(0, len(frames.images), batch)
+        ]
+        seconds[m] = time.perf_counter() - t0
+        out[m] = {h: concat([p[h] for p in parts]) for h in parts[0]}
+        print(f"  {m:13s} {seconds[m]:7.1f} s for {len(frames.images)} frames", flush=True)
+    return out, seconds
+
+
+def summary_of(scores: Scores) -> dict[str, Any]:
+    """Pooled and per-sector mean/std/n of every metric."""
+    return {
+        "all": {met: summarise(pooled(scores, met)).to_dict() for met in METRICS},
+        "sectors": {s: {met: summarise(scores[s][met]).to_dict() for met in METRICS} for s in scores},
+    }
+
+
+def evaluate_world(
+    net: DistanceCNN, frames: Frames, methods: Sequence[str], batch: int, seed: int
+) -> tuple[dict[str, Any], dict[str, dict[str, SaliencyMaps]], dict[str, np.ndarray], np.ndarray]:
+    world = load_world(frames.world)
+    sky = sky_rows_from_camera(Camera(world, frames.camera))
+    masks = frame_masks([world], frames.poses, frames.camera)
+    with torch.no_grad():
+        x = torch.from_numpy(np.ascontiguousarray(frames.images.transpose(0, 3, 1, 2))).float().div(255)
+        _, logits = net(x)
+    predicted_in = (logits > 0).numpy() if logits is not None else None
+    maps, seconds = all_maps(net, frames, methods, sky, batch, seed)
+    result: dict[str, Any] = {
+        "world": frames.world,
+        "source": frames.source,
+        "frames": len(frames.images),
+        "excluded_rows": int(sky.sum()),
+        "in_range_sectors": int(masks["in_view"].sum()),
+        "sectors_with_mask": int(masks["has_mask"].sum()),
+        "mask_share_of_pixels": {
+            k: float(masks[k][masks["has_mask"]][:, ~sky].mean()) if masks["has_mask"].any() else None for k in KINDS
+        },
+        "classifier_says_in_range_where_masked": (
+            float(predicted_in[masks["has_mask"]].mean()) if predicted_in is not None else None
+        ),
+        "seconds": seconds,
+        "methods": {},
+        "baselines": {},
+    }
+    for kind in KINDS:
+        base = baseline_scores(masks[kind], masks["has_mask"], sky, seed=seed)
+        for b, sc in base.items():
+            result["baselines"].setdefault(b, {})[kind] = summary_of(sc)
+        for m in methods:
+            for head, sm in maps[m].items():
+                sc = sector_scores(sm, masks[kind], masks["has_mask"])
+                result["methods"].setdefault(m, {}).setdefault(head, {})[kind] = summary_of(sc)
+    return result, maps, masks, sky
+
+
+# ----------------------------------------------------------------------------------------------
+# Output
+# ----------------------------------------------------------------------------------------------
+
+
+def cell(s: Mapping[str, Any]) -> str:
+    return "n/a" if s["n"] == 0 else f"{s['mean']:.3f} ± {s['std']:.3f}"
+
+
+def markdown(report: Mapping[str, Any]) -> str:
+    lines = [
+        "# Saliency maps against the renderer's ground truth",
+        "",
+        f"Model: `{report['model']}`. Relevance = |attribution|; mean ± standard deviation over the "
+        "(frame, in-range sector with a mask) pairs; chance (uniform map) = the mask's share of the pixels.",
+        "",
+    ]
+    rand = report.get("randomisation", {}).get("methods", {})
+    for w in report["worlds"]:
+        lines += [
+            f"## {w['world']} ({w['frames']} frames, {w['sectors_with_mask']} sector masks; {w['source']})",
+            "",
+            "| method | head | face mass | face rank | face pointing | foot mass | foot rank | foot pointing "
+            "| mass / random | ρ random net | s |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        rnd_mass = w["baselines"]["random"]["face"]["all"]["mass"]["mean"]
+        for m, heads in w["methods"].items():
+            for h, kinds in heads.items():
+                vals = [cell(kinds[k]["all"][met]) for k in KINDS for met in METRICS]
+                ratio = kinds["face"]["all"]["mass"]["mean"] / rnd_mass if rnd_mass else math.nan
+                rho = rand.get(m, {}).get(h, {}).get("final")
+                flag = " ⚠" if rho is not None and rho > FLAG_CORRELATION else ""
+                rho_s = "" if rho is None else f"{rho:.2f}{flag}"
+                lines.append(f"| {m} | {h} | {' | '.join(vals)} | {ratio:.1f}x | {rho_s} | {w['seconds'][m]:.0f} |")
+        for b in ("random", "uniform"):
+            vals = [cell(w["baselines"][b][k]["all"][met]) for k in KINDS for met in METRICS]
+            lines.append(f"| *{b} map* | – | {' | '.join(vals)} | {'1.0x' if b == 'random' else ''} | | |")
+        lines.append("")
+    if rand:
+        r = report["randomisation"]
+        lines += [
+            f"## Randomisation test ({r['frames']} frames of {r['world']}, cascading from the top)",
+            "",
+            "Mean Spearman rank correlation of |attribution| with the trained network's maps, after each "
+            f"step (⚠: above {FLAG_CORRELATION} with every layer re-initialised).",
+            "",
+            "| method | head | " + " | ".join(r["steps"][1:]) + " |",
+            "|---|---|" + "---|" * (len(r["steps"]) - 1),
+        ]
+        for m, heads in rand.items():
+            for h, v in heads.items():
+                curve = " | ".join(f"{x:.2f}" for x in v["mean"][1:])
+                lines.append(f"| {m} | {h}{' ⚠' if v['flagged'] else ''} | {curve} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def outline(ax: Any, mask: np.ndarray, color: str, style: str) -> None:
+    if mask.any():
+        ax.contour(mask.astype(float), levels=[0.5], colors=color, linewidths=0.9, linestyles=style)
+
+
+def maps_figure(
+    path: Path,
+    frames: Frames,
+    maps: Mapping[str, Mapping[str, SaliencyMaps]],
+    masks: Mapping[str, np.ndarray],
+    head: str,
+    picks: Sequence[tuple[int, int]],
+) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = [m for m in maps if head in maps[m]]
+    rows, cols = len(picks), len(methods) + 1
+    fig, axes = plt.subplots(rows, cols, figsize=(1.6 * cols, 1.7 * rows), squeeze=False)
+    for r, (i, k) in enumerate(picks):
+        ax = axes[r, 0]
+        ax.imshow(frames.images[i])
+        outline(ax, masks["face"][i, k], "red", "solid")
+        outline(ax, masks["foot"][i, k], "yellow", "dashed")
+        ax.set_ylabel(f"frame {i}\n{SECTORS[k]}", fontsize=7)
+        for c, m in enumerate(methods, start=1):
+            sm = maps[m][head]
+            a = np.abs(np.nan_to_num(sm.attributions[i, sm.output_index(SECTORS[k])]))
+            a = np.where(sm.excluded_mask, np.nan, a)
+            ax = axes[r, c]
+            ax.imshow(a, cmap="magma", vmin=0, vmax=np.nanmax(a) if np.nanmax(a) > 0 else 1)
+            outline(ax, masks["face"][i, k], "cyan", "solid")
+            outline(ax, masks["foot"][i, k], "lime", "dashed")
+            if r == 0:
+                ax.set_title(m, fontsize=8)
+    for ax in axes.flat:
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle(f"{head} head: |attribution| of the sector, wall face (solid) and foot band (dashed)", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def randomisation_figure(path: Path, rand: Mapping[str, Any]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    heads = sorted({h for v in rand["methods"].values() for h in v}, key=["regression", "classification"].index)
+    fig, axes = plt.subplots(1, len(heads), figsize=(5 * len(heads), 3.4), squeeze=False)
+    steps = rand["steps"]
+    for ax, h in zip(axes[0], heads, strict=True):
+        for m, v in rand["methods"].items():
+            if h in v:
+                mean, std = np.array(v[h]["mean"]), np.array(v[h]["std"])
+                ax.errorbar(range(len(steps)), mean, yerr=std, label=m, capsize=2, marker="o", ms=3)
+        ax.axhline(FLAG_CORRELATION, color="grey", ls="--", lw=0.8)
+        ax.set_xticks(range(len(steps)), steps, rotation=30, fontsize=8)
+        ax.set_ylim(-0.3, 1.05)
+        ax.set_title(f"{h} head", fontsize=9)
+        ax.set_ylabel("Spearman ρ with the trained maps")
+        ax.set_xlabel("layers re-initialised (cumulative, top down)")
+    axes[0, -1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def pick_frames(masks: Mapping[str, np.ndarray], count: int, seed: int) -> list[tuple[int, int]]:
+    """Frames for the figure, each with one of its in-range sectors (cycling S1..S4)."""
+    rng = np.random.default_rng(seed)
+    picks: list[tuple[int, int]] = []
+    order = rng.permutation(len(masks["has_mask"]))
+    for i in order:
+        k = len(picks) % 4
+        if masks["has_mask"][i, k]:
+            picks.append((int(i), k))
+        if len(picks) == count:
+            break
+    return picks
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--run", type=Path, default=Path("runs/demo"), help="run folder (cnn_multitask/, dataset/)")
+    p.add_argument("--model", type=Path, default=None, help="CNN bundle (default RUN/cnn_multitask)")
+    p.add_argument("--dataset", type=Path, default=None, help="data set folder (default RUN/dataset)")
+    p.add_argument("--collect", action="store_true", help="drive the training world's frames afresh too")
+    p.add_argument("--unseen", default="unseen_hex", help="the unseen world ('' for none)")
+    p.add_argument("--frames", type=int, default=200, help="frames per world")
+    p.add_argument("--methods", default="all", help="comma-separated methods (default all)")
+    p.add_argument("--randomisation-frames", type=int, default=24, help="frames of the randomisation test (0: skip)")
+    p.add_argument("--batch", type=int, default=25, help="frames per explanation call")
+    p.add_argument("--figure-frames", type=int, default=4)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args(argv)
+    methods = parse_methods(args.methods)
+    model_path = args.model or args.run / "cnn_multitask"
+    net = load_bundle(model_path)
+    net.eval()
+    camera = net.camera or CameraConfig()
+    dataset = args.dataset or args.run / "dataset"
+    worlds: list[Frames] = []
+    if not args.collect and (dataset / "data.safetensors").is_file():
+        worlds.append(read_test_frames(dataset, args.frames, args.seed))
+    else:
+        worlds.append(drive_frames("train", args.frames, 10_000 + args.seed, camera))
+    if args.unseen:
+        worlds.append(drive_frames(args.unseen, args.frames, 20_000 + args.seed, camera))
+    args.out.mkdir(parents=True, exist_ok=True)
+    report: dict[str, Any] = {
+        "model": str(model_path),
+        "methods": {m: dataclasses.asdict(METHODS[m]) for m in methods},
+        "relevance": "absolute attribution",
+        "torch_threads": torch.get_num_threads(),
+        "worlds": [],
+    }
+    first: tuple[dict[str, dict[str, SaliencyMaps]], dict[str, np.ndarray], np.ndarray] | None = None
+    for fr in worlds:
+        print(f"{fr.world}: {len(fr.images)} frames ({fr.source})", flush=True)
+        res, maps, masks, sky = evaluate_world(net, fr, methods, args.batch, args.seed)
+        report["worlds"].append(res)
+        head_list = sorted({h for v in maps.values() for h in v}, key=["regression", "classification"].index)
+        picks = pick_frames(masks, args.figure_frames, args.seed)
+        suffix = "" if fr is worlds[0] else f"_{fr.world}"
+        for h in head_list:
+            maps_figure(args.out / f"maps_{h}{suffix}.png", fr, maps, masks, h, picks)
+        if first is None:
+            first = (maps, masks, sky)
+    if args.randomisation_frames > 0 and first is not None:
+        maps, _, sky = first
+        k = min(args.randomisation_frames, len(worlds[0].images))
+        print(f"randomisation test on {k} frames of {worlds[0].world}", flush=True)
+        t0 = time.perf_counter()
+        reference = {m: {h: subset(v, k) for h, v in heads.items()} for m, heads in maps.items()}
+        rr = randomisation_test(net, worlds[0].images[:k], methods, sky_rows=sky, seed=args.seed, reference=reference)
+        report["randomisation"] = {
+            **rr.to_dict(),
+            "world": worlds[0].world,
+            "frames": k,
+            "seconds": time.perf_counter() - t0,
+            "flagged": [list(x) for x in rr.flagged()],
+        }
+        randomisation_figure(args.out / "randomisation.png", report["randomisation"])
+    text = json.dumps(jsonable(report), indent=1, allow_nan=False)
+    (args.out / "saliency_groundtruth.json").write_text(text + "\n", encoding="utf-8")
+    table = markdown(report)
+    (args.out / "table.md").write_text(table + "\n", encoding="utf-8")
+    print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
