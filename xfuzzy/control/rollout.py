@@ -72,7 +72,7 @@ class RolloutResult:
             input universe), when recorded.
         sensor: (T, P * K, 4) the input source's readings before the clamp (the CNN's eq. 9 output
             with its sentinel, or the lidar), when recorded.
-        truth: (T, P * K, 4) the lidar's S1..S4 at the same steps, when recorded.
+        truth: (T, P * K, 4) the lidar's S1..S4 at the same steps and poses as ``sensor``, when recorded.
         steer: (T, P * K) steering commands, when recorded.
     """
 
@@ -160,6 +160,8 @@ def rollout(
         x = np.where(running[:, None], x, 0.0)
         out, strongest = swarm.output_and_strongest(x.reshape(p, k, -1))
         steer = np.asarray(out).reshape(p * k)
+        if record:  # the lidar at the pose the inputs were read at (not after the step)
+            truth.append(obs.lidar.left.copy())
         obs = sim.step(np.where(running, steer, 0.0))
         acc.add(obs.aux, obs.alive)  # a step counts when the robot is still running after it
         measures.add(steer, np.asarray(strongest).reshape(p * k), obs.alive)  # so does its decision
@@ -167,7 +169,6 @@ def rollout(
             traj.append(obs.poses.copy())
             raw_ins.append(x)
             ins.append(swarm.clamp_inputs(x))
-            truth.append(obs.lidar.left.copy())
             steers.append(steer)
     raw = acc.raw().reshape(p, k, 3)
     cov, swing, change = (

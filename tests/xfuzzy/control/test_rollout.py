@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from sim2d import BatchSim, load_world
-from xfuzzy.control.rollout import RolloutConfig, WallFollowProblem, rollout, start_set
+from xfuzzy.control.rollout import LidarInput, RolloutConfig, WallFollowProblem, rollout, start_set
 from xfuzzy.fuzzy.tsk import TSK, ParticleBounds
 
 
@@ -72,3 +72,13 @@ def test_random_starts_extend_the_file_starts():
     assert s.shape == (5, 3)
     np.testing.assert_array_equal(s[:2], start_set(world, 2))
     assert not np.array_equal(s[2:], start_set(world, 2, random_starts=3, seed=6)[2:])
+
+
+def test_recorded_truth_is_the_lidar_at_the_pose_the_inputs_were_read_at():
+    """With the lidar as the source, the recorded sensor and truth must be equal at every step."""
+    world = load_world("train")
+    tsk = TSK.uniform(np.random.default_rng(2))
+    res = rollout(tsk, world, LidarInput(), RolloutConfig(max_steps=40, n_starts=2), record=True)
+    assert res.sensor is not None and res.truth is not None and len(res.truth) == len(res.sensor) > 5
+    alive = np.arange(len(res.sensor))[:, None] < res.steps.reshape(1, -1)
+    np.testing.assert_array_equal(res.sensor[alive], res.truth[alive])
