@@ -15,6 +15,14 @@ control loop (one batch of N robot images per control step):
   BF16, AMX) the fast path ran 5.6-6.2x the plain eager fp32 default (about 6.3k against 1.1k
   images/s).
 
+- the network's input (float32, channels-last) lives in one buffer reused from call to call,
+  filled from the uint8 frames in one conversion pass and one in-place division;
+- the number of torch threads per pass follows :class:`ThreadPolicy` (``threads=`` or
+  ``$XFUZZY_CNN_THREADS``): ``"auto"`` measures whether one thread or all cores run faster right
+  now (with another busy process on a 2-core machine, all cores ran 4-6x slower than one) and
+  keeps the faster; it is set for each pass and torch's own setting restored after it. Without
+  either, torch's setting (all cores) is used, as before.
+
 The glibc allocator setting (:func:`configure_allocator`) is process-wide, so it is not applied on
 import: the CLI calls it once at start-up. Without it glibc returns the large activation buffers to
 the kernel after every forward pass and page-faults them back in on the next one.
@@ -28,7 +36,9 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import os
 import platform
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from functools import cache
@@ -49,6 +59,122 @@ M_MMAP_THRESHOLD: Final = -3
 MMAP_THRESHOLD_BYTES: Final = 32 * 1024 * 1024
 TRIM_THRESHOLD_BYTES: Final = 1024 * 1024 * 1024
 PRECISIONS: Final = ("auto", "fp32", "bf16")
+#: Environment variable read by :class:`DistanceEstimator` when ``threads`` is not given:
+#: ``auto``, a positive integer, or ``torch`` (leave torch's own setting, the default).
+THREADS_ENV: Final = "XFUZZY_CNN_THREADS"
+
+
+def usable_cpus() -> int:
+    """CPUs this process may run on (``os.sched_getaffinity`` where the platform has it)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(len(os.sched_getaffinity(0)), 1)
+    return max(os.cpu_count() or 1, 1)
+
+
+class ThreadPolicy:
+    """How many torch threads each forward pass of the control loop gets.
+
+    Torch's OpenMP threads wait on each other at every layer, so when another busy process holds
+    one of the cores, a pass split over all cores runs at the pace of the thread that waits for its
+    core (measured on this project's 2-core machine: 2 threads ran 4-6x slower than 1 with one
+    competing busy process, and about as fast as 1 without). ``"auto"`` therefore measures: it runs
+    with one of the candidates (1 and all usable CPUs), and now and then runs one pass with the other
+    and keeps whichever did more images per second; the probes back off (every ``probe_every``
+    passes, doubling up to ``max_probe_every``) while the current choice keeps winning, and come back
+    at once when a pass runs much slower per image than the current choice's recent passes (the load
+    changed). An integer fixes the count.
+
+    The thread count is set around each pass and torch's own setting restored after it, so nothing
+    outside the estimator's calls changes. The fp32 path may round the last bit differently at 1 and 2
+    threads (the bf16 path gave identical outputs in the checks made), so a run whose thread count
+    follows the load is not bit-reproducible on fp32: fix the count where that matters.
+
+    Arguments:
+        threads: ``"auto"``, a positive integer, or ``None`` (leave torch's setting alone).
+        probe_every, max_probe_every: passes between probes, at first and at most.
+    """
+
+    def __init__(
+        self, threads: int | str | None = "auto", *, probe_every: int = 16, max_probe_every: int = 512
+    ) -> None:
+        if threads is not None and threads != "auto" and not (isinstance(threads, int) and threads >= 1):
+            raise ValueError(f"threads: expected 'auto', a positive integer or None, got {threads!r}")
+        self.threads = threads
+        cpus = usable_cpus()
+        self.candidates: tuple[int, ...] = tuple(sorted({1, cpus})) if threads == "auto" else ()
+        self.current = self.candidates[-1] if self.candidates else 0
+        self.probe_every, self.max_probe_every = probe_every, max_probe_every
+        self._interval, self._until_probe = probe_every, 3  # first probe right after a short warm-up
+        self._recent: float | None = None  # seconds per image of the current choice, smoothed
+        self._warm = False  # the first pass (thread start, oneDNN primitives) does not count
+        self.probes = self.switches = 0
+
+    @classmethod
+    def from_env(cls) -> ThreadPolicy:
+        """The policy ``$XFUZZY_CNN_THREADS`` names (unset or ``torch``: leave torch's setting)."""
+        value = os.environ.get(THREADS_ENV, "").strip().lower()
+        if value in ("", "torch"):
+            return cls(None)
+        if value == "auto":
+            return cls("auto")
+        try:
+            n = int(value)
+        except ValueError:
+            n = 0
+        if n < 1:
+            raise ValueError(f"${THREADS_ENV}: expected 'auto', 'torch' or a positive integer, got {value!r}")
+        return cls(n)
+
+    def choose(self) -> int:
+        """The thread count of the next pass (0: leave torch's setting)."""
+        if isinstance(self.threads, int):
+            return self.threads
+        if len(self.candidates) < 2:
+            return self.current
+        self._until_probe -= 1
+        if self._until_probe <= 0 and self._recent is not None:
+            return next(c for c in self.candidates if c != self.current)
+        return self.current
+
+    def record(self, threads: int, seconds: float, images: int) -> None:
+        """Account a pass of ``images`` images that took ``seconds`` with ``threads`` threads."""
+        if len(self.candidates) < 2 or images < 1:
+            return
+        per = seconds / images
+        if not self._warm:
+            self._warm = True
+            return
+        if threads == self.current:
+            if self._recent is not None and per > 1.5 * self._recent:
+                self._until_probe = min(self._until_probe, 1)  # much slower than lately: look again
+                self._recent = per
+            else:
+                self._recent = per if self._recent is None else 0.7 * self._recent + 0.3 * per
+            return
+        self.probes += 1
+        if self._recent is not None and per < 0.9 * self._recent:
+            self.current, self._recent = threads, per
+            self.switches += 1
+            self._interval = self.probe_every
+        else:
+            self._interval = min(2 * self._interval, self.max_probe_every)
+        self._until_probe = self._interval
+
+    @contextmanager
+    def applied(self, images: int) -> Iterator[None]:
+        """Run the body (one forward pass of ``images`` images) with the chosen thread count."""
+        threads = self.choose()
+        before = torch.get_num_threads()
+        if threads and threads != before:
+            torch.set_num_threads(threads)
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            seconds = time.perf_counter() - t0
+            if threads and threads != before:
+                torch.set_num_threads(before)
+            self.record(threads or before, seconds, images)
 
 
 def configure_allocator(mmap_threshold: int = MMAP_THRESHOLD_BYTES, trim_threshold: int = TRIM_THRESHOLD_BYTES) -> bool:
@@ -106,9 +232,19 @@ class DistanceEstimator:
         precision: ``"auto"`` (bf16 where the CPU supports it, else fp32), ``"fp32"`` or ``"bf16"``
             (an error where unsupported).
         channels_last: keep images and weights channels-last in memory (default True).
+        threads: torch threads of each pass (:class:`ThreadPolicy`): ``"auto"`` (follow the load),
+            a positive integer, or ``None`` (default): what ``$XFUZZY_CNN_THREADS`` says, and where
+            that is unset, torch's own setting (all cores), as before.
     """
 
-    def __init__(self, model: DistanceCNN | Path | str, *, precision: str = "auto", channels_last: bool = True) -> None:
+    def __init__(
+        self,
+        model: DistanceCNN | Path | str,
+        *,
+        precision: str = "auto",
+        channels_last: bool = True,
+        threads: int | str | None = None,
+    ) -> None:
         net = load_bundle(model, kind="cnn") if isinstance(model, Path | str) else model
         if not isinstance(net, DistanceCNN):
             raise TypeError(f"model: expected a DistanceCNN or a cnn bundle folder, got {type(net).__name__}")
@@ -125,6 +261,8 @@ class DistanceEstimator:
         self.model.eval()
         if channels_last:
             self.model.channels_last()
+        self._input: torch.Tensor | None = None  # the reused input buffer of _tensor
+        self.threads = ThreadPolicy.from_env() if threads is None else ThreadPolicy(threads)
 
     @property
     def cfg(self) -> CNNConfig:
@@ -136,24 +274,42 @@ class DistanceEstimator:
         return ("bf16-autocast" if self.bf16 else "fp32") + ("+channels_last" if self.channels_last else "")
 
     def _tensor(self, images: np.ndarray) -> torch.Tensor:
-        x = torch.from_numpy(np.ascontiguousarray(_as_batch(images, self.cfg.image_size)))
-        x = x.permute(0, 3, 1, 2).float().div_(255.0)  # (N, 3, H, W), channels-last in memory
-        return x if self.channels_last else x.contiguous()
+        """The network's input (N, 3, H, W) float32 in [0, 1], in a buffer reused from call to call.
+
+        One pass converts the uint8 frames (any strides) into the buffer and one divides in place: the
+        same numbers as ``.float().div_(255.0)``, without a new image-sized tensor per call. Call
+        inside :meth:`_mode` (the buffer is an inference tensor).
+        """
+        images = _as_batch(images, self.cfg.image_size)
+        if not images.flags.writeable or min(images.strides) < 0:  # torch.from_numpy takes neither
+            images = np.array(images, order="C")
+        src = torch.from_numpy(images).permute(0, 3, 1, 2)
+        n = src.shape[0]
+        if self._input is None or self._input.shape[0] < n:
+            fmt = torch.channels_last if self.channels_last else torch.contiguous_format
+            self._input = torch.empty((max(n, 1), *src.shape[1:]), dtype=torch.float32, memory_format=fmt)
+        x = self._input[:n]  # slicing the batch keeps the channels-last strides
+        x.copy_(src)
+        return x.div_(255.0)
 
     @contextmanager
-    def _mode(self) -> Iterator[None]:
-        with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
+    def _mode(self, images: int = 1) -> Iterator[None]:
+        with (
+            self.threads.applied(images),
+            torch.inference_mode(),
+            torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16),
+        ):
             yield
 
     def heads(self, images: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Both heads as float32 numpy: regression (N, 4) m, in-range probability (N, 4) or None."""
-        with self._mode():
+        with self._mode(len(images)):
             reg, logits = self.model(self._tensor(images))
         prob = torch.sigmoid(logits.float()).numpy() if logits is not None else None
         return reg.float().numpy(), prob
 
     def __call__(self, images: np.ndarray) -> np.ndarray:
         """Eq. 9 distances (N, 4) float32, m; the sentinel where a sector is out of range."""
-        with self._mode():
+        with self._mode(len(images)):
             reg, logits = self.model(self._tensor(images))
         return combine_eq9(reg.float(), logits.float() if logits is not None else None, self.cfg).numpy()

@@ -90,3 +90,68 @@ def test_input_checks(net: DistanceCNN) -> None:
 def test_configure_allocator_reports_whether_it_applied() -> None:
     applied = configure_allocator()
     assert applied == (platform.system() == "Linux" and platform.libc_ver()[0] == "glibc")
+
+
+def test_reused_input_buffer_gives_the_fresh_result(net: DistanceCNN) -> None:
+    x = images(24)
+    fresh = [DistanceEstimator(net, precision="fp32")(x[:k]) for k in (24, 5, 24)]
+    est = DistanceEstimator(net, precision="fp32")
+    for k, ref in zip((24, 5, 24), fresh, strict=True):  # the buffer shrinks to a view and back
+        np.testing.assert_array_equal(est(x[:k]), ref)
+    rgba = np.concatenate([x, np.zeros_like(x[..., :1])], axis=3)
+    np.testing.assert_array_equal(est(rgba[..., :3]), fresh[0])  # a strided view
+    flipped = np.ascontiguousarray(x[::-1])
+    np.testing.assert_array_equal(est(x[::-1]), est(flipped))  # negative strides
+    frozen = x.copy()
+    frozen.flags.writeable = False
+    np.testing.assert_array_equal(est(frozen), fresh[0])
+
+
+def test_thread_policy_is_scoped_to_the_call(net: DistanceCNN) -> None:
+    before = torch.get_num_threads()
+    seen: list[int] = []
+    est = DistanceEstimator(net, precision="fp32", threads=1)
+    forward = est.model.forward
+
+    def spy(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        seen.append(torch.get_num_threads())
+        return forward(x)
+
+    est.model.forward = spy  # type: ignore[method-assign]
+    x = images()
+    out = est(x)
+    assert seen == [1] and torch.get_num_threads() == before
+    np.testing.assert_allclose(out, DistanceEstimator(net, precision="fp32")(x), atol=1e-5)
+
+
+def test_auto_policy_probes_switches_and_backs_off(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(inference, "usable_cpus", lambda: 2)
+    policy = inference.ThreadPolicy("auto", probe_every=4, max_probe_every=16)
+    assert policy.candidates == (1, 2) and policy.current == 2
+    cost = {1: 1.0, 2: 3.0}  # seconds per image: one thread is faster (a busy core)
+
+    def run(calls: int) -> list[int]:
+        used = []
+        for _ in range(calls):
+            t = policy.choose()
+            used.append(t)
+            policy.record(t, cost[t] * 8, 8)
+        return used
+
+    assert run(3) == [2, 2, 1]  # the first pass warms up; a probe after the second wins
+    assert policy.current == 1 and policy.switches == 1
+    used = run(40)  # the probes of 2 lose, so they come 4, then 8, then 16 passes apart
+    assert [i for i, t in enumerate(used) if t == 2] == [3, 11, 27]
+    cost[1] = 6.0  # the load changed: one pass much slower than lately triggers a probe at once
+    assert run(2) == [1, 2] and policy.current == 2
+
+
+def test_threads_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    for value, want in (("", None), ("torch", None), ("auto", "auto"), ("3", 3)):
+        monkeypatch.setenv(inference.THREADS_ENV, value)
+        assert inference.ThreadPolicy.from_env().threads == want
+    monkeypatch.setenv(inference.THREADS_ENV, "0")
+    with pytest.raises(ValueError, match="XFUZZY_CNN_THREADS"):
+        inference.ThreadPolicy.from_env()
+    with pytest.raises(ValueError, match="threads"):
+        inference.ThreadPolicy("many")
