@@ -4,15 +4,14 @@ The report takes plain data (a dict of numbers, strings and lists, see :func:`re
 PNG files; it imports nothing from xfuzzy. Jinja2's autoescape is on, so every string that comes
 from a file (world names, rule text, labels) is escaped; the timeline's data is embedded with
 ``tojson``, which escapes ``<``, ``>``, ``&`` and quotes, so no string can close the script element.
-The folder is written to a temporary sibling and moved into place, so a failure leaves the previous
-report intact. Nothing in the page loads from the network.
+:func:`write_report` fills a folder it is given; the caller makes that a temporary one and swaps it into
+place (``xfuzzy.fsio.atomic_folder``), so a failure leaves the previous report intact. Nothing in the
+page loads from the network.
 """
 
 from __future__ import annotations
 
-import os
 import shutil
-import uuid
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -37,39 +36,28 @@ def render_html(data: Mapping[str, Any]) -> str:
     return _env().get_template("report.html.j2").render(**data)
 
 
-def render_report(data: Mapping[str, Any], assets: Mapping[str, str | Path | bytes], out: str | Path) -> Path:
-    """Write ``out/index.html`` and ``out/assets/*`` atomically; return the path of index.html.
+def write_report(data: Mapping[str, Any], assets: Mapping[str, str | Path | bytes], folder: str | Path) -> Path:
+    """Write ``folder/index.html`` and ``folder/assets/*`` into an existing, empty folder; return index.html.
 
     Args:
         data: the report's content. Keys the template reads: ``title``, ``summary``, ``world``,
             ``cnn``, ``saliency``, ``faithfulness``, ``rules``, ``firing``, ``evaluation``,
             ``timeline`` (each may be None to leave its section out).
         assets: file name (relative to ``assets/``) -> a file to copy or the bytes to write.
-        out: the report folder; replaced as a whole.
+        folder: the report folder (a temporary one, swapped into place by the caller).
     """
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    folder = Path(folder)
     html = render_html(data)
-    tmp = out.with_name(f".{out.name}.tmp-{uuid.uuid4().hex}")
-    (tmp / "assets").mkdir(parents=True)
-    try:
-        for name, src in assets.items():
-            target = tmp / "assets" / name
-            if target.resolve().parent != (tmp / "assets").resolve() and not str(target.resolve()).startswith(
-                str((tmp / "assets").resolve())
-            ):
-                raise ValueError(f"asset name {name!r} leaves the assets folder")
-            target.parent.mkdir(parents=True, exist_ok=True)
-            if isinstance(src, bytes):
-                target.write_bytes(src)
-            else:
-                shutil.copyfile(src, target)
-        (tmp / "index.html").write_text(html, encoding="utf-8")
-        old = out.with_name(f".{out.name}.old-{uuid.uuid4().hex}")
-        if out.exists():
-            os.replace(out, old)
-        os.replace(tmp, out)
-        shutil.rmtree(old, ignore_errors=True)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return out / "index.html"
+    (folder / "assets").mkdir(parents=True)
+    root = (folder / "assets").resolve()
+    for name, src in assets.items():
+        target = folder / "assets" / name
+        if target.resolve().parent != root and not str(target.resolve()).startswith(str(root)):
+            raise ValueError(f"asset name {name!r} leaves the assets folder")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if isinstance(src, bytes):
+            target.write_bytes(src)
+        else:
+            shutil.copyfile(src, target)
+    (folder / "index.html").write_text(html, encoding="utf-8")
+    return folder / "index.html"

@@ -260,23 +260,10 @@ def _polygon(source: str, field: str, value: Any) -> np.ndarray:
     return poly if area > 0 else poly[::-1].copy()
 
 
-def _parse_world(data: Any, source: str) -> World:
-    if not isinstance(data, dict):
-        raise WorldError(f"{source}: expected a JSON object at the top level")
-    name = _get(source, data, "name")
-    if not isinstance(name, str) or not name or len(name) > 200:
-        raise _fail(source, "name", "expected a non-empty string of at most 200 characters")
-    b = _get(source, data, "bounds")
-    if not isinstance(b, list) or len(b) != 4:
-        raise _fail(source, "bounds", "expected [xmin, ymin, xmax, ymax]")
-    bounds = tuple(_number(source, f"bounds[{i}]", v) for i, v in enumerate(b))
-    if not (bounds[2] - bounds[0] >= 1.0 and bounds[3] - bounds[1] >= 1.0):
-        raise _fail(source, "bounds", "expected xmax - xmin >= 1 and ymax - ymin >= 1 (metres)")
-    outer = data.get("outer_walls", True)
-    if not isinstance(outer, bool):
-        raise _fail(source, "outer_walls", "expected true or false")
-    wall_height = _number(source, "wall_height", _get(source, data, "wall_height"), positive=True)
-
+def _parse_obstacles(
+    data: dict[str, Any], source: str, bounds: tuple[float, ...], wall_height: float
+) -> list[Obstacle]:
+    """The obstacles of a world file: polygons inside the bounds that neither overlap nor nest."""
     raw_obstacles = data.get("obstacles", [])
     if not isinstance(raw_obstacles, list) or len(raw_obstacles) > 1000:
         raise _fail(source, "obstacles", "expected a list of at most 1000 obstacles")
@@ -304,18 +291,11 @@ def _parse_world(data: Any, source: str) -> World:
             )
             if touching or nested:
                 raise _fail(source, f"obstacles[{j}].polygon", f"overlaps obstacles[{i}]")
+    return obstacles
 
-    floor = _get(source, data, "floor")
-    if not isinstance(floor, dict):
-        raise _fail(source, "floor", "expected an object with 'tile_size' and 'colors'")
-    tile = _number(source, "floor.tile_size", _get(source, floor, "tile_size", "floor."), positive=True)
-    cols = _get(source, floor, "colors", "floor.")
-    if not isinstance(cols, list) or len(cols) != 2:
-        raise _fail(source, "floor.colors", "expected two [r, g, b] colours")
-    floor_colors = (_color(source, "floor.colors[0]", cols[0]), _color(source, "floor.colors[1]", cols[1]))
-    wall_color = _color(source, "wall_color", data.get("wall_color", [255, 255, 255]))
-    sky_color = _color(source, "sky_color", _get(source, data, "sky_color"))
 
+def _parse_poses(data: dict[str, Any], source: str) -> list[Pose]:
+    """The start poses of a world file (their clearance is checked once the world is built)."""
     raw_poses = _get(source, data, "start_poses")
     if not isinstance(raw_poses, list) or not 1 <= len(raw_poses) <= 10_000:
         raise _fail(source, "start_poses", "expected a list of 1 to 10000 poses")
@@ -331,6 +311,40 @@ def _parse_world(data: Any, source: str) -> World:
                 math.radians(_number(source, f + ".heading_deg", _get(source, p, "heading_deg", f + "."))),
             )
         )
+    return poses
+
+
+def _parse_world(data: Any, source: str) -> World:
+    if not isinstance(data, dict):
+        raise WorldError(f"{source}: expected a JSON object at the top level")
+    name = _get(source, data, "name")
+    if not isinstance(name, str) or not name or len(name) > 200:
+        raise _fail(source, "name", "expected a non-empty string of at most 200 characters")
+    b = _get(source, data, "bounds")
+    if not isinstance(b, list) or len(b) != 4:
+        raise _fail(source, "bounds", "expected [xmin, ymin, xmax, ymax]")
+    bounds = tuple(_number(source, f"bounds[{i}]", v) for i, v in enumerate(b))
+    if not (bounds[2] - bounds[0] >= 1.0 and bounds[3] - bounds[1] >= 1.0):
+        raise _fail(source, "bounds", "expected xmax - xmin >= 1 and ymax - ymin >= 1 (metres)")
+    outer = data.get("outer_walls", True)
+    if not isinstance(outer, bool):
+        raise _fail(source, "outer_walls", "expected true or false")
+    wall_height = _number(source, "wall_height", _get(source, data, "wall_height"), positive=True)
+
+    obstacles = _parse_obstacles(data, source, bounds, wall_height)
+
+    floor = _get(source, data, "floor")
+    if not isinstance(floor, dict):
+        raise _fail(source, "floor", "expected an object with 'tile_size' and 'colors'")
+    tile = _number(source, "floor.tile_size", _get(source, floor, "tile_size", "floor."), positive=True)
+    cols = _get(source, floor, "colors", "floor.")
+    if not isinstance(cols, list) or len(cols) != 2:
+        raise _fail(source, "floor.colors", "expected two [r, g, b] colours")
+    floor_colors = (_color(source, "floor.colors[0]", cols[0]), _color(source, "floor.colors[1]", cols[1]))
+    wall_color = _color(source, "wall_color", data.get("wall_color", [255, 255, 255]))
+    sky_color = _color(source, "sky_color", _get(source, data, "sky_color"))
+
+    poses = _parse_poses(data, source)
     world = World(
         name=name,
         bounds=(bounds[0], bounds[1], bounds[2], bounds[3]),

@@ -258,7 +258,7 @@ def run_demo(
     done()
 
     done = _stage(log, timings, "explain")
-    from xfuzzy.explain_report import explain_run
+    from xfuzzy.explain_report import explain as explain_run
 
     report = explain_run(
         out,

@@ -33,7 +33,6 @@ from captum.attr import Occlusion, Saliency
 from numpy.typing import ArrayLike, NDArray
 from torch import nn
 
-from sim2d.config import SENTINEL
 from xfuzzy.explain.jsonable import jsonable
 from xfuzzy.explain.saliency import (
     OCCLUSION_WINDOW,
@@ -46,14 +45,14 @@ from xfuzzy.explain.saliency import (
     resolve_excluded_rows,
     saliency_maps,
 )
-from xfuzzy.fuzzy.tsk import TSK
+from xfuzzy.fuzzy.tsk import SENTINEL_UNIVERSE, TSK
 from xfuzzy.vision.models import DistanceCNN, combine_eq9
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 #: Default search interval of the flip search: the distances the controller can read, m.
-FLIP_RANGE: tuple[float, float] = (0.0, SENTINEL)
+FLIP_RANGE: tuple[float, float] = SENTINEL_UNIVERSE
 
 GRADIENT_NOTE = (
     "Gradient through the branch eq. 9 selected: sectors judged out of range read the sentinel and "

@@ -127,6 +127,37 @@ class DeletionCurves:
         return jsonable(self)
 
 
+def _output_change(
+    function: ExplainedFunction,
+    x: torch.Tensor,
+    ref: torch.Tensor,
+    y0: np.ndarray,
+    orders: list[np.ndarray],
+    frac: np.ndarray,
+    baseline: float,
+    batch_size: int,
+) -> np.ndarray:
+    """|g(deleted) - g(original)| (N, F): per image, its flat pixel ``orders`` deleted up to each fraction."""
+    n, _, h, w = x.shape
+    batch, owners = [], []
+    for i, order in enumerate(orders):
+        for f in frac:
+            k = round(f * len(order))
+            keep = torch.ones(h * w, dtype=x.dtype, device=x.device)
+            keep[torch.as_tensor(order[:k], dtype=torch.long)] = 0.0
+            keep = keep.reshape(1, h, w)
+            batch.append(x[i] * keep + baseline * (1.0 - keep))
+            owners.append(i)
+    out = []
+    who = torch.as_tensor(owners, dtype=torch.long, device=x.device)
+    with torch.no_grad():
+        for s in range(0, len(batch), batch_size):
+            z = torch.stack(batch[s : s + batch_size])
+            out.append(function(z, ref[who[s : s + batch_size]]).double().cpu().numpy())
+    y = np.concatenate(out).reshape(n, len(frac))
+    return np.abs(y - y0[:, None])
+
+
 def deletion_curves(
     function: ExplainedFunction,
     images: torch.Tensor,
@@ -178,24 +209,7 @@ def deletion_curves(
         y0 = function(x, ref).double().cpu().numpy()  # (N,)
 
     def curve(orders: list[np.ndarray]) -> np.ndarray:
-        """orders: per image, flat pixel indices in deletion order -> (N, F) output change."""
-        batch, owners = [], []
-        for i, order in enumerate(orders):
-            for f in frac:
-                k = round(f * len(order))
-                keep = torch.ones(h * w, dtype=x.dtype, device=x.device)
-                keep[torch.as_tensor(order[:k], dtype=torch.long)] = 0.0
-                keep = keep.reshape(1, h, w)
-                batch.append(x[i] * keep + baseline * (1.0 - keep))
-                owners.append(i)
-        out = []
-        who = torch.as_tensor(owners, dtype=torch.long, device=x.device)
-        with torch.no_grad():
-            for s in range(0, len(batch), batch_size):
-                z = torch.stack(batch[s : s + batch_size])
-                out.append(function(z, ref[who[s : s + batch_size]]).double().cpu().numpy())
-        y = np.concatenate(out).reshape(n, len(frac))
-        return np.abs(y - y0[:, None])
+        return _output_change(function, x, ref, y0, orders, frac, baseline, batch_size)
 
     by_map = []
     for i in range(n):
@@ -452,15 +466,10 @@ def evaluate_faithfulness(
                 n_perturb_samples=sensitivity_samples,
                 seed=seed,
             )
-    params = {
-        "fractions": None if fractions is None else list(fractions),
-        "n_random": n_random,
-        "perturbation": perturbation,
-        "n_perturb_samples": n_perturb_samples,
-        "sensitivity_samples": sensitivity_samples if sensitivity else 0,
-        "perturb_radius": perturb_radius,
-        "seed": seed,
-    }
+    params: dict[str, Any] = {"fractions": None if fractions is None else list(fractions), "n_random": n_random}
+    params |= {"perturbation": perturbation, "n_perturb_samples": n_perturb_samples}
+    params |= {"sensitivity_samples": sensitivity_samples if sensitivity else 0, "perturb_radius": perturb_radius}
+    params["seed"] = seed
     return FaithfulnessReport(
         maps.method, maps.head, names, deletion, infid, infid_rel, infid_uni, sens if sensitivity else None, params
     )

@@ -7,6 +7,10 @@ also the chain's saliency map (:mod:`xfuzzy.explain.chain`, occlusion or gradien
 excluded. :meth:`DecisionTimeline.to_dict` gives JSON-ready data for the report's slider; the frames
 (the bulk) stay out of it unless asked for, since the report stores them as images.
 
+The rules' part is :func:`rule_timeline` (a :class:`RuleTimeline`): it serves any input source (the
+lidar or the CNN) and is what the HTML report shows; :func:`decision_timeline` adds the CNN's part
+for a hybrid controller. :func:`chain_saliency` is the saliency of the steering for a batch of frames.
+
 The trajectory itself (frames, lidar, poses) comes from an evaluation rollout; this module only
 explains it.
 """
@@ -19,18 +23,148 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from xfuzzy.explain.chain import ChainGradient, ChainOcclusion, chain_trace, decision_sensitivity
+from xfuzzy.explain.chain import FLIP_RANGE, ChainGradient, ChainOcclusion, chain_trace, decision_sensitivity
 from xfuzzy.explain.jsonable import jsonable
 from xfuzzy.explain.rules import firing_trace
 from xfuzzy.explain.saliency import OCCLUSION_WINDOW, resolve_excluded_rows
 from xfuzzy.fuzzy.labels import rules_text
-from xfuzzy.fuzzy.tsk import TSK
+from xfuzzy.fuzzy.tsk import TSK, input_universe
 from xfuzzy.vision.models import DistanceCNN
 
 FloatArray = NDArray[np.float64]
 
+#: The fields a :class:`DecisionTimeline` takes from the :class:`RuleTimeline` of its CNN distances.
+_FROM_RULES = (
+    "membership_degrees",
+    "firing_strengths",
+    "normalised_firing_strengths",
+    "dominant_rule",
+    "sensitivity",
+    "flip_delta",
+)
+
 #: Chain saliency methods a timeline can show.
 TIMELINE_METHODS: tuple[str, ...] = ("occlusion", "gradient")
+
+
+@dataclass(frozen=True, eq=False)
+class RuleTimeline:
+    """What the rules did at each of T steps of a trajectory, whatever produced their inputs.
+
+    Attributes:
+        steps: (T,) step numbers.
+        inputs: (T, n) the distances as the rules read them (clamped into the universe), m.
+        lidar: (T, n) lidar truth S1..S4, m, or None.
+        membership_degrees: (T, R, n); firing_strengths, normalised_firing_strengths: (T, R).
+        dominant_rule: (T,) rule with the largest normalised strength.
+        steer: (T,) the command TSK(inputs) (eq. 3), rad/s, positive turns left.
+        sensitivity: (T, n) d steer / d S_k, rad/s per m.
+        flip_delta: (T, n) smallest change of S_k that flips the turn, m (NaN: none in ``search_range``).
+        search_range: the interval the flip search stayed in, m.
+        input_names: the TSK's inputs; rules: each rule as text (Table II form); consequents: (R,).
+    """
+
+    steps: NDArray[np.int64]
+    inputs: FloatArray
+    lidar: FloatArray | None
+    membership_degrees: FloatArray
+    firing_strengths: FloatArray
+    normalised_firing_strengths: FloatArray
+    dominant_rule: NDArray[np.int64]
+    steer: FloatArray
+    sensitivity: FloatArray
+    flip_delta: FloatArray
+    search_range: tuple[float, float]
+    input_names: tuple[str, ...]
+    rules: tuple[str, ...]
+    consequents: FloatArray
+
+    def __len__(self) -> int:
+        return len(self.steps)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return JSON-ready data (NaN -> None)."""
+        return jsonable(self.__dict__)
+
+
+def rule_timeline(
+    tsk: TSK,
+    inputs: ArrayLike,
+    *,
+    lidar: ArrayLike | None = None,
+    steps: ArrayLike | None = None,
+    flip_resolution: float = 0.01,
+    search_range: tuple[float, float] | None = None,
+) -> RuleTimeline:
+    """Explain the rules' part of every decision of a trajectory.
+
+    Arguments:
+        tsk: one controller.
+        inputs: (T, n) distances the rules read, m (the lidar's or the CNN's eq. 9 output).
+        lidar: (T, n) or (T, 8) lidar sectors (truth; the first n are kept), or None.
+        steps: (T,) step numbers (default 0..T-1).
+        flip_resolution: grid step of the flip search, m.
+        search_range: where the flip search may move an input (default the controller's universe,
+            :func:`xfuzzy.fuzzy.tsk.input_universe`).
+
+    >>> tsk = TSK(centres=[[0.0], [2.0]], widths=[[1.0], [1.0]], consequents=[1.0, -1.0])
+    >>> tl = rule_timeline(tsk, [[0.5], [1.5]])
+    >>> tl.dominant_rule.tolist(), [round(float(d), 3) for d in tl.flip_delta[:, 0]]
+    ([0, 1], [0.5, -0.5])
+    """
+    x = np.atleast_2d(np.asarray(inputs, dtype=np.float64))
+    t = len(x)
+    truth = None
+    if lidar is not None:
+        truth = np.asarray(lidar, dtype=np.float64)
+        if truth.ndim != 2 or len(truth) != t or truth.shape[1] < tsk.n_inputs:
+            raise ValueError(f"lidar: expected ({t}, 4) or ({t}, 8) sectors, got {truth.shape}")
+        truth = truth[:, : tsk.n_inputs].copy()
+    step_arr = np.arange(t, dtype=np.int64) if steps is None else np.asarray(steps, dtype=np.int64)
+    if step_arr.shape != (t,):
+        raise ValueError(f"steps: expected ({t},), got {step_arr.shape}")
+    universe = input_universe(tsk) if search_range is None else search_range
+    fuzzy = firing_trace(tsk, x)
+    sens = decision_sensitivity(tsk, x, resolution=flip_resolution, search_range=universe)
+    return RuleTimeline(
+        steps=step_arr,
+        inputs=x,
+        lidar=truth,
+        membership_degrees=fuzzy.membership_degrees,
+        firing_strengths=fuzzy.firing_strengths,
+        normalised_firing_strengths=fuzzy.normalised_firing_strengths,
+        dominant_rule=fuzzy.dominant_rule,
+        steer=fuzzy.outputs,
+        sensitivity=sens.gradient,
+        flip_delta=sens.flip_delta,
+        search_range=(float(universe[0]), float(universe[1])),
+        input_names=tsk.input_names,
+        rules=tuple(rules_text(tsk)),
+        consequents=fuzzy.consequents,
+    )
+
+
+def chain_saliency(
+    model: DistanceCNN,
+    tsk: TSK,
+    frames: ArrayLike,
+    *,
+    method: str = "occlusion",
+    stride: int = OCCLUSION_WINDOW,
+    window: int = OCCLUSION_WINDOW,
+    sky_rows: ArrayLike | int | None = None,
+) -> tuple[FloatArray, str]:
+    """The saliency of the steering command for frames (K, H, W, 3) through CNN, eq. 9 and the rules.
+
+    Returns the maps (K, H, W) (NaN on the excluded rows) and what they are, in words.
+    """
+    if method not in TIMELINE_METHODS:
+        raise ValueError(f"method: expected one of {TIMELINE_METHODS}, got {method!r}")
+    if method == "occlusion":
+        explained = ChainOcclusion(model, tsk, sky_rows).attribute(frames, stride=stride, window=window)
+    else:
+        explained = ChainGradient(model, tsk, sky_rows).attribute(frames)
+    return np.asarray(explained.saliency.maps[:, 0], dtype=np.float64), explained.note
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,49 +269,31 @@ def decision_timeline(
     f = np.asarray(frames)
     if f.dtype != np.uint8 or f.ndim != 4 or f.shape[-1] != 3 or len(f) == 0:
         raise ValueError(f"frames: expected uint8 (T, H, W, 3) with T >= 1, got {f.dtype} {f.shape}")
-    t = len(f)
-    truth = None
-    if lidar is not None:
-        truth = np.asarray(lidar, dtype=np.float64)
-        if truth.ndim != 2 or len(truth) != t or truth.shape[1] < tsk.n_inputs:
-            raise ValueError(f"lidar: expected ({t}, 4) or ({t}, 8) sectors, got {truth.shape}")
-        truth = truth[:, : tsk.n_inputs].copy()
     pose_arr = None if poses is None else np.asarray(poses, dtype=np.float64)
-    if pose_arr is not None and pose_arr.shape != (t, 3):
-        raise ValueError(f"poses: expected ({t}, 3), got {pose_arr.shape}")
-    step_arr = np.arange(t, dtype=np.int64) if steps is None else np.asarray(steps, dtype=np.int64)
-    if step_arr.shape != (t,):
-        raise ValueError(f"steps: expected ({t},), got {step_arr.shape}")
-
+    if pose_arr is not None and pose_arr.shape != (len(f), 3):
+        raise ValueError(f"poses: expected ({len(f)}, 3), got {pose_arr.shape}")
     trace = chain_trace(model, tsk, f)
-    fuzzy = firing_trace(tsk, trace.distances)
-    sens = decision_sensitivity(tsk, trace.distances, resolution=flip_resolution)
-    chosen = np.arange(0, t, every, dtype=np.int64)
-    if method == "occlusion":
-        explained = ChainOcclusion(model, tsk, sky_rows).attribute(f[chosen], stride=stride, window=window)
-    else:
-        explained = ChainGradient(model, tsk, sky_rows).attribute(f[chosen])
+    rules = rule_timeline(
+        tsk, trace.distances, lidar=lidar, steps=steps, flip_resolution=flip_resolution, search_range=FLIP_RANGE
+    )
+    chosen = np.arange(0, len(f), every, dtype=np.int64)
+    maps, note = chain_saliency(model, tsk, f[chosen], method=method, stride=stride, window=window, sky_rows=sky_rows)
     return DecisionTimeline(
-        steps=step_arr,
+        steps=rules.steps,
         frames=f,
         cnn_distances=trace.distances,
         cnn_regression=trace.regression,
         in_range_probability=trace.in_range_probability,
         in_range=trace.in_range,
-        lidar=truth,
+        lidar=rules.lidar,
         poses=pose_arr,
-        membership_degrees=fuzzy.membership_degrees,
-        firing_strengths=fuzzy.firing_strengths,
-        normalised_firing_strengths=fuzzy.normalised_firing_strengths,
-        dominant_rule=fuzzy.dominant_rule,
         steer=trace.steer,
-        sensitivity=sens.gradient,
-        flip_delta=sens.flip_delta,
+        **{name: getattr(rules, name) for name in _FROM_RULES},
         saliency_steps=chosen,
-        saliency=np.asarray(explained.saliency.maps[:, 0], dtype=np.float64),
+        saliency=maps,
         saliency_method=method,
-        saliency_note=explained.note,
+        saliency_note=note,
         excluded_rows=resolve_excluded_rows(sky_rows, f.shape[1]),
         input_names=tsk.input_names,
-        rules=tuple(rules_text(tsk)),
+        rules=rules.rules,
     )

@@ -59,6 +59,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sim2d.config import SENTINEL
 from xfuzzy.fuzzy.kernels import _gradient, _log_firing, _normalised, _standardised_distances, _z_cap
 from xfuzzy.fuzzy.kernels import shoulder_masks as shoulder_masks
 
@@ -75,6 +76,8 @@ BoolArray = NDArray[np.bool_]
 INPUT_PREFIX = "S"
 #: Name of the single output: the steering (yaw-rate) command, positive turns left.
 DEFAULT_OUTPUT_NAME = "steer"
+#: The universe of an unclamped controller (the paper's form): 0 m up to the out-of-range sentinel.
+SENTINEL_UNIVERSE: tuple[float, float] = (0.0, SENTINEL)
 
 
 def default_input_names(n_inputs: int) -> tuple[str, ...]:
@@ -84,6 +87,19 @@ def default_input_names(n_inputs: int) -> tuple[str, ...]:
     ('S1', 'S2', 'S3', 'S4')
     """
     return tuple(f"{INPUT_PREFIX}{j + 1}" for j in range(n_inputs))
+
+
+#: The four left lidar sectors the controllers read, S1 (side-most) to S4.
+LEFT_SECTORS: tuple[str, ...] = default_input_names(4)
+
+
+def input_universe(tsk: TSK) -> tuple[float, float]:
+    """The interval a controller's inputs live in: its ``input_range``, else :data:`SENTINEL_UNIVERSE`.
+
+    >>> input_universe(TSK([[1.0]], [[1.0]], [0.0])), input_universe(TSK([[1.0]], [[1.0]], [0.0], input_range=(0, 3)))
+    ((0.0, 10.0), (0.0, 3.0))
+    """
+    return SENTINEL_UNIVERSE if tsk.input_range is None else tsk.input_range
 
 
 # ----------------------------------------------------------------------------------------------

@@ -1,0 +1,133 @@
+"""The report's evaluation section: every controller in every world, from the evaluation summaries.
+
+An evaluation summary is the ``metrics.json`` dict ``xfuzzy evaluate`` writes (``eval/table.json``
+holds a list of them): label, inputs, world, starts, survived, collisions, lost_wall, mean (steps,
+wall distance, distance along the wall, laps), f_normalised_mean, interpretability, on_policy,
+offline, held_out_starts, initialised_from, identical_rules_to.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from reports.sections import extrapolation_warning
+
+HEADER = [
+    "controller",
+    "world",
+    "survived",
+    "collisions",
+    "lost wall",
+    "mean steps",
+    "wall dist. (m)",
+    "along wall (m)",
+    "laps",
+    "f1n / f2n / f3n",
+    "coverage 0.1 / 0.5",
+    "rules used",
+    "swings (worst run)",
+    "mean abs change (worst, rad/s)",
+    "notes",
+]
+CNN_HEADER = [
+    "controller",
+    "world",
+    "steps",
+    "agreement S1..S4",
+    "in-range MAE S1..S4 (m)",
+    "test split: agreement; MAE",
+]
+NOTE = (
+    "Each controller is driven from every start pose of each world for up to {max_steps} steps; the held-out "
+    "starts are random poses beside the walls drawn from a seed that neither training nor the selection of the "
+    "controller used. Wall distance: clearance of the robot centre to the nearest wall. Coverage: share of visited "
+    "inputs where the strongest rule's raw firing reaches 0.1 / 0.5."
+)
+CNN_NOTE = (
+    "The CNN measured on the frames its own controller produced (the distribution that decides), "
+    "beside its offline test split: in/out-of-range agreement with the lidar and in-range MAE per sector."
+)
+
+
+def _notes(m: Mapping[str, Any]) -> str:
+    notes = []
+    if m.get("initialised_from"):
+        notes.append(f"trained from the rules of {m['initialised_from']}, not from scratch")
+    if m.get("identical_rules_to"):
+        notes.append("identical rule base to " + ", ".join(m["identical_rules_to"]))
+    return "; ".join(notes) or "-"
+
+
+def evaluation_row(m: Mapping[str, Any]) -> list[str]:
+    """One controller in one world, formatted for the table."""
+    mean = m["mean"]
+    i = m.get("interpretability") or {}
+    cov = i.get("coverage", {})
+    held = m.get("held_out_starts", 0)
+    return [
+        m.get("label", m["inputs"]),
+        m["world"],
+        f"{m['survived']}/{m['starts']}" + (f" ({m.get('survived_held_out', 0)}/{held} held out)" if held else ""),
+        str(m["collisions"]),
+        str(m["lost_wall"]),
+        f"{mean['steps']:.0f}",
+        f"{mean['wall_distance_mean']:.2f} +- {mean['wall_distance_std']:.2f}",
+        f"{mean['distance_along_wall']:.1f}",
+        f"{mean['laps']:+.2f}",
+        " / ".join(f"{v:.3f}" for v in m["f_normalised_mean"]),
+        f"{cov['0.1']:.2f} / {cov['0.5']:.2f}" if cov else "-",
+        str(i.get("rules_used", "-")),
+        f"{i['swing_rate_max']:.1%}" if i else "-",
+        f"{i['mean_abs_change_max']:.3f}" if i else "-",
+        _notes(m),
+    ]
+
+
+def _nums(values: Sequence[Any], d: int = 3) -> str:
+    return " / ".join("-" if v is None else f"{v:.{d}f}" for v in values)
+
+
+def cnn_row(m: Mapping[str, Any]) -> list[str] | None:
+    """The CNN's on-policy accuracy beside its test split, for a hybrid's evaluation (None otherwise)."""
+    p = m.get("on_policy")
+    if not p:
+        return None
+    off = m.get("offline") or {}
+    return [
+        m.get("label", m["inputs"]),
+        m["world"],
+        str(p["steps"]),
+        _nums(p["agreement"]),
+        _nums(p["in_range_mae"]),
+        (_nums(off["agreement"]) + "; " + _nums(off["in_range_mae"])) if off else "-",
+    ]
+
+
+def evaluation_section(
+    evaluations: Sequence[Mapping[str, Any]], figures: Sequence[tuple[str | Path, str]], assets: dict[str, Any]
+) -> dict[str, Any] | None:
+    """The table of every evaluation summary, their warnings and the comparison figures (png, caption)."""
+    if not evaluations:
+        return None
+    warnings = []
+    for m in evaluations:
+        cov = (m.get("interpretability") or {}).get("coverage", {})
+        warn = extrapolation_warning(cov["0.1"], f"{m.get('label', m['inputs'])} in {m['world']}") if cov else None
+        if warn:
+            warnings.append(warn)
+    figs = []
+    for k, (png, caption) in enumerate(figures):
+        assets[f"eval{k}.png"] = png
+        figs.append({"file": f"eval{k}.png", "caption": caption})
+    return {
+        "note": NOTE.format(max_steps=evaluations[0]["max_steps"]),
+        "warnings": warnings,
+        "cnn_note": CNN_NOTE,
+        "cnn_header": CNN_HEADER,
+        "cnn_rows": [row for row in (cnn_row(m) for m in evaluations) if row is not None],
+        "header": HEADER,
+        "rows": [evaluation_row(m) for m in evaluations],
+        "figures": figs,
+    }

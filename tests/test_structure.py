@@ -1,0 +1,112 @@
+"""The house rules that keep the packages readable: short files, short functions, layers pointing one way.
+
+- No package file over 500 lines and no function over 80 lines (docstring and decorators included)
+  in xfuzzy/, sim2d/ and reports/.
+- reports/ presents plain data and imports nothing from xfuzzy; sim2d imports neither.
+
+The allow-lists hold today's offenders, all in files other engineers are changing right now (the
+CLI, the pipeline, the vision package, the saliency explainer, the learning code) or not yet split.
+A new offender fails; take an entry out once its file or function is back under the limit
+(``stale_entries()`` lists them: a test would fail on the other engineers' work in progress).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("xfuzzy", "sim2d", "reports")
+MAX_FILE_LINES = 500
+MAX_FUNCTION_LINES = 80
+
+#: Files over 500 lines on 2026-12-15 (path -> lines then), to be split by the engineers editing them.
+FILE_ALLOW: dict[str, int] = {
+    "xfuzzy/cli.py": 696,
+    "xfuzzy/modelcard.py": 954,
+    "xfuzzy/pipeline.py": 522,
+    "xfuzzy/vision/dataset.py": 538,
+    "xfuzzy/vision/train.py": 602,
+}
+
+#: Functions over 80 lines on 2026-12-15 ("path:qualified name" -> lines then).
+FUNCTION_ALLOW: dict[str, int] = {
+    "sim2d/camera_numba.py:render_frames": 84,
+    "sim2d/evidence.py:evidence_masks": 112,
+    "sim2d/raycast_numba.py:cast_beams": 118,
+    "xfuzzy/cli.py:build_parser": 155,
+    "xfuzzy/control/train.py:train_fnn": 127,
+    "xfuzzy/fuzzy/export.py:from_fll": 102,
+    "xfuzzy/modelcard.py:_evaluation": 107,
+    "xfuzzy/vision/dataset.py:collect_dataset": 139,
+    "xfuzzy/vision/train.py:train_cnn": 252,
+}
+
+
+def _sources() -> list[Path]:
+    return sorted(p for package in PACKAGES for p in (ROOT / package).rglob("*.py"))
+
+
+def _rel(path: Path) -> str:
+    return path.relative_to(ROOT).as_posix()
+
+
+def function_lengths(path: Path) -> dict[str, int]:
+    """Lines of every function and method of a file (decorators and docstring included), by qualified name."""
+    out: dict[str, int] = {}
+
+    def visit(node: ast.AST, prefix: str) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef):
+                start = min([child.lineno, *(d.lineno for d in child.decorator_list)])
+                out[prefix + child.name] = (child.end_lineno or child.lineno) - start + 1
+                visit(child, f"{prefix}{child.name}.")
+            elif isinstance(child, ast.ClassDef):
+                visit(child, f"{prefix}{child.name}.")
+
+    visit(ast.parse(path.read_text(encoding="utf-8")), "")
+    return out
+
+
+def long_files() -> dict[str, int]:
+    lengths = {_rel(p): len(p.read_text(encoding="utf-8").splitlines()) for p in _sources()}
+    return {name: n for name, n in lengths.items() if n > MAX_FILE_LINES}
+
+
+def long_functions() -> dict[str, int]:
+    return {
+        f"{_rel(p)}:{name}": n for p in _sources() for name, n in function_lengths(p).items() if n > MAX_FUNCTION_LINES
+    }
+
+
+def test_no_new_long_file():
+    new = {k: v for k, v in long_files().items() if k not in FILE_ALLOW}
+    assert not new, f"files over {MAX_FILE_LINES} lines (split them by concept): {new}"
+
+
+def test_no_new_long_function():
+    new = {k: v for k, v in long_functions().items() if k not in FUNCTION_ALLOW}
+    assert not new, f"functions over {MAX_FUNCTION_LINES} lines: {new}"
+
+
+def stale_entries() -> list[str]:
+    """Allow-list entries that are no longer over the limit (to be taken out)."""
+    return sorted((set(FILE_ALLOW) - set(long_files())) | (set(FUNCTION_ALLOW) - set(long_functions())))
+
+
+def _imported_packages(path: Path) -> set[str]:
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            found |= {alias.name.split(".")[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            found.add(node.module.split(".")[0])
+    return found
+
+
+@pytest.mark.parametrize("package, forbidden", [("reports", {"xfuzzy"}), ("sim2d", {"xfuzzy", "reports"})])
+def test_layers_point_one_way(package, forbidden):
+    bad = {_rel(p): sorted(_imported_packages(p) & forbidden) for p in (ROOT / package).rglob("*.py")}
+    assert not {k: v for k, v in bad.items() if v}, f"{package} must not import {sorted(forbidden)}"
