@@ -7,7 +7,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
 
-.PHONY: demo demo-quick test lint bench setup browser clean
+.PHONY: demo demo-quick test lint bench setup browser clean docs notebooks
 
 setup: $(STAMP)
 
@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet -e '.[dev,docs]'
 	$(PY) -m pip install --quiet --no-deps 'pyfuzzylite==8.0.6'
 	touch $(STAMP)
 
@@ -49,6 +49,14 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_fnn.py
 	$(PY) benchmarks/bench_hybrid.py
 	$(PY) benchmarks/bench_explain.py
+
+# Each tutorial as an executed notebook in runs/notebooks (small mode; XFUZZY_NOTEBOOKS_FULL=1 for full sizes).
+notebooks: $(STAMP)
+	$(PY) tools/notebooks.py --out runs/notebooks
+
+# The documentation site in runs/docs/site (open runs/docs/site/index.html), built with warnings as errors.
+docs: notebooks
+	$(PY) tools/build_docs.py --notebooks runs/notebooks
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .mypy_cache .ruff_cache

@@ -1,8 +1,9 @@
-"""Every tutorial runs, in its small mode, as a script (the way a reader runs it)."""
+"""Every tutorial runs, in its small mode, as the notebook `make notebooks` writes (executed by nbclient,
+the way a student opens it); the figures each tutorial writes are shown in its notebook."""
 
-import os
-import subprocess
-import sys
+from __future__ import annotations
+
+import json
 from pathlib import Path
 
 import pytest
@@ -15,12 +16,17 @@ def test_there_are_six_tutorials():
 
 
 @pytest.mark.parametrize("script", TUTORIALS, ids=lambda p: p.stem)
-def test_tutorial_runs_in_small_mode(script, tmp_path):
-    env = {**os.environ, "XFUZZY_TUTORIAL_SMALL": "1", "XFUZZY_TUTORIAL_OUT": str(tmp_path), "MPLBACKEND": "Agg"}
-    proc = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=900)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    figures = list(tmp_path.rglob("*.png"))
-    assert figures, "a tutorial should leave at least one figure"
+def test_tutorial_runs_as_a_notebook_in_small_mode(script, executed):
+    out, errors, seconds = executed
+    assert script.stem not in errors, errors.get(script.stem)
+    nb = json.loads((out / f"{script.stem}.ipynb").read_text())
+    code = [c for c in nb["cells"] if c["cell_type"] == "code"]
+    assert code[0]["metadata"]["tags"] == ["setup"]  # the hidden figure-display cell
+    assert all(c.get("execution_count") for c in code), "every cell ran"
+    images = [o for c in code for o in c.get("outputs", []) if "image/png" in o.get("data", {})]
+    assert images, "a tutorial should show at least one figure"
+    assert list((out / "figures" / script.stem[:2]).rglob("*.png")), "and write it"
+    assert seconds[script.stem] < 300, seconds
 
 
 def test_tutorials_are_jupytext_percent_scripts():
