@@ -173,6 +173,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     )
     print(interpretability_line(summary["interpretability"]))
     print(f"wrote {out / 'metrics.json'}, {out / 'trajectory.json'}, {out / 'trajectory.png'}")
+    from xfuzzy.modelcard import refresh_quietly
+
+    cards, problem = refresh_quietly(args.bundle, evaluation=out)  # the bundle's README.md gains this evaluation
+    print(f"updated the model card {cards[0]}" if cards else f"model card not updated: {problem}")
     return 0
 
 
@@ -311,7 +315,9 @@ def cmd_explain(args: argparse.Namespace) -> int:
     _refuse_pickle(target)
     if not target.exists():
         raise UsageError(f"{target}: no such bundle or run folder")
-    out = Path(args.out)
+    # default: next to the model: RUN/report for a run folder, BUNDLE/report for a bundle (travels with it)
+    run = (target / "config.json").exists() and not (target / "model.json").exists()
+    out = Path(args.out) if args.out else (target if run else _bundle_folder(target)) / "report"
     if out.exists() and any(out.iterdir()) and not (out / "index.html").exists() and not args.force:
         raise UsageError(f"--out {out}: a non-empty folder that is not a report; pass --force to replace it")
     try:
@@ -326,7 +332,12 @@ def cmd_explain(args: argparse.Namespace) -> int:
         )
     except ValueError as e:
         raise UsageError(str(e)) from None
+    from xfuzzy.modelcard import refresh_quietly
+
+    cards, problem = refresh_quietly(target, report=index)  # every card the target names links the report
     print(f"wrote {index}")
+    print(f"open in a browser: {Path(index).resolve()}")
+    print("updated the model card " + ", ".join(map(str, cards)) if cards else f"model card not updated: {problem}")
     return 0
 
 
@@ -653,7 +664,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train_cnn)
 
     p = sub.add_parser("explain", help="the HTML explanation report of a saved controller or a run folder")
-    common(p, None)
+    common(p, "")  # --out optional: the report goes next to the model (BUNDLE/report, RUN/report)
     p.add_argument("target", help="a controller bundle, a training folder with bundle/, or a run folder")
     p.add_argument("--world", default=None, help="world to explain in (default: the training world)")
     p.add_argument("--images", type=_positive("--images"), default=5, help="frames in the saliency grids")

@@ -233,3 +233,33 @@ def test_hostile_names_are_escaped(run, tmp_path):
             assert tr.count("<td") == heads
     assert verify_model_card(bundle) == []
     assert md("a\nb") == "a b"
+
+
+def test_cli_evaluate_refreshes_the_card_and_explain_writes_its_report_next_to_the_bundle(run, tmp_path, capsys):
+    from sim2d.world import WORLDS_DIR
+    from xfuzzy.cli import main
+
+    bundle = tmp_path / "fnn"
+    shutil.copytree(run / "baseline" / "bundle", bundle)
+    (bundle / EVALUATIONS).unlink(missing_ok=True)
+    short = json.loads((WORLDS_DIR / "train.json").read_text())
+    short["start_poses"] = [{"x": 6.5, "y": 7.4, "heading_deg": 0.0}]  # a collision within about 15 steps
+    (tmp_path / "short.json").write_text(json.dumps(short))
+
+    ev = tmp_path / "ev"
+    assert main(["evaluate", str(bundle), "--world", "unseen_hex", "--steps", "30", "--out", str(ev), "--quiet"]) == 0
+    assert f"updated the model card {bundle / CARD}" in capsys.readouterr().out
+    rows = card_tables((bundle / CARD).read_text(), "Evaluation")[0]
+    m = json.loads((ev / "metrics.json").read_text())
+    assert [(r["world"], r["survived"]) for r in rows] == [("unseen_hex", f"{m['survived']}/{m['starts']}")]
+    assert verify_model_card(bundle) == []
+
+    args = ["explain", str(bundle), "--world", str(tmp_path / "short.json"), "--images", "1", "--timeline-steps", "3"]
+    assert main([*args, "--quiet"]) == 0
+    out = capsys.readouterr().out
+    index = bundle / "report" / "index.html"  # no --out: next to the model, inside the bundle
+    assert index.is_file() and f"open in a browser: {index.resolve()}" in out
+    text = (bundle / CARD).read_text()
+    assert "](report/index.html)" in text and "](report/assets/" in text
+    assert "unseen\\_hex" in text  # the evaluation is kept
+    assert load_bundle(bundle, kind="tsk") is not None  # the bundle still loads with its card and report

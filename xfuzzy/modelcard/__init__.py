@@ -63,6 +63,7 @@ __all__ = [
     "failure_place",
     "md",
     "refresh",
+    "refresh_quietly",
     "render_model_card",
     "run_evaluations",
     "verify_model_card",
@@ -200,6 +201,20 @@ def refresh(
 def write_run_cards(run: str | Path, *, report: str | Path | None = None) -> list[Path]:
     """The model card of every bundle a demo run wrote (``xfuzzy.pipeline.run_demo`` calls it at the end)."""
     return refresh(run, report=report)
+
+
+def refresh_quietly(
+    target: str | Path,
+    *,
+    evaluation: str | Path | Mapping[str, Any] | None = None,
+    report: str | Path | None = None,
+) -> tuple[list[Path], str | None]:
+    """:func:`refresh` for a command whose own work is done: (cards written, None), or ([], the reason) when
+    the bundle cannot be written (a read-only folder) or read; the command reports it and still succeeds."""
+    try:
+        return refresh(target, evaluation=evaluation, report=report), None
+    except (OSError, ValueError) as e:
+        return [], str(e)
 
 
 def verify_model_card(bundle_folder: str | Path) -> list[str]:
