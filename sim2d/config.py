@@ -1,7 +1,7 @@
 """Physical and sensor constants of the simulated robot, defined once.
 
 Every number here serves both the single-robot and the batched path. The defaults come from
-the authors' lab controller (see ``../shared/design/PAPER.md``) where the paper is silent, and
+the authors' lab controller (see ``docs/method.md``, "Deviations") where the paper is silent, and
 from this project's own choice where the paper's numbers are inconsistent (documented per field).
 """
 

@@ -107,7 +107,22 @@ def save_tensors_atomic(
 ) -> None:
     """Write numpy arrays as a safetensors file atomically (data only: no pickle)."""
     arrays = {k: np.ascontiguousarray(v) for k, v in tensors.items()}
-    write_bytes_atomic(path, safetensors.numpy.save(arrays, dict(metadata) if metadata else None))
+    data = safetensors.numpy.save(arrays, dict(metadata) if metadata else None)
+    write_bytes_atomic(path, _sorted_metadata(data))
+
+
+def _sorted_metadata(data: bytes) -> bytes:
+    """The same safetensors file with its ``__metadata__`` keys sorted: safetensors writes them in hash
+    order, which differs from run to run, so the same tensors would not give the same bytes."""
+    n = int.from_bytes(data[:8], "little")
+    header = json.loads(data[8 : 8 + n])
+    if "__metadata__" not in header:
+        return data
+    header["__metadata__"] = dict(sorted(header["__metadata__"].items()))
+    text = json.dumps(header, separators=(",", ":"), ensure_ascii=False).encode("utf-8")
+    if len(text) > n:  # never: the same content in another order has the same length
+        return data
+    return data[:8] + text + b" " * (n - len(text)) + data[8 + n :]
 
 
 def write_npz_atomic(path: Path | str, arrays: Mapping[str, np.ndarray]) -> None:

@@ -7,7 +7,7 @@
       dataset/                 images + targets, manifest
       cnn_multitask/           CNN bundle (+ metrics.json, learning_curve.png)
       cnn_regression/          CNN bundle
-      baseline/                lidar FNN: bundle/, archive.npz, history.json, training.json
+      baseline/                lidar FNN: bundle/, archive.npz, checkpoint.npz, history.json, training.json
       hybrid_multitask/        hybrid controller: bundle/ (CNN + FNN), archive.npz, history.json
       hybrid_regression/       the same with the regression-only CNN
       eval/                    <controller>/<world>/ metrics + trajectory, table.json, table.md, compare_<world>.png
@@ -55,6 +55,10 @@ class StageLayout:
     @property
     def archive(self) -> Path:
         return self.folder / "archive.npz"
+
+    @property
+    def checkpoint(self) -> Path:
+        return self.folder / "checkpoint.npz"
 
     @property
     def training(self) -> Path:

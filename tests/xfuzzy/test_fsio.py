@@ -86,3 +86,22 @@ def test_camera_validator_round_trips_and_needs_every_field():
     del values["ambient"]
     with pytest.raises(FieldError, match="missing \\['ambient'\\]"):
         camera_from_dict(values, "f", "c")
+
+
+def test_the_same_tensors_give_the_same_bytes_in_every_process(tmp_path):
+    """safetensors writes its metadata in hash order; the file is made canonical, so runs with one seed
+    write identical bundles."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np; from xfuzzy.fsio import save_tensors_atomic; "
+        "save_tensors_atomic(sys.argv[1], {'w': np.arange(4.0)}, {'kind': 'tsk', 'schema_version': '1', 'a': 'b'})"
+    )
+    files = [tmp_path / f"w{i}.safetensors" for i in range(4)]
+    for f in files:
+        subprocess.run([sys.executable, "-c", code, str(f)], check=True)
+    assert len({f.read_bytes() for f in files}) == 1
+    from xfuzzy.bundle import load_tensors
+
+    assert load_tensors(files[0])["w"].tolist() == [0.0, 1.0, 2.0, 3.0]
