@@ -20,10 +20,7 @@ from xfuzzy.bundle import BundleError
 from xfuzzy.vision.dataset import DatasetError
 
 MARKER = ".xfuzzy"
-SELECTION_RULE = (
-    "archive ranked by f1, then f2n + f3n; the first of the top candidates that survives a full episode from "
-    "every start pose of the training world, else the longest-surviving"
-)
+SELECTION_RULE = "see training.json (selection_rule, verification)"
 
 
 class UsageError(ValueError):
@@ -343,6 +340,9 @@ def cmd_explain(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from xfuzzy.pipeline import evaluation_markdown, preset_by_name, run_demo
+    from xfuzzy.vision.inference import configure_allocator
+
+    configure_allocator()  # process-wide (mallopt): the command's choice, never a library call's
 
     try:
         preset = preset_by_name(args.preset)

@@ -19,20 +19,32 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from sim2d import load_world
+import numpy as np
+
+from sim2d import World, load_world
 from sim2d.plots import trajectory_figure
 from xfuzzy.bundle import load_bundle, write_json_atomic
-from xfuzzy.control.evaluate import HELD_OUT_SEED_OFFSET, EvalConfig, evaluate, write_evaluation
+from xfuzzy.control.evaluate import (
+    HELD_OUT_SEED_OFFSET,
+    EvalConfig,
+    evaluate,
+    replay_on_policy,
+    write_evaluation,
+)
 from xfuzzy.control.hybrid import HybridController
 from xfuzzy.control.rollout import LidarInput, RolloutConfig
 from xfuzzy.control.train import FNNTrainConfig, train_fnn
 from xfuzzy.optim.movbpso import PSOConfig
 
-UNSEEN = ("unseen_l", "unseen_hex")
+UNSEEN = ("unseen_l", "unseen_hex", "unseen_hex_green")
+#: The default training worlds: the paper's (convex corners only) and one with concave corners.
+TRAIN_WORLDS = ("train", "train_cross")
+#: The CNN kinds the demo trains, each giving one hybrid controller.
+KINDS = ("multitask", "regression")
 
 
 @dataclass(frozen=True)
@@ -61,11 +73,11 @@ class Preset:
     """Sizes of every stage of the demo."""
 
     name: str
-    images: int  # data set frames
+    images: int  # data set frames (scripted policies, in every training world)
     cnn_epochs: int
     cnn_lr: float  # Adam learning rate of the CNNs (the paper's 1e-4 needs many more epochs than a demo has)
-    baseline: FNNStage
-    hybrid: FNNStage  # from scratch with the CNN in the loop (the paper's method)
+    baseline: FNNStage  # starts per training world
+    hybrid: FNNStage  # from scratch with the CNN in the loop (the paper's method); starts per training world
     unseen: FNNStage  # the Fig. 5 experiment: train on in an unseen world from the pretrained controllers
     eval_steps: int
     explain_images: int
@@ -73,6 +85,12 @@ class Preset:
     timeline_steps: int
     held_out_starts: int = 4  # random start poses per world in the evaluation, drawn from another seed
     hybrid_from_baseline: bool = False  # seed the hybrid swarm with the baseline (not the paper's method)
+    train_worlds: tuple[str, ...] = TRAIN_WORLDS  # the CNN's data and both FNNs' training
+    appearance: float = 0.5  # share of data set episodes in a random look (sim2d.appearance)
+    aggregate_images: int = 0  # frames collected along the baseline's trajectories (0: no aggregation)
+    aggregate_share: float = 0.6  # share of those episodes the baseline drives (the rest scripted)
+    aggregate_epochs: int = 3  # fine-tuning epochs of each CNN on the scripted + aggregated data
+    fig5_seeds: int = 3  # optimiser seeds of the Fig. 5 runs (same starts and budget: comparable curves)
 
 
 PRESETS = {
@@ -81,41 +99,51 @@ PRESETS = {
         images=1200,
         cnn_epochs=2,
         cnn_lr=1e-3,
-        baseline=FNNStage(16, 10, 300, 2, 400, random_starts=2),
-        hybrid=FNNStage(8, 3, 200, 1, 200, random_starts=1),
+        baseline=FNNStage(16, 16, 300, 1, 400, random_starts=1),
+        hybrid=FNNStage(8, 3, 200, 1, 200),
         unseen=FNNStage(6, 2, 150, 1, 150),
         eval_steps=400,
         explain_images=3,
         occlusion_stride=4,
         timeline_steps=12,
+        aggregate_images=400,
+        aggregate_epochs=1,
+        fig5_seeds=2,
     ),
     "default": Preset(
         "default",
         images=12000,
-        cnn_epochs=10,
+        cnn_epochs=8,
         cnn_lr=1e-3,
-        baseline=FNNStage(24, 24, 1000, 2, 2000, random_starts=4),
-        hybrid=FNNStage(24, 16, 600, 2, 2000, random_starts=2),
+        baseline=FNNStage(24, 24, 1000, 1, 2000, random_starts=2),
+        hybrid=FNNStage(24, 16, 600, 1, 2000, random_starts=1),
         unseen=FNNStage(10, 4, 400, 1, 400),
         eval_steps=2000,
         explain_images=5,
         occlusion_stride=4,
         timeline_steps=50,
+        aggregate_images=4000,
+        aggregate_epochs=3,
     ),
     "paper": Preset(
         "paper",
         images=20000,
         cnn_epochs=40,
         cnn_lr=1e-4,
-        baseline=FNNStage(50, 200, 2000, 1, 2000, random_starts=3),
-        hybrid=FNNStage(50, 200, 2000, 1, 2000, random_starts=3),
+        baseline=FNNStage(50, 200, 2000, 1, 2000, random_starts=1),
+        hybrid=FNNStage(50, 200, 2000, 1, 2000, random_starts=1),
         unseen=FNNStage(50, 50, 2000, 1, 2000),
         eval_steps=2000,
         explain_images=5,
         occlusion_stride=1,
         timeline_steps=100,
+        aggregate_images=6000,
+        aggregate_epochs=10,
     ),
 }
+
+#: Seed offset of the aggregated data set's collection (other episodes than the scripted set's).
+AGGREGATE_SEED_OFFSET = 7919
 
 
 def _stage(log: Callable[[str], None], timings: dict[str, float], name: str) -> Callable[[], None]:
@@ -129,141 +157,57 @@ def _stage(log: Callable[[str], None], timings: dict[str, float], name: str) -> 
     return done
 
 
+@dataclass
+class _Run:
+    """What the stages of one demo share."""
+
+    out: Path
+    preset: Preset
+    seed: int
+    worlds: tuple[World, ...]
+    progress: bool
+    log: Callable[[str], None]
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def stage(self, name: str) -> Callable[[], None]:
+        return _stage(self.log, self.timings, name)
+
+
 def run_demo(
     out: str | Path,
     preset: Preset,
     *,
     seed: int = 0,
-    world: str = "train",
+    world: str | None = None,
     progress: bool = False,
     log: Callable[[str], None] = print,
 ) -> dict[str, Any]:
-    """Run every stage into ``out``; return the summary (also written to ``out/summary.json``)."""
-    from xfuzzy.vision.dataset import collect_dataset
-    from xfuzzy.vision.inference import DistanceEstimator, configure_allocator
-    from xfuzzy.vision.train import train_cnn
+    """Run every stage into ``out``; return the summary (also written to ``out/summary.json``).
 
-    configure_allocator()
+    ``world``: train in this world alone instead of the preset's ``train_worlds``.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out / "config.json", {"preset": asdict(preset), "seed": seed, "world": world})
-    timings: dict[str, float] = {}
-    train_world = load_world(world)
-
-    done = _stage(log, timings, "collect")
-    collect_dataset(train_world, preset.images, out / "dataset", seed=seed, overwrite=True, progress=progress)
-    done()
-    cnns: dict[str, Any] = {}
-    for kind in ("multitask", "regression"):
-        done = _stage(log, timings, f"train-cnn {kind}")
-        res = train_cnn(
-            out / "dataset",
-            kind,
-            out / f"cnn_{kind}",
-            seed=seed,
-            epochs=preset.cnn_epochs,
-            lr=preset.cnn_lr,
-            progress=progress,
-        )
-        cnns[kind] = res
-        done()
-
-    done = _stage(log, timings, "train-fnn lidar")
-    train_fnn(train_world, out / "baseline", config=preset.baseline.config(seed), seed=seed)
+    names = (world,) if world else preset.train_worlds
+    run = _Run(out, preset, seed, tuple(load_world(w) for w in names), progress, log)
+    write_json_atomic(out / "config.json", {"preset": asdict(preset), "seed": seed, "worlds": list(names)})
+    cnns0 = _collect_and_train_cnns(run)
+    done = run.stage("train-fnn lidar")
+    train_fnn(run.worlds, out / "baseline", config=preset.baseline.config(seed), seed=seed)
     baseline = load_bundle(out / "baseline" / "bundle", kind="tsk")
     done()
+    cnns = _aggregate(run, baseline, cnns0)
+    controllers = _train_hybrids(run, baseline, cnns)
+    evaluations, figures = _evaluate_all(run, controllers, cnns, cnns0)
+    curves, budgets = _generalisation(run, controllers)
 
-    controllers: dict[str, tuple[Any, Any]] = {"lidar FNN": (baseline, LidarInput())}
-    hybrids: dict[str, HybridController] = {}
-    for kind, trained in cnns.items():
-        done = _stage(log, timings, f"train-fnn cnn-{kind}")
-        net = trained.model
-        est = DistanceEstimator(net)
-        camera = net.camera
-        probe = HybridController(cnn=net, fnn=baseline, camera=camera)
-
-        def package(tsk: Any, net: Any = net, camera: Any = camera) -> HybridController:
-            return HybridController(cnn=net, fnn=tsk, camera=camera, selection="see training.json")
-
-        train_fnn(
-            train_world,
-            out / f"hybrid_{kind}",
-            config=preset.hybrid.config(seed),
-            source=probe.source(est),
-            seed=seed,
-            initial=baseline if preset.hybrid_from_baseline else None,
-            metadata={"initialised_from": "baseline/bundle (the lidar FNN)"} if preset.hybrid_from_baseline else None,
-            package=package,
-        )
-        hybrid = load_bundle(out / f"hybrid_{kind}" / "bundle", kind="hybrid")
-        hybrids[kind] = hybrid
-        controllers[f"hybrid FNN ({kind})"] = (hybrid.fnn, hybrid.source(DistanceEstimator(hybrid.cnn)))
-        done()
-
-    offline = {f"hybrid FNN ({kind})": offline_accuracy(trained.metrics) for kind, trained in cnns.items()}
-    initialised = {
-        label: ("the lidar FNN" if preset.hybrid_from_baseline and label != "lidar FNN" else None)
-        for label in controllers
-    }
-    done = _stage(log, timings, "evaluate")
-    evaluations = []
-    figures: list[tuple[str, str]] = []
-    for wname in (world, *UNSEEN):
-        w = load_world(wname)
-        first_runs = {}
-        for label, (tsk, source) in controllers.items():
-            cfg = EvalConfig(
-                max_steps=preset.eval_steps, held_out=preset.held_out_starts, held_out_seed=seed + HELD_OUT_SEED_OFFSET
-            )
-            summary, roll = evaluate(tsk, w, source, cfg)
-            summary["label"] = label
-            summary["initialised_from"] = initialised.get(label)
-            summary["identical_rules_to"] = [o for o, (t, _) in controllers.items() if o != label and t == tsk]
-            if label in offline:
-                summary["offline"] = offline[label]
-            slug = label.replace(" ", "_").replace("(", "").replace(")", "")
-            write_evaluation(summary, roll, w, out / "eval" / slug / wname, label)
-            evaluations.append(summary)
-            assert roll.poses is not None
-            first_runs[label] = roll.poses[: int(roll.steps[0, 0]) + 1, 0]
-        png = out / "eval" / f"compare_{wname}.png"
-        trajectory_figure(w, first_runs, png, title=f"three controllers in '{wname}' (first start pose)")
-        figures.append((str(png), f"lidar baseline vs hybrid controllers in '{wname}' (the paper's Figs. 4 and 6)"))
-    write_json_atomic(out / "eval" / "table.json", evaluations)
-    (out / "eval" / "table.md").write_text(evaluation_markdown(evaluations) + "\n" + on_policy_markdown(evaluations))
-    done()
-
-    done = _stage(log, timings, "generalisation (Fig. 5)")
-    unseen_world = load_world(UNSEEN[1])
-    curves: dict[str, list[float]] = {}
-    budgets: dict[str, str] = {}
-    for label, (tsk, source) in [
-        ("lidar FNN", controllers["lidar FNN"]),
-        ("hybrid FNN (multitask)", controllers["hybrid FNN (multitask)"]),
-    ]:
-        folder = out / "generalisation" / label.replace(" ", "_").replace("(", "").replace(")", "")
-        train_fnn(
-            unseen_world,
-            folder,
-            config=preset.unseen.config(seed),
-            source=source,
-            seed=seed,
-            initial=tsk,
-            metadata={"initialised_from": f"{label} trained in '{world}'"},
-        )
-        history = json.loads((folder / "history.json").read_text())
-        curves[f"{label} in '{unseen_world.name}'"] = history["s_metric"]
-        budgets[f"{label} in '{unseen_world.name}'"] = history["budget"]
-    write_json_atomic(out / "generalisation" / "s_metric.json", curves)
-    done()
-
-    done = _stage(log, timings, "explain")
+    done = run.stage("explain")
     from xfuzzy.explain_report import explain as explain_run
 
     report = explain_run(
         out,
         out / "report",
-        world=world,
+        world=names[0],
         n_images=preset.explain_images,
         stride=preset.occlusion_stride,
         timeline_steps=preset.timeline_steps,
@@ -276,13 +220,223 @@ def run_demo(
     summary = {
         "preset": preset.name,
         "seed": seed,
-        "timings_s": timings,
-        "total_s": round(sum(timings.values()), 1),
+        "train_worlds": list(names),
+        "timings_s": run.timings,
+        "total_s": round(sum(run.timings.values()), 1),
         "report": str(report),
         "evaluation": evaluations,
     }
     write_json_atomic(out / "summary.json", summary)
     return summary
+
+
+def _collect_and_train_cnns(run: _Run) -> dict[str, Any]:
+    """The scripted data set (in every training world, a share in random looks) and a CNN of each kind."""
+    from xfuzzy.vision.dataset import collect_dataset
+    from xfuzzy.vision.driving import CollectSettings
+    from xfuzzy.vision.train import train_cnn
+
+    p = run.preset
+    done = run.stage("collect")
+    settings = CollectSettings(appearance=p.appearance)
+    collect_dataset(run.worlds, p.images, run.out / "dataset", seed=run.seed, settings=settings, overwrite=True)
+    done()
+    cnns: dict[str, Any] = {}
+    for kind in KINDS:
+        done = run.stage(f"train-cnn {kind}")
+        folder = run.out / (f"cnn_{kind}_before_aggregation" if p.aggregate_images else f"cnn_{kind}")
+        cnns[kind] = train_cnn(
+            run.out / "dataset", kind, folder, seed=run.seed, epochs=p.cnn_epochs, lr=p.cnn_lr, progress=run.progress
+        )
+        done()
+    return cnns
+
+
+def _aggregate(run: _Run, baseline: Any, cnns0: dict[str, Any]) -> dict[str, Any]:
+    """Data aggregation: frames along the baseline's own trajectories (DAgger's first round with the
+    expert-like lidar controller driving), then each CNN fine-tuned on the scripted + aggregated data."""
+    if not run.preset.aggregate_images:
+        return cnns0
+    import tempfile
+
+    from xfuzzy.vision.dataset import collect_dataset, merge_datasets
+    from xfuzzy.vision.driving import CollectSettings, ControllerDriver
+    from xfuzzy.vision.train import train_cnn
+
+    p = run.preset
+    done = run.stage("collect along the baseline")
+    rest = 1.0 - p.aggregate_share
+    base = CollectSettings()
+    settings = CollectSettings(
+        follow=base.follow * rest,
+        restart=base.restart * rest,
+        drift=base.drift * rest,
+        controller=p.aggregate_share,
+        appearance=p.appearance,
+    )
+    driver = ControllerDriver(baseline, LidarInput(), "lidar FNN (baseline/bundle)")
+    collect_dataset(
+        run.worlds,
+        p.aggregate_images,
+        run.out / "dataset_aggregated",
+        seed=run.seed + AGGREGATE_SEED_OFFSET,
+        settings=settings,
+        drivers=[driver],
+        overwrite=True,
+    )
+    done()
+    cnns: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory(prefix="xfuzzy-aggregated-") as tmp:
+        merged = Path(tmp) / "dataset_all"
+        merge_datasets([run.out / "dataset", run.out / "dataset_aggregated"], merged)
+        for kind, before in cnns0.items():
+            done = run.stage(f"fine-tune cnn {kind}")
+            cnns[kind] = train_cnn(
+                merged,
+                kind,
+                run.out / f"cnn_{kind}",
+                seed=run.seed,
+                epochs=p.aggregate_epochs,
+                lr=p.cnn_lr,
+                progress=run.progress,
+                init=before.model,
+            )
+            done()
+    return cnns
+
+
+def _train_hybrids(run: _Run, baseline: Any, cnns: dict[str, Any]) -> dict[str, tuple[Any, Any]]:
+    """The hybrid FNNs, from scratch with each CNN in the loop (or seeded with the baseline)."""
+    from xfuzzy.vision.inference import DistanceEstimator
+
+    p = run.preset
+    controllers: dict[str, tuple[Any, Any]] = {"lidar FNN": (baseline, LidarInput())}
+    for kind, trained in cnns.items():
+        done = run.stage(f"train-fnn cnn-{kind}")
+        net = trained.model
+        probe = HybridController(cnn=net, fnn=baseline, camera=net.camera)
+
+        def package(tsk: Any, net: Any = net) -> HybridController:
+            return HybridController(cnn=net, fnn=tsk, camera=net.camera, selection="see training.json")
+
+        train_fnn(
+            run.worlds,
+            run.out / f"hybrid_{kind}",
+            config=p.hybrid.config(run.seed),
+            source=probe.source(DistanceEstimator(net)),
+            seed=run.seed,
+            initial=baseline if p.hybrid_from_baseline else None,
+            metadata={"initialised_from": "baseline/bundle (the lidar FNN)"} if p.hybrid_from_baseline else None,
+            package=package,
+        )
+        hybrid = load_bundle(run.out / f"hybrid_{kind}" / "bundle", kind="hybrid")
+        controllers[f"hybrid FNN ({kind})"] = (hybrid.fnn, hybrid.source(DistanceEstimator(hybrid.cnn)))
+        done()
+    return controllers
+
+
+def _slug(label: str) -> str:
+    return label.replace(" ", "_").replace("(", "").replace(")", "")
+
+
+def _evaluate_all(
+    run: _Run, controllers: dict[str, tuple[Any, Any]], cnns: dict[str, Any], cnns0: dict[str, Any]
+) -> tuple[list[dict[str, Any]], list[tuple[str, str]]]:
+    """Every controller in every training and unseen world, from the file's and held-out starts; the
+    hybrids' CNNs also measured on their own frames, beside the CNN before data aggregation."""
+    from xfuzzy.vision.inference import DistanceEstimator
+
+    p = run.preset
+    done = run.stage("evaluate")
+    offline = {f"hybrid FNN ({k})": offline_accuracy(t.metrics) for k, t in cnns.items()}
+    offline_before = {f"hybrid FNN ({k})": offline_accuracy(t.metrics) for k, t in cnns0.items() if cnns0 != cnns}
+    before = {f"hybrid FNN ({k})": DistanceEstimator(t.model) for k, t in cnns0.items() if cnns0 != cnns}
+    cameras = {f"hybrid FNN ({k})": t.model.camera for k, t in cnns.items()}
+    seeded = "the lidar FNN" if p.hybrid_from_baseline else None
+    evaluations: list[dict[str, Any]] = []
+    figures: list[tuple[str, str]] = []
+    trained_in = [w.name for w in run.worlds]
+    for wname in (*trained_in, *(u for u in UNSEEN if u not in trained_in)):
+        w = load_world(wname)
+        first_runs = {}
+        for label, (tsk, source) in controllers.items():
+            cfg = EvalConfig(
+                max_steps=p.eval_steps, held_out=p.held_out_starts, held_out_seed=run.seed + HELD_OUT_SEED_OFFSET
+            )
+            summary, roll = evaluate(tsk, w, source, cfg)
+            summary["label"] = label
+            summary["trained_in"] = trained_in
+            summary["initialised_from"] = seeded if label != "lidar FNN" else None
+            summary["identical_rules_to"] = [o for o, (t, _) in controllers.items() if o != label and t == tsk]
+            if label in offline:
+                summary["offline"] = offline[label]
+            if label in before:
+                summary["offline_before_aggregation"] = offline_before[label]
+                replay = replay_on_policy({"before_aggregation": before[label]}, w, cameras[label], roll)
+                summary["on_policy_replay"] = replay
+            write_evaluation(summary, roll, w, run.out / "eval" / _slug(label) / wname, label)
+            evaluations.append(summary)
+            assert roll.poses is not None
+            first_runs[label] = roll.poses[: int(roll.steps[0, 0]) + 1, 0]
+        png = run.out / "eval" / f"compare_{wname}.png"
+        trajectory_figure(w, first_runs, png, title=f"three controllers in '{wname}' (first start pose)")
+        figures.append((str(png), f"lidar baseline vs hybrid controllers in '{wname}' (the paper's Figs. 4 and 6)"))
+    write_json_atomic(run.out / "eval" / "table.json", evaluations)
+    (run.out / "eval" / "table.md").write_text(
+        evaluation_markdown(evaluations) + "\n" + on_policy_markdown(evaluations)
+    )
+    done()
+    return evaluations, figures
+
+
+def _generalisation(
+    run: _Run, controllers: dict[str, tuple[Any, Any]]
+) -> tuple[dict[str, list[float]], dict[str, str]]:
+    """The paper's Fig. 5: baseline and multi-task hybrid each trained on in an unseen world from its
+    own pretrained rules, over several optimiser seeds with the same starts and budget."""
+    done = run.stage("generalisation (Fig. 5)")
+    unseen_world = load_world(UNSEEN[1])
+    curves: dict[str, list[float]] = {}
+    budgets: dict[str, str] = {}
+    finals: dict[str, list[float]] = {}
+    for label in ("lidar FNN", "hybrid FNN (multitask)"):
+        tsk, source = controllers[label]
+        for i in range(run.preset.fig5_seeds):
+            folder = run.out / "generalisation" / _slug(label) / f"seed{run.seed + i}"
+            train_fnn(
+                unseen_world,
+                folder,
+                config=run.preset.unseen.config(run.seed),  # the same starts for every optimiser seed
+                source=source,
+                seed=run.seed + i,
+                initial=tsk,
+                metadata={"initialised_from": f"{label} trained in {'+'.join(w.name for w in run.worlds)}"},
+            )
+            history = json.loads((folder / "history.json").read_text())
+            key = f"{label} in '{unseen_world.name}' (optimiser seed {run.seed + i})"
+            curves[key] = history["s_metric"]
+            budgets[key] = history["budget"]
+            finals.setdefault(label, []).append(float(history["s_metric"][-1]))
+    write_json_atomic(run.out / "generalisation" / "s_metric.json", curves)
+    write_json_atomic(run.out / "generalisation" / "final_s_metric.json", finals)
+    (run.out / "generalisation" / "table.md").write_text(generalisation_markdown(finals, unseen_world.name))
+    done()
+    return curves, budgets
+
+
+def generalisation_markdown(finals: dict[str, list[float]], world: str) -> str:
+    """Final s-metric of the Fig. 5 runs per controller: mean, standard deviation, min and max over seeds."""
+    lines = [
+        f"| controller (trained on in '{world}') | seeds | final s-metric mean | sd | min | max |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for label, v in finals.items():
+        a = np.asarray(v, dtype=float)
+        lines.append(
+            f"| {label} | {len(a)} | {a.mean():.4f} | {a.std(ddof=1) if len(a) > 1 else 0.0:.4f} | "
+            f"{a.min():.4f} | {a.max():.4f} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def evaluation_markdown(evaluations: list[dict[str, Any]]) -> str:
@@ -301,6 +455,8 @@ def evaluation_markdown(evaluations: list[dict[str, Any]]) -> str:
         held = m.get("held_out_starts", 0)
         held_text = f" ({m.get('survived_held_out', 0)}/{held})" if held else ""
         notes = []
+        if m["world"] in (m.get("trained_in") or []):
+            notes.append("a training world (held-out starts in brackets)")
         if m.get("initialised_from"):
             notes.append(f"seeded from {m['initialised_from']}")
         if m.get("identical_rules_to"):
@@ -331,25 +487,30 @@ def offline_accuracy(metrics: dict[str, Any]) -> dict[str, list[float | None]]:
 
 
 def on_policy_markdown(evaluations: list[dict[str, Any]]) -> str:
-    """The CNN on the frames its own controller produced, per world and sector, beside its test split."""
+    """The CNN on the frames its own controller produced, per world and sector, beside its test split and,
+    after data aggregation, beside the CNN before it measured on the same frames (every 4th step)."""
     lines = [
         "| controller | world | steps | in/out agreement S1..S4 | in-range MAE S1..S4 (m) | "
-        "test split: agreement / MAE (m) |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "test split: agreement; MAE (m) | before aggregation, same frames: agreement; MAE (m) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
     ]
+
+    def nums(values: list[float | None], fmt: str) -> str:
+        return " / ".join("-" if v is None else format(v, fmt) for v in values)
+
+    def pair(acc: dict[str, Any] | None) -> str:
+        return f"{nums(acc['agreement'], '.3f')}; {nums(acc['in_range_mae'], '.3f')}" if acc else "-"
+
     for m in evaluations:
         p = m.get("on_policy")
         if not p:
             continue
-        off = m.get("offline") or {}
-
-        def nums(values: list[float | None], fmt: str) -> str:
-            return " / ".join("-" if v is None else format(v, fmt) for v in values)
-
-        ref = f"{nums(off['agreement'], '.3f')}; {nums(off['in_range_mae'], '.3f')}" if off else "-"
+        replay = m.get("on_policy_replay") or {}
+        before = replay.get("before_aggregation")
+        versus = f"{pair(before)} (after: {pair(replay.get('recorded'))})" if before else "-"
         lines.append(
             f"| {m.get('label', m['inputs'])} | {m['world']} | {p['steps']} | {nums(p['agreement'], '.3f')} | "
-            f"{nums(p['in_range_mae'], '.3f')} | {ref} |"
+            f"{nums(p['in_range_mae'], '.3f')} | {pair(m.get('offline'))} | {versus} |"
         )
     return "\n".join(lines) + "\n"
 

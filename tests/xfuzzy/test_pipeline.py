@@ -20,7 +20,8 @@ def demo(tmp_path_factory):
 
 def test_demo_writes_every_stage_and_the_report(demo):
     out, summary = demo
-    for folder in ["dataset", "cnn_multitask", "cnn_regression", "baseline", "hybrid_multitask", "hybrid_regression"]:
+    folders = ["dataset", "dataset_aggregated", "cnn_multitask", "cnn_regression", "cnn_multitask_before_aggregation"]
+    for folder in [*folders, "baseline", "hybrid_multitask", "hybrid_regression"]:
         assert (out / folder).is_dir(), folder
     assert load_bundle(out / "hybrid_multitask" / "bundle", kind="hybrid").cnn.cfg.multitask
     assert not load_bundle(out / "hybrid_regression" / "bundle", kind="hybrid").cnn.cfg.multitask
@@ -28,8 +29,9 @@ def test_demo_writes_every_stage_and_the_report(demo):
     assert {(m["label"], m["world"]) for m in table} == {
         (c, w)
         for c in ["lidar FNN", "hybrid FNN (multitask)", "hybrid FNN (regression)"]
-        for w in ["train", "unseen_l", "unseen_hex"]
+        for w in ["train", "train_cross", "unseen_l", "unseen_hex", "unseen_hex_green"]
     }
+    assert all(m["trained_in"] == ["train", "train_cross"] for m in table)
     assert all(m["inputs"].startswith("cnn") for m in table if m["label"].startswith("hybrid"))
     assert all("input_mae_vs_lidar" in m for m in table if m["label"].startswith("hybrid"))
     for m in table:  # the CNN measured on the frames its own controller produced
@@ -37,11 +39,26 @@ def test_demo_writes_every_stage_and_the_report(demo):
             p = m["on_policy"]
             assert p["steps"] == sum(r["steps"] for r in m["runs"])
             assert all(0.0 <= a <= 1.0 for a in p["agreement"]) and len(m["offline"]["agreement"]) == 4
+            # before and after data aggregation, both CNNs on the same replayed frames (every 4th step)
+            replay = m["on_policy_replay"]
+            assert replay["recorded"]["steps"] == replay["before_aggregation"]["steps"] > 0
+            assert replay["recorded"]["steps"] == sum(-(-r["steps"] // 4) for r in m["runs"])
         else:
             assert "on_policy" not in m
     assert "On-policy" in (out / "report" / "index.html").read_text()
     curves = json.loads((out / "generalisation" / "s_metric.json").read_text())
-    assert len(curves) == 2 and all(len(v) == PRESETS["quick"].unseen.generations + 1 for v in curves.values())
+    quick = PRESETS["quick"]
+    assert len(curves) == 2 * quick.fig5_seeds
+    assert all(len(v) == quick.unseen.generations + 1 for v in curves.values())
+    finals = json.loads((out / "generalisation" / "final_s_metric.json").read_text())
+    assert {k: len(v) for k, v in finals.items()} == {"lidar FNN": 2, "hybrid FNN (multitask)": 2}
+    # data aggregation: the baseline drove a share of the episodes; the CNN was fine-tuned from the first
+    agg = json.loads((out / "dataset_aggregated" / "manifest.json").read_text())
+    assert agg["counts"]["by_mode"]["controller"] > 0 and agg["drivers"][0]["name"].startswith("lidar FNN")
+    tuned = json.loads((out / "cnn_multitask" / "metrics.json").read_text())["settings"]
+    assert tuned["initialised_from"] is not None
+    base_manifest = json.loads((out / "dataset" / "manifest.json").read_text())
+    assert [w["name"] for w in base_manifest["worlds"]] == ["train", "train_cross"]
     html = (out / "report" / "index.html").read_text()
     for section in ["summary", "world", "cnn", "saliency", "faithfulness", "rules", "firing", "evaluation", "timeline"]:
         assert f'id="{section}"' in html, section

@@ -154,6 +154,42 @@ def on_policy_accuracy(estimate: np.ndarray, lidar: np.ndarray, max_range: float
     }
 
 
+def replay_on_policy(
+    estimators: dict[str, Any],
+    world: World,
+    camera: Any,
+    res: RolloutResult,
+    *,
+    every: int = 4,
+    max_range: float = 3.0,
+    batch: int = 256,
+) -> dict[str, Any]:
+    """Other CNNs measured on the frames one controller produced: every ``every``-th step of each
+    recorded run is rendered again at its pose and given to each estimator (images (N, H, W, 3) uint8
+    -> eq. 9 distances (N, 4)); each is compared with the lidar at the same pose
+    (:func:`on_policy_accuracy`). ``"recorded"`` is the controller's own CNN output on the same steps,
+    so the figures compare like with like (e.g. the CNN before and after data aggregation)."""
+    from sim2d.camera import Camera
+
+    assert res.poses is not None and res.truth is not None and res.sensor is not None
+    picks = [(t, k) for k in range(res.steps.shape[1]) for t in range(0, int(res.steps[0, k]), every)]
+    if not picks:
+        return {"every": every, "steps": 0}
+    t_idx, k_idx = (np.array(v) for v in zip(*picks, strict=True))
+    poses, truth = res.poses[t_idx, k_idx], res.truth[t_idx, k_idx]
+    cam = Camera(world, camera)
+    out: dict[str, Any] = {
+        "every": every,
+        "recorded": on_policy_accuracy(res.sensor[t_idx, k_idx], truth, max_range),
+    }
+    for name, estimate in estimators.items():
+        est = np.concatenate(
+            [np.asarray(estimate(cam.render(poses[i : i + batch])), float) for i in range(0, len(poses), batch)]
+        )
+        out[name] = on_policy_accuracy(est, truth, max_range)
+    return out
+
+
 def write_evaluation(summary: dict[str, Any], res: RolloutResult, world: World, out: str | Path, label: str) -> Path:
     """Write metrics.json, trajectory.json and a top-view PNG for one controller in one world."""
     out = Path(out)

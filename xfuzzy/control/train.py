@@ -25,8 +25,10 @@ f2n + f3n (smooth and close). The top candidates are driven again for a full epi
 pose of the world file and every random start training used (none of the held-out evaluation starts);
 the chosen controller is the first that survives them all and meets the
 interpretability targets on every start (factor 1), else the first that survives them all, else the
-one surviving longest on average. The s-metric is the hypervolume of the normalised objectives
-(bounds [0, 1], reference point 1.1 after the conversion to minimisation; ``xfuzzy.optim.indicators``).
+one with the largest mean of survival times interpretability factor (the pressured f1 training
+maximised; plain survival picked rule bases whose rules fire on a quarter of what they see). The
+s-metric is the hypervolume of the normalised objectives (bounds [0, 1], reference point 1.1 after
+the conversion to minimisation; ``xfuzzy.optim.indicators``).
 """
 
 from __future__ import annotations
@@ -144,6 +146,7 @@ def select_controller(
             "survived_all": bool(np.all(res.steps[r] >= config.verify_steps)),
             "meets_interpretability": bool(np.all(res.pressure[r] >= 1.0)),
             "coverage": res.coverage[r].tolist(),
+            "scaled_survival": (res.steps[r] / config.verify_steps * res.pressure[r]).tolist(),
             "swing_rate": res.swing_rate[r].tolist(),
             "mean_abs_change": res.mean_abs_change[r].tolist(),
             "normalised": res.mean_normalised[r].tolist(),
@@ -154,7 +157,10 @@ def select_controller(
         for c in checks:
             if wanted(c):
                 return c["archive_index"], checks
-    best = max(range(len(checks)), key=lambda r: (float(np.mean(checks[r]["steps"])), checks[r]["normalised"][2]))
+    # none survives every start: the most of survival and interpretability together (what training maximised)
+    best = max(
+        range(len(checks)), key=lambda r: (float(np.mean(checks[r]["scaled_survival"])), checks[r]["normalised"][2])
+    )
     return checks[best]["archive_index"], checks
 
 
@@ -281,7 +287,7 @@ def train_fnn(
         "selection_rule": "candidates: the archive, then the personal bests (indices past the archive); "
         "rank by f1, then f2n + f3n; first of the top candidates that survives a full "
         "episode from every start pose and meets the interpretability targets on each, else the first "
-        "that survives every start, else the longest-surviving",
+        "that survives every start, else the largest mean survival x interpretability factor",
     }
     write_json_atomic(out / "training.json", summary)
     return summary
