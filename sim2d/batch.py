@@ -128,6 +128,28 @@ class BatchSim:
         self.last = self._observe(self.space.contact & moving, self.last)
         return self.last
 
+    def subset(self, index: np.ndarray) -> BatchSim:
+        """The robots ``index`` (indices into this batch) as a batch of their own, in the same state.
+
+        Their poses, step counts, running flags and last observation are copied; they then step and
+        sense exactly as they would have here (robots do not interact, and a running robot touches
+        no wall, so its body carries no contact state to lose). A rollout shrinks its batch with this
+        as robots fail, so that the physics, the sensors and the camera work only on the running ones.
+        """
+        idx = np.asarray(index, dtype=np.intp).reshape(-1)
+        sub = BatchSim.__new__(BatchSim)
+        sub.world, sub.config, sub.sensors = self.world, self.config, self.sensors
+        sub._camera = self._camera
+        sub.space = RobotSpace(self.world, self.poses[idx], self.config.robot)
+        sub.alive = self.alive[idx].copy()
+        sub.steps = self.steps[idx].copy()
+        sub.poses = sub.space.state()
+        last = self.last
+        lidar = LidarReading(last.lidar.ranges[idx], last.lidar.sectors[idx], last.lidar.in_range[idx])
+        failure = Failure(last.failure.collision[idx], last.failure.lost_wall[idx])
+        sub.last = Observation(sub.poses, lidar, last.aux[idx], failure, sub.alive.copy(), sub.steps.copy())
+        return sub
+
     def render(self) -> np.ndarray:
         """Camera images of every robot at its current pose, (N, H, W, 3) uint8."""
         return self.camera.render(self.poses)

@@ -117,3 +117,20 @@ def test_numba_and_numpy_casters_give_the_same_trajectories():
             runs.append(np.array(rows))
         np.testing.assert_array_equal(runs[0], runs[1])
         assert not runs[0][-1, -8:].all()  # some failed on the way
+
+
+def test_a_subset_steps_as_it_would_in_the_full_batch():
+    world = load_world("train")
+    sim = BatchSim(world, start_poses(world, 6))
+    steer = np.linspace(-1.5, 1.5, 6)
+    for _ in range(20):
+        sim.step(steer)
+    keep = np.array([4, 1, 5])
+    sub = sim.subset(keep)
+    assert np.array_equal(sub.poses, sim.poses[keep])
+    assert np.array_equal(sub.last.lidar.ranges, sim.last.lidar.ranges[keep])
+    for _ in range(30):
+        a, b = sim.step(steer), sub.step(steer[keep])
+        assert np.array_equal(b.poses, a.poses[keep])
+        assert np.array_equal(b.lidar.sectors, a.lidar.sectors[keep]) and np.array_equal(b.aux, a.aux[keep])
+        assert np.array_equal(b.alive, a.alive[keep]) and np.array_equal(b.failure.any, a.failure.any[keep])

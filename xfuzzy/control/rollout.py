@@ -150,26 +150,65 @@ def rollout(
     measures = EpisodeMeasures(p * k, cfg.pressure.coverage_eps)
     obs = sim.last
     traj, ins, raw_ins, truth, steers = [obs.poses.copy()], [], [], [], []
+    # Once at most half the robots of the batch still run (and nothing is recorded), the batch shrinks
+    # to the running ones (BatchSim.subset; ``act`` holds their indices in the full batch, ``ctl`` their
+    # rule bases, one per robot): physics, sensors, camera and rules then work on those alone, with the
+    # same numbers. The accumulators keep the full batch; robots that left it have stopped running.
+    n = p * k
+    act = np.arange(n)
+    ctl = swarm
+    aux, alive = obs.aux.copy(), obs.alive.copy()
+    collision, lost_wall = obs.failure.collision.copy(), obs.failure.lost_wall.copy()
+    steer_all, strongest_all = np.zeros(n), np.zeros(n)
     for _ in range(cfg.max_steps):
         running = obs.alive
-        if not running.any():
+        live = int(np.count_nonzero(running))
+        if not live:
             break
-        x = source(sim, obs, running)  # (P*K, 4)
+        if not record and len(act) >= 8 and 2 * live <= len(act):
+            collision[act], lost_wall[act] = obs.failure.collision, obs.failure.lost_wall  # final for those leaving
+            aux, alive = aux.copy(), alive.copy()
+            keep = np.flatnonzero(running)
+            sim, act = sim.subset(keep), act[keep]
+            obs, running = sim.last, sim.last.alive
+            owner = act // k
+            ctl = TSK(
+                swarm.centres[owner],
+                swarm.widths[owner],
+                swarm.consequents[owner],
+                swarm.input_names,
+                swarm.output_name,
+                swarm.shoulders,
+                swarm.input_range,
+            )
+        x = source(sim, obs, running)  # (robots in the batch, 4)
         if not np.all(np.isfinite(x[running])):
             raise ValueError(f"input source '{source.name}' returned non-finite distances")
         x = np.where(running[:, None], x, 0.0)
-        out, strongest = swarm.output_and_strongest(x.reshape(p, k, -1))
-        steer = np.asarray(out).reshape(p * k)
+        if len(act) == n:
+            out, strongest = swarm.output_and_strongest(x.reshape(p, k, -1))
+            steer = np.asarray(out).reshape(n)
+            strongest = np.asarray(strongest).reshape(n)
+        else:
+            out, strongest = ctl.output_and_strongest(x[:, None, :])
+            steer_all[act], strongest_all[act] = np.asarray(out)[:, 0], np.asarray(strongest)[:, 0]
+            steer, strongest = steer_all, strongest_all
         if record:  # the lidar at the pose the inputs were read at (not after the step)
             truth.append(obs.lidar.left.copy())
-        obs = sim.step(np.where(running, steer, 0.0))
-        acc.add(obs.aux, obs.alive)  # a step counts when the robot is still running after it
-        measures.add(steer, np.asarray(strongest).reshape(p * k), obs.alive)  # so does its decision
+        obs = sim.step(np.where(running, steer if len(act) == n else steer[act], 0.0))
+        if len(act) == n:
+            aux, alive = obs.aux, obs.alive
+        else:  # robots that left the batch keep their last readings and stay stopped
+            aux[act], alive[:] = obs.aux, False
+            alive[act] = obs.alive
+        acc.add(aux, alive)  # a step counts when the robot is still running after it
+        measures.add(steer, strongest, alive)  # so does its decision
         if record:
             traj.append(obs.poses.copy())
             raw_ins.append(x)
             ins.append(swarm.clamp_inputs(x))
             steers.append(steer)
+    collision[act], lost_wall[act] = obs.failure.collision, obs.failure.lost_wall
     raw = acc.raw().reshape(p, k, 3)
     cov, swing, change = (
         v.reshape(p, k) for v in (measures.coverage(), measures.swing_rate(), measures.mean_abs_change())
@@ -178,8 +217,8 @@ def rollout(
         raw=raw,
         normalised=normalise(raw, cfg.max_steps, cfg.objectives),
         steps=acc.steps.reshape(p, k),
-        collision=obs.failure.collision.reshape(p, k),
-        lost_wall=obs.failure.lost_wall.reshape(p, k),
+        collision=collision.reshape(p, k),
+        lost_wall=lost_wall.reshape(p, k),
         coverage=cov,
         swing_rate=swing,
         mean_abs_change=change,

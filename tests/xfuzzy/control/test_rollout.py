@@ -82,3 +82,15 @@ def test_recorded_truth_is_the_lidar_at_the_pose_the_inputs_were_read_at():
     assert res.sensor is not None and res.truth is not None and len(res.truth) == len(res.sensor) > 5
     alive = np.arange(len(res.sensor))[:, None] < res.steps.reshape(1, -1)
     np.testing.assert_array_equal(res.sensor[alive], res.truth[alive])
+
+
+def test_shrinking_batch_gives_the_full_batch_results():
+    # record=True keeps the full batch every step; without it the batch shrinks to the running robots
+    world = load_world("train")
+    swarm = _swarm(7, 16)
+    cfg = RolloutConfig(max_steps=400, n_starts=1, random_starts=3)
+    fields = ("raw", "normalised", "steps", "collision", "lost_wall", "coverage", "swing_rate", "mean_abs_change")
+    shrunk, full = rollout(swarm, world, config=cfg), rollout(swarm, world, config=cfg, record=True)
+    assert len(np.unique(full.steps)) > 3  # robots fail at many different steps: the batch shrinks often
+    for f in (*fields, "pressure"):
+        assert np.array_equal(getattr(shrunk, f), getattr(full, f)), f
