@@ -16,7 +16,8 @@ from sim2d import CameraConfig
 from xfuzzy.bundle import save_bundle
 from xfuzzy.control.hybrid import HybridController
 from xfuzzy.fuzzy.tsk import TSK
-from xfuzzy.vision.dataset import load_dataset, merge_datasets
+from xfuzzy.vision.aggregate import merge_datasets
+from xfuzzy.vision.dataset import load_dataset
 from xfuzzy.vision.models import CNNConfig, DistanceCNN
 
 
@@ -43,8 +44,20 @@ def test_collect_along_controllers_then_fine_tune_on_both(tmp_path: Path) -> Non
 
     # the 64 x 64 default camera for the scripted data; drivers: the lidar TSK and the hybrid
     args = ["--world", "train", "--world", "train_cross", "--appearance", "0.5", "--seed", "1"]
-    r = xfuzzy("collect", *small, *args, "--out", tmp_path / "agg", "--controller", tmp_path / "tsk",
-               "--controller", tmp_path / "hybrid", "--controller-share", "1", cwd=tmp_path)
+    r = xfuzzy(
+        "collect",
+        *small,
+        *args,
+        "--out",
+        tmp_path / "agg",
+        "--controller",
+        tmp_path / "tsk",
+        "--controller",
+        tmp_path / "hybrid",
+        "--controller-share",
+        "1",
+        cwd=tmp_path,
+    )
     assert r.returncode == 0, r.stderr
     agg = load_dataset(tmp_path / "agg")
     names = [d["name"] for d in agg.manifest["drivers"]]
@@ -64,14 +77,36 @@ def test_collect_along_controllers_then_fine_tune_on_both(tmp_path: Path) -> Non
     np.testing.assert_array_equal(both.driver[60:], agg.driver)  # the drivers keep their indices
 
     out = tmp_path / "tuned"
-    r = xfuzzy("train-cnn", "--dataset", tmp_path / "base", "--dataset", tmp_path / "agg", "--epochs", "1",
-               "--quiet", "--out", out, cwd=tmp_path)
+    r = xfuzzy(
+        "train-cnn",
+        "--dataset",
+        tmp_path / "base",
+        "--dataset",
+        tmp_path / "agg",
+        "--epochs",
+        "1",
+        "--quiet",
+        "--out",
+        out,
+        cwd=tmp_path,
+    )
     assert r.returncode == 0, r.stderr
     first = json.loads((out / "metrics.json").read_text())
     assert first["settings"]["initialised_from"] is None
     assert first["settings"]["dataset_sha256"] == merged["content_sha256"]
-    r = xfuzzy("train-cnn", "--dataset", tmp_path / "agg", "--epochs", "1", "--quiet", "--init", out,
-               "--out", tmp_path / "tuned2", cwd=tmp_path)
+    r = xfuzzy(
+        "train-cnn",
+        "--dataset",
+        tmp_path / "agg",
+        "--epochs",
+        "1",
+        "--quiet",
+        "--init",
+        out,
+        "--out",
+        tmp_path / "tuned2",
+        cwd=tmp_path,
+    )
     assert r.returncode == 0, r.stderr
     again = json.loads((tmp_path / "tuned2" / "metrics.json").read_text())
     assert again["settings"]["initialised_from"] and again["settings"]["initialised_from"] != first["settings"].get(

@@ -263,7 +263,7 @@ def _share(name: str) -> Callable[[str], float]:
 def cmd_train_cnn(args: argparse.Namespace) -> int:
     import tempfile
 
-    from xfuzzy.vision.dataset import merge_datasets
+    from xfuzzy.vision.aggregate import merge_datasets
     from xfuzzy.vision.inference import configure_allocator
     from xfuzzy.vision.train import describe, train_cnn
 

@@ -259,7 +259,8 @@ def _aggregate(run: _Run, baseline: Any, cnns0: dict[str, Any]) -> dict[str, Any
         return cnns0
     import tempfile
 
-    from xfuzzy.vision.dataset import collect_dataset, merge_datasets
+    from xfuzzy.vision.aggregate import merge_datasets
+    from xfuzzy.vision.dataset import collect_dataset
     from xfuzzy.vision.driving import CollectSettings, ControllerDriver
     from xfuzzy.vision.train import train_cnn
 

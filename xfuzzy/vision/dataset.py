@@ -55,7 +55,7 @@ from sim2d.appearance import LOOK_FIELDS, Look
 from sim2d.config import CameraConfig, FailureConfig, SimConfig
 from sim2d.world import World, load_world
 from xfuzzy.bundle import BundleError, load_tensors, save_tensors_atomic, write_json_atomic
-from xfuzzy.vision.driving import MODES, CollectSettings, Driver, collect_part
+from xfuzzy.vision.driving import MODES, CollectSettings, Driver, as_worlds, collect_part
 
 __all__ = [
     "ARRAYS",
@@ -67,7 +67,6 @@ __all__ = [
     "DatasetError",
     "collect_dataset",
     "load_dataset",
-    "merge_datasets",
 ]
 
 FORMAT: Final = "xfuzzy-cnn-dataset"
@@ -144,7 +143,7 @@ def _world_sha256(world: World) -> str:
     return hashlib.sha256(json.dumps(world.to_dict(), sort_keys=True).encode()).hexdigest()
 
 
-def _content_sha256(arrays: Mapping[str, np.ndarray]) -> str:
+def content_sha256(arrays: Mapping[str, np.ndarray]) -> str:
     h = hashlib.sha256()
     for key in (*ARRAYS, *(k for k in EXTRA_ARRAYS if k in arrays)):
         h.update(key.encode())
@@ -177,7 +176,7 @@ def _balance(in_range: np.ndarray) -> dict[str, float]:
     return {name: round(float(v), 4) for name, v in zip(SECTORS, frac, strict=True)}
 
 
-def _summary(arrays: Mapping[str, np.ndarray]) -> dict[str, Any]:
+def summary(arrays: Mapping[str, np.ndarray]) -> dict[str, Any]:
     split, mode = arrays["split"], arrays["mode"]
     by_split = {}
     for i, name in enumerate(SPLITS):
@@ -210,7 +209,7 @@ def _summary(arrays: Mapping[str, np.ndarray]) -> dict[str, Any]:
     }
 
 
-def _sample_grid(arrays: Mapping[str, np.ndarray], path: Path, seed: int, count: int = 32) -> None:
+def sample_grid(arrays: Mapping[str, np.ndarray], path: Path, seed: int, count: int = 32) -> None:
     from sim2d.plots import frame_grid  # matplotlib only when a picture is drawn
 
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2,)))
@@ -238,19 +237,6 @@ def _identity(
         "camera": dataclasses.asdict(camera),
         "format_version": FORMAT_VERSION,
     }
-
-
-def _as_worlds(world: World | str | Sequence[World | str]) -> tuple[World, ...]:
-    items = [world] if isinstance(world, World | str) else list(world)
-    worlds = tuple(w if isinstance(w, World) else load_world(w) for w in items)
-    if not worlds:
-        raise ValueError("world: expected at least one world")
-    for w in worlds:
-        if len(w.segments) == 0:
-            raise ValueError(f"world {w.name!r}: has no walls to follow")
-    if len({w.name for w in worlds}) != len(worlds):
-        raise ValueError(f"world: expected distinct worlds, got {[w.name for w in worlds]}")
-    return worlds
 
 
 def collect_dataset(
@@ -296,13 +282,33 @@ def collect_dataset(
     drivers = tuple(drivers)
     s.validate(len(drivers))
     cam = camera or CameraConfig()
-    worlds = _as_worlds(world)
-    w = worlds[0]
+    worlds = as_worlds(world)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ValueError(f"out_dir: {out} exists and is not a folder")
     parts_dir = out / PARTS
     identity = _identity(worlds, int(seed), s, cam, drivers)
+    finished = _prepare_folder(out, identity, n, resume=resume, overwrite=overwrite)
+    if finished is not None:
+        return finished
+
+    chunks = _collect_parts(worlds, n, parts_dir, int(seed), s, cam, drivers, resume, progress, on_part)
+    arrays = {k: np.concatenate([c[k] for c in chunks])[:n] for k in chunks[0]}
+    arrays["split"] = _assign_splits(arrays["episode"], s.split, int(seed))
+    save_tensors_atomic(out / DATA, arrays)
+    sample_grid(arrays, out / SAMPLES, int(seed))
+    manifest = _manifest(worlds, identity, s, cam, arrays)
+    write_json_atomic(out / MANIFEST, manifest)
+    if not keep_parts:
+        shutil.rmtree(parts_dir, ignore_errors=True)
+    return manifest
+
+
+def _prepare_folder(
+    out: Path, identity: dict[str, Any], n: int, *, resume: bool, overwrite: bool
+) -> dict[str, Any] | None:
+    """Make ``out`` ready for the parts (the manifest of a finished identical data set: nothing to do)."""
+    parts_dir = out / PARTS
     if out.is_dir() and any(out.iterdir()):
         ours = {MANIFEST, DATA, SAMPLES, PARTS}
         if overwrite:
@@ -325,7 +331,22 @@ def collect_dataset(
             raise ValueError(f"resume: {parts_dir} was collected with other settings, seed or world")
     else:
         write_json_atomic(id_path, identity)
+    return None
 
+
+def _collect_parts(
+    worlds: tuple[World, ...],
+    n: int,
+    parts_dir: Path,
+    seed: int,
+    s: CollectSettings,
+    cam: CameraConfig,
+    drivers: tuple[Driver, ...],
+    resume: bool,
+    progress: bool,
+    on_part: ProgressCallback | None,
+) -> list[dict[str, np.ndarray]]:
+    """Drive (or, resuming, reload) parts until ``n`` frames are recorded; part ``i`` in world ``i mod W``."""
     chunks: list[dict[str, np.ndarray]] = []
     have = 0
     bar = tqdm(total=n, desc="collect", unit="frame", disable=not progress)
@@ -335,7 +356,7 @@ def collect_dataset(
             path = parts_dir / f"part-{part:05d}.safetensors"
             chunk = load_tensors(path) if (resume and path.is_file()) else None
             if chunk is None:
-                chunk = collect_part(worlds[part % len(worlds)], part, int(seed), s, cam, drivers)
+                chunk = collect_part(worlds[part % len(worlds)], part, seed, s, cam, drivers)
                 chunk["world_index"] = np.full(len(chunk["images"]), part % len(worlds), dtype=np.uint8)
                 save_tensors_atomic(path, chunk)
             chunks.append(chunk)
@@ -349,12 +370,18 @@ def collect_dataset(
                 raise ValueError("collect: episodes end before recording anything; check the world and settings")
     finally:
         bar.close()
+    return chunks
 
-    arrays = {k: np.concatenate([c[k] for c in chunks])[:n] for k in chunks[0]}
-    arrays["split"] = _assign_splits(arrays["episode"], s.split, int(seed))
-    save_tensors_atomic(out / DATA, arrays)
-    _sample_grid(arrays, out / SAMPLES, int(seed))
-    manifest = {
+
+def _manifest(
+    worlds: tuple[World, ...],
+    identity: dict[str, Any],
+    s: CollectSettings,
+    cam: CameraConfig,
+    arrays: Mapping[str, np.ndarray],
+) -> dict[str, Any]:
+    w = worlds[0]
+    return {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "world": {"name": w.name, "source": w.source, "sha256": identity["world_sha256"]},
@@ -366,8 +393,8 @@ def collect_dataset(
             "ranges": s.ranges.to_dict(),
             "world_own": {x.name: Look.of(x, cam).to_array().tolist() for x in worlds},
         },
-        "seed": int(seed),
-        "n": n,
+        "seed": identity["seed"],
+        "n": len(arrays["images"]),
         "identity": identity,
         "camera": dataclasses.asdict(cam),
         "lidar": {
@@ -385,13 +412,9 @@ def collect_dataset(
             k: {"dtype": dt, "shape": list(arrays[k].shape), "meaning": meaning}
             for k, (dt, meaning) in {**ARRAYS, **EXTRA_ARRAYS}.items()
         },
-        **_summary(arrays),
-        "content_sha256": _content_sha256(arrays),
+        **summary(arrays),
+        "content_sha256": content_sha256(arrays),
     }
-    write_json_atomic(out / MANIFEST, manifest)
-    if not keep_parts:
-        shutil.rmtree(parts_dir, ignore_errors=True)
-    return manifest
 
 
 def load_dataset(folder: Path | str) -> Dataset:
@@ -463,76 +486,3 @@ def _v1_look(manifest: dict[str, Any]) -> np.ndarray:
         return Look.of(load_world(manifest["world"]["name"]), cam).to_array()
     except Exception:  # a world that is not shipped: the look is unknown
         return np.full(len(LOOK_FIELDS), np.nan, dtype=np.float32)
-
-
-def merge_datasets(folders: Sequence[Path | str], out_dir: Path | str, *, overwrite: bool = False) -> dict[str, Any]:
-    """One data set of several (data aggregation): every frame keeps its split, episodes are numbered
-    anew, worlds and drivers are listed once; the camera and the lidar must be the same. Returns the
-    manifest written to ``out_dir``."""
-    if len(folders) < 1:
-        raise ValueError("merge: expected at least one data set folder")
-    sets = [load_dataset(f) for f in folders]
-    first = sets[0].manifest
-    for f, d in zip(folders, sets, strict=True):
-        if d.manifest["camera"] != first["camera"] or d.manifest.get("lidar") != first.get("lidar"):
-            raise ValueError(f"merge: {f} was recorded with another camera or lidar than {folders[0]}")
-    out = Path(out_dir)
-    if out.is_dir() and any(out.iterdir()):
-        if not overwrite:
-            raise ValueError(f"out_dir: {out} is not empty; pass overwrite=True to replace")
-        if not {p.name for p in out.iterdir()} <= {MANIFEST, DATA, SAMPLES}:
-            raise ValueError(f"out_dir: {out} holds files that are not a data set's; refusing to overwrite")
-    worlds: list[dict[str, Any]] = []
-    drivers: list[dict[str, Any]] = []
-    parts: list[dict[str, np.ndarray]] = []
-    offset = 0
-    for d in sets:
-        w_map = []
-        for w in d.manifest.get("worlds") or [d.manifest["world"]]:
-            if w not in worlds:
-                worlds.append(w)
-            w_map.append(worlds.index(w))
-        d_map = []
-        for x in d.manifest.get("drivers") or []:
-            if x not in drivers:
-                drivers.append(x)
-            d_map.append(drivers.index(x))
-        arrays = {k: getattr(d, k) for k in (*ARRAYS, *EXTRA_ARRAYS)}
-        _, episode = np.unique(arrays["episode"], return_inverse=True)
-        arrays["episode"] = (episode + offset).astype(np.int64)
-        offset += int(episode.max()) + 1 if len(episode) else 0
-        arrays["world_index"] = np.asarray(w_map, np.uint8)[arrays["world_index"]]
-        arrays["driver"] = np.where(
-            arrays["driver"] >= 0, np.asarray([*d_map, -1], np.int16)[arrays["driver"]], -1
-        ).astype(np.int16)
-        parts.append(arrays)
-    merged = {k: np.concatenate([a[k] for a in parts]) for k in parts[0]}
-    out.mkdir(parents=True, exist_ok=True)
-    save_tensors_atomic(out / DATA, merged)
-    _sample_grid(merged, out / SAMPLES, int(first["seed"]))
-    kept: dict[str, Any] = {
-        k: first[k] for k in ("format", "camera", "lidar", "failure", "splits", "seed") if k in first
-    }
-    manifest: dict[str, Any] = {
-        **kept,
-        "modes": list(MODES),
-        "format_version": FORMAT_VERSION,
-        "world": worlds[0],
-        "worlds": worlds,
-        "drivers": drivers,
-        "n": len(merged["images"]),
-        "merged_from": [
-            {"folder": str(f), "content_sha256": d.manifest.get("content_sha256"), "frames": len(d)}
-            for f, d in zip(folders, sets, strict=True)
-        ],
-        "split": {"by": "episode", "kept": "every frame keeps the split of its source data set"},
-        "files": {"data": DATA, "samples": SAMPLES},
-        "arrays": {
-            k: {"dtype": dt, "shape": list(merged[k].shape), "meaning": meaning}
-            for k, (dt, meaning) in {**ARRAYS, **EXTRA_ARRAYS}.items()
-        },
-        **_summary(merged),
-        "content_sha256": _content_sha256(merged),
-    }
-    write_json_atomic(out / MANIFEST, manifest)
-    return manifest

@@ -35,7 +35,7 @@ from sim2d.batch import BatchSim
 from sim2d.camera import Camera
 from sim2d.config import CameraConfig, FailureConfig, SimConfig
 from sim2d.follower import scripted_steer
-from sim2d.world import World
+from sim2d.world import World, load_world
 
 MODES: Final = ("follow", "restart", "drift", "controller")
 
@@ -49,6 +49,20 @@ class Driver(Protocol):
     def __call__(self, sim: BatchSim, obs: Observation, running: np.ndarray) -> np.ndarray:
         """Steering commands (N,) rad/s for the robots of ``sim`` (rows not ``running``: anything)."""
         ...
+
+
+def as_worlds(world: World | str | Sequence[World | str]) -> tuple[World, ...]:
+    """One or several worlds (objects or shipped names) as a tuple of distinct worlds with walls."""
+    items = [world] if isinstance(world, World | str) else list(world)
+    worlds = tuple(w if isinstance(w, World) else load_world(w) for w in items)
+    if not worlds:
+        raise ValueError("world: expected at least one world")
+    for w in worlds:
+        if len(w.segments) == 0:
+            raise ValueError(f"world {w.name!r}: has no walls to follow")
+    if len({w.name for w in worlds}) != len(worlds):
+        raise ValueError(f"world: expected distinct worlds, got {[w.name for w in worlds]}")
+    return worlds
 
 
 class _View:
