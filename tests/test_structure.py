@@ -25,7 +25,6 @@ MAX_FUNCTION_LINES = 80
 #: Files over 500 lines on 2026-12-15 (path -> lines then), to be split by the engineers editing them.
 FILE_ALLOW: dict[str, int] = {
     "xfuzzy/cli.py": 696,
-    "xfuzzy/modelcard.py": 954,
     "xfuzzy/pipeline.py": 522,
     "xfuzzy/vision/dataset.py": 538,
     "xfuzzy/vision/train.py": 602,
@@ -39,7 +38,6 @@ FUNCTION_ALLOW: dict[str, int] = {
     "xfuzzy/cli.py:build_parser": 155,
     "xfuzzy/control/train.py:train_fnn": 127,
     "xfuzzy/fuzzy/export.py:from_fll": 102,
-    "xfuzzy/modelcard.py:_evaluation": 107,
     "xfuzzy/vision/dataset.py:collect_dataset": 139,
     "xfuzzy/vision/train.py:train_cnn": 252,
 }
