@@ -42,6 +42,7 @@ from sim2d.world import load_world
 from xfuzzy.bundle import load_bundle, load_tensors
 from xfuzzy.explain.attribution import METHODS, explain_methods, parse_methods
 from xfuzzy.explain.groundtruth import (
+    DIAGNOSTIC_KINDS,
     KINDS,
     METRICS,
     SECTORS,
@@ -157,7 +158,8 @@ def evaluate_world(
         "in_range_sectors": int(masks["in_view"].sum()),
         "sectors_with_mask": int(masks["has_mask"].sum()),
         "mask_share_of_pixels": {
-            k: float(masks[k][masks["has_mask"]][:, ~sky].mean()) if masks["has_mask"].any() else None for k in KINDS
+            k: float(masks[k][masks["has_mask"]][:, ~sky].mean()) if masks["has_mask"].any() else None
+            for k in (*KINDS, *DIAGNOSTIC_KINDS)
         },
         "classifier_says_in_range_where_masked": (
             float(predicted_in[masks["has_mask"]].mean()) if predicted_in is not None else None
@@ -166,7 +168,7 @@ def evaluate_world(
         "methods": {},
         "baselines": {},
     }
-    for kind in KINDS:
+    for kind in (*KINDS, *DIAGNOSTIC_KINDS):
         base = baseline_scores(masks[kind], masks["has_mask"], sky, seed=seed)
         for b, sc in base.items():
             result["baselines"].setdefault(b, {})[kind] = summary_of(sc)
@@ -215,7 +217,21 @@ def markdown(report: Mapping[str, Any]) -> str:
         for b in ("random", "uniform"):
             vals = [cell(w["baselines"][b][k]["all"][met]) for k in KINDS for met in METRICS]
             lines.append(f"| *{b} map* | – | {' | '.join(vals)} | {'1.0x' if b == 'random' else ''} | | |")
-        lines.append("")
+        regions = (*KINDS, *DIAGNOSTIC_KINDS)
+        lines += [
+            "",
+            "Where the relevance goes (relevance mass accuracy; `top`: the band around the wall's top edge "
+            "in the evidence columns, `columns`: the evidence columns' whole height; uniform = the region's "
+            "share of the pixels):",
+            "",
+            "| method | head | " + " | ".join(regions) + " |",
+            "|---|---|" + "---|" * len(regions),
+        ]
+        for m, heads in w["methods"].items():
+            for h, kinds in heads.items():
+                lines.append(f"| {m} | {h} | " + " | ".join(cell(kinds[k]["all"]["mass"]) for k in regions) + " |")
+        uni = " | ".join(cell(w["baselines"]["uniform"][k]["all"]["mass"]) for k in regions)
+        lines += [f"| *uniform map* | – | {uni} |", ""]
     if rand:
         r = report["randomisation"]
         lines += [
@@ -331,6 +347,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--frames", type=int, default=200, help="frames per world")
     p.add_argument("--methods", default="all", help="comma-separated methods (default all)")
     p.add_argument("--randomisation-frames", type=int, default=24, help="frames of the randomisation test (0: skip)")
+    p.add_argument(
+        "--randomisation-from",
+        type=Path,
+        default=None,
+        help="take the randomisation test from an earlier saliency_groundtruth.json (same model, frames, seed)",
+    )
     p.add_argument("--batch", type=int, default=25, help="frames per explanation call")
     p.add_argument("--figure-frames", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
@@ -369,7 +391,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             maps_figure(args.out / f"maps_{h}{suffix}.png", fr, maps, masks, h, picks)
         if first is None:
             first = (maps, masks, sky)
-    if args.randomisation_frames > 0 and first is not None:
+    if args.randomisation_from is not None:
+        earlier = json.loads(args.randomisation_from.read_text(encoding="utf-8"))
+        if earlier.get("model") != report["model"] or "randomisation" not in earlier:
+            raise SystemExit(f"--randomisation-from {args.randomisation_from}: no randomisation test of this model")
+        report["randomisation"] = {**earlier["randomisation"], "from": str(args.randomisation_from)}
+        randomisation_figure(args.out / "randomisation.png", report["randomisation"])
+    elif args.randomisation_frames > 0 and first is not None:
         maps, _, sky = first
         k = min(args.randomisation_frames, len(worlds[0].images))
         print(f"randomisation test on {k} frames of {worlds[0].world}", flush=True)

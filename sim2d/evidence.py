@@ -56,6 +56,9 @@ class EvidenceMasks:
     Attributes:
         face: (N, K, H, W) bool, the wall pixels of the evidence columns.
         foot: (N, K, H, W) bool, the foot band of the evidence columns.
+        top: (N, K, H, W) bool, the band of the same height around the wall's top edge (the skyline):
+            not evidence of the distance by itself (wall heights differ), a diagnostic of what a
+            network reads.
         columns: (N, K, W) bool, the evidence columns.
         in_range: (N, K) bool, the lidar's in-range flag of each sector.
         in_view: (N, K) bool, at least one in-range beam's hit point lies in the camera's horizontal
@@ -68,6 +71,7 @@ class EvidenceMasks:
 
     face: np.ndarray
     foot: np.ndarray
+    top: np.ndarray
     columns: np.ndarray
     in_range: np.ndarray
     in_view: np.ndarray
@@ -185,11 +189,13 @@ def evidence_masks(
     top, foot = cols["top"][:, None, :], cols["foot"][:, None, :]  # (N, 1, W)
     wall_rows = (centres[None, :, None] >= top) & (centres[None, :, None] < foot) & hit_col[:, None, :]
     band = (np.abs(centres[None, :, None] - foot) < foot_band) & hit_col[:, None, :]
+    top_band = (np.abs(centres[None, :, None] - top) < foot_band) & hit_col[:, None, :]
     face = columns[:, :, None, :] & wall_rows[:, None, :, :]
     foot_mask = columns[:, :, None, :] & band[:, None, :, :]
     return EvidenceMasks(
         face=face,
         foot=foot_mask,
+        top=columns[:, :, None, :] & top_band[:, None, :, :],
         columns=columns,
         in_range=in_range,
         in_view=in_view,

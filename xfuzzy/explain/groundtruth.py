@@ -43,6 +43,9 @@ SECTORS: Final = ("S1", "S2", "S3", "S4")
 METRICS: Final = ("mass", "rank", "pointing")
 #: Mask kinds: the wall face and the foot band.
 KINDS: Final = ("face", "foot")
+#: Diagnostic regions (not evidence by themselves): the band around the wall's top edge in the
+#: evidence columns, and the evidence columns' whole height below the sky rows.
+DIAGNOSTIC_KINDS: Final = ("top", "columns")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -78,20 +81,19 @@ def frame_masks(
     *,
     foot_band: float = FOOT_BAND,
 ) -> dict[str, np.ndarray]:
-    """``face``, ``foot`` (N, 4, H, W) bool and ``has_mask``, ``in_view`` (N, 4) of frames at ``poses``."""
+    """``face``, ``foot``, ``top``, ``columns`` (N, 4, H, W) bool and ``has_mask``, ``in_view`` (N, 4)
+    of frames at ``poses`` (``columns``: every row of the evidence columns)."""
     poses = np.atleast_2d(np.asarray(poses, dtype=float))
     n, h, w = len(poses), camera.height, camera.width
     idx = np.zeros(n, dtype=np.int64) if world_index is None else np.asarray(world_index, dtype=np.int64)
-    out = {
-        "face": np.zeros((n, 4, h, w), dtype=bool),
-        "foot": np.zeros((n, 4, h, w), dtype=bool),
-        "has_mask": np.zeros((n, 4), dtype=bool),
-        "in_view": np.zeros((n, 4), dtype=bool),
-    }
+    out = {k: np.zeros((n, 4, h, w), dtype=bool) for k in ("face", "foot", "top", "columns")}
+    out["has_mask"] = np.zeros((n, 4), dtype=bool)
+    out["in_view"] = np.zeros((n, 4), dtype=bool)
     for i in np.unique(idx):
         sel = np.flatnonzero(idx == i)
         m = evidence_masks(worlds[int(i)], poses[sel], camera, LidarConfig(), foot_band=foot_band)
-        out["face"][sel], out["foot"][sel] = m.face, m.foot
+        out["face"][sel], out["foot"][sel], out["top"][sel] = m.face, m.foot, m.top
+        out["columns"][sel] = np.broadcast_to(m.columns[:, :, None, :], m.face.shape)
         out["has_mask"][sel], out["in_view"][sel] = m.has_mask, m.in_view
     return out
 
@@ -100,7 +102,7 @@ def write_masks(folder: Path | str, *, foot_band: float = FOOT_BAND, chunk: int 
     """Compute the evidence masks of every frame of a data set folder and write ``masks.safetensors``.
 
     Reads ``manifest.json`` (camera, world or worlds) and the ``poses`` (and, format 2, ``world``)
-    arrays of ``data.safetensors``; writes ``face`` and ``foot`` bit-packed along the image width
+    arrays of ``data.safetensors``; writes ``face``, ``foot`` and ``top`` bit-packed along the image width
     (``np.packbits(..., axis=-1)``, (N, 4, H, ceil(W / 8)) uint8), ``has_mask`` and ``in_view``
     (N, 4) bool. Returns the file's path. :func:`load_masks` unpacks them.
     """
@@ -111,12 +113,12 @@ def write_masks(folder: Path | str, *, foot_band: float = FOOT_BAND, chunk: int 
     poses = arrays["poses"]
     world_index = arrays.get("world")
     worlds = dataset_worlds(manifest)
-    parts: dict[str, list[np.ndarray]] = {"face": [], "foot": [], "has_mask": [], "in_view": []}
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("face", "foot", "top", "has_mask", "in_view")}
     for s in range(0, len(poses), chunk):
         wi = None if world_index is None else world_index[s : s + chunk]
         m = frame_masks(worlds, poses[s : s + chunk], camera, wi, foot_band=foot_band)
-        parts["face"].append(np.packbits(m["face"], axis=-1))
-        parts["foot"].append(np.packbits(m["foot"], axis=-1))
+        for k in ("face", "foot", "top"):
+            parts[k].append(np.packbits(m[k], axis=-1))
         parts["has_mask"].append(m["has_mask"])
         parts["in_view"].append(m["in_view"])
     tensors = {k: np.concatenate(v) for k, v in parts.items()}
@@ -133,7 +135,7 @@ def write_masks(folder: Path | str, *, foot_band: float = FOOT_BAND, chunk: int 
 
 
 def load_masks(folder: Path | str) -> dict[str, np.ndarray]:
-    """Read ``masks.safetensors`` of a data set folder: ``face``, ``foot`` (N, 4, H, W) bool,
+    """Read ``masks.safetensors`` of a data set folder: ``face``, ``foot``, ``top`` (N, 4, H, W) bool,
     ``has_mask``, ``in_view`` (N, 4) bool."""
     import safetensors
 
@@ -145,8 +147,7 @@ def load_masks(folder: Path | str) -> dict[str, np.ndarray]:
     width = int(meta["width"])
     t = load_tensors(path)
     return {
-        "face": np.unpackbits(t["face"], axis=-1, count=width).astype(bool),
-        "foot": np.unpackbits(t["foot"], axis=-1, count=width).astype(bool),
+        **{k: np.unpackbits(t[k], axis=-1, count=width).astype(bool) for k in ("face", "foot", "top")},
         "has_mask": t["has_mask"].astype(bool),
         "in_view": t["in_view"].astype(bool),
     }

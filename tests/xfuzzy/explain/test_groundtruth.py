@@ -110,6 +110,10 @@ def test_masks_match_the_cameras_own_pixels(scene: tuple[World, np.ndarray]) -> 
         n, r, c = np.nonzero(boundary)
         assert m.foot[n, k, r, c].all() and m.foot[n, k, r + 1, c].all()
         assert not (m.foot[:, k] & ~in_cols).any()
+        # The top band holds the wall/sky boundary (row r sky, row r + 1 wall) of the same columns.
+        sky_above = (idx[:, :-1] == 0) & wall[:, 1:] & in_cols[:, 1:]
+        n, r, c = np.nonzero(sky_above)
+        assert len(n) and m.top[n, k, r, c].all() and m.top[n, k, r + 1, c].all()
 
 
 def test_in_range_sectors_in_view_have_masks_and_the_others_none(scene: tuple[World, np.ndarray]) -> None:
@@ -169,7 +173,7 @@ def test_write_masks_stores_the_masks_of_the_stored_poses(
     assert path == tmp_path / "ds" / MASKS
     back = load_masks(tmp_path / "ds")
     direct = frame_masks([world], poses[:12], CameraConfig())
-    for key in ("face", "foot", "has_mask", "in_view"):
+    for key in ("face", "foot", "top", "has_mask", "in_view"):
         np.testing.assert_array_equal(back[key], direct[key])
 
 
