@@ -19,6 +19,7 @@ plugins:
   - mkdocs-jupyter:
       execute: false  # the notebooks come executed from tools/notebooks.py
       include_source: true
+      custom_mathjax_url: "data:text/javascript,"  # no MathJax fetched (the tutorials have no maths): works offline
       include: ["tutorials/*.ipynb", "tutorials/*.py"]
       remove_tag_config:
         remove_input_tags: [setup]

@@ -23,6 +23,7 @@ import shutil
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tools"))
@@ -130,17 +131,18 @@ def stage(notebooks: Path | None = None, src: Path = SRC) -> Path:
     return src
 
 
-def mkdocs(src: Path = SRC, site: Path = SITE, *, strict: bool = True) -> Path:
+def mkdocs(src: Path = SRC, site: Path = SITE, *, strict: bool = True, **overrides: Any) -> Path:
     """Build the staged pages in ``src`` into ``site`` with mkdocs.yml; return the site's index.html.
 
-    With ``strict`` a warning (a broken link or cross-reference, a page left out of the nav, a docstring
-    mkdocstrings cannot read) fails the build: ``mkdocs.exceptions.Abort``.
+    With ``strict`` a warning (a broken link or cross-reference, a nav entry without its page, a docstring
+    mkdocstrings cannot read) fails the build: ``mkdocs.exceptions.Abort``. ``overrides``: mkdocs.yml
+    settings to replace (``nav=...``).
     """
     os.environ.setdefault("NO_MKDOCS_2_WARNING", "1")
     from mkdocs.commands.build import build as mkdocs_build
     from mkdocs.config import load_config
 
-    config = load_config(str(ROOT / "mkdocs.yml"), docs_dir=str(src), site_dir=str(site), strict=strict)
+    config = load_config(str(ROOT / "mkdocs.yml"), docs_dir=str(src), site_dir=str(site), strict=strict, **overrides)
     config.plugins.on_startup(command="build", dirty=False)
     try:
         mkdocs_build(config)
@@ -161,6 +163,7 @@ def main() -> int:
     from mkdocs.exceptions import Abort
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("traitlets").setLevel(logging.ERROR)  # nbconvert's notes on images without alt text
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--notebooks", default="runs/notebooks", help="folder of the executed notebooks")

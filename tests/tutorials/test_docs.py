@@ -4,7 +4,6 @@ or cross-reference fails it."""
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -19,13 +18,9 @@ import build_docs  # noqa: E402
 from griffe_doctest import fence_doctests  # noqa: E402
 
 
-def test_the_site_builds_strict_in_under_a_minute(executed, tmp_path):
-    notebooks, _, _ = executed
-    t0 = time.perf_counter()
-    index = build_docs.build(notebooks, src=tmp_path / "src", site=tmp_path / "site")
-    seconds = time.perf_counter() - t0
+def test_the_site_builds_strict_in_under_a_minute(site):
+    site, seconds = site
     assert seconds < 60, f"docs build took {seconds:.1f} s"
-    site = index.parent
     for page in ("index", "method", "architecture", "formats", "benchmarks", "api/xfuzzy", "api/sim2d"):
         assert (site / f"{page}.html").is_file(), page
     assert "Deviations from the paper" in (site / "method.html").read_text()
@@ -41,14 +36,17 @@ def test_the_site_builds_strict_in_under_a_minute(executed, tmp_path):
     assert (site / "search" / "search_index.json").is_file()
 
 
-def test_a_broken_link_or_cross_reference_fails_the_build(tmp_path):
+def test_a_broken_link_or_cross_reference_fails_the_build(tmp_path, caplog):
     from mkdocs.exceptions import Abort
 
-    src = build_docs.stage(None, tmp_path / "src")
-    with (src / "index.md").open("a") as f:
-        f.write("\n[a page that is not there](nowhere.md) and [an object][xfuzzy.no_such_thing]\n")
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "index.md").write_text("# Home\n\n[a missing page](nowhere.md), [an object][xfuzzy.no_such_thing]\n")
+    build_docs.mkdocs(src, tmp_path / "ok", nav=[{"Home": "index.md"}], strict=False)  # builds, with warnings
     with pytest.raises(Abort):
-        build_docs.mkdocs(src, tmp_path / "site")
+        build_docs.mkdocs(src, tmp_path / "site", nav=[{"Home": "index.md"}])
+    said = " ".join(r.getMessage() for r in caplog.records if r.levelname == "WARNING")
+    assert "nowhere.md" in said and "xfuzzy.no_such_thing" in said
 
 
 def test_doctests_in_docstrings_become_code_blocks():
