@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import shutil
+import importlib.util
 import sys
 import time
 from pathlib import Path
@@ -48,17 +48,13 @@ def site(executed, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, floa
     return index.parent, time.perf_counter() - t0
 
 
-BROWSER_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--no-first-run"]
+def _reports_conftest():
+    spec = importlib.util.spec_from_file_location("_reports_conftest", ROOT / "tests" / "reports" / "conftest.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
-@pytest.fixture(scope="session")
-def chromium():
-    """Debian's chromium driven by playwright (never a downloaded browser); skipped where absent."""
-    exe = shutil.which("chromium")
-    if exe is None:
-        pytest.skip("Debian's chromium is not installed (make test installs it where apt-get works)")
-    sync_api = pytest.importorskip("playwright.sync_api")
-    with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=exe, args=BROWSER_ARGS)
-        yield b
-        b.close()
+#: The report tests' Chromium (Debian's, driven by playwright; skipped where absent), shared, not copied.
+browser = _reports_conftest().browser

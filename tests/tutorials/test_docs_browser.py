@@ -26,8 +26,8 @@ def served(site):
     server.shutdown()
 
 
-def _open(chromium, url):
-    page = chromium.new_page()
+def _open(browser, url):
+    page = browser.new_page()
     errors: list[str] = []
     page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     page.on("pageerror", lambda e: errors.append(str(e)))
@@ -39,8 +39,8 @@ def _open(chromium, url):
 @pytest.mark.parametrize(
     "path", ["index.html", "tutorials/t1_world_and_sensors.html", "api/xfuzzy.html", "method.html", "formats.html"]
 )
-def test_pages_open_without_console_errors(chromium, served, path):
-    page, errors = _open(chromium, f"{served}/{path}")
+def test_pages_open_without_console_errors(browser, served, path):
+    page, errors = _open(browser, f"{served}/{path}")
     page.wait_for_timeout(300)
     assert "xfuzzy" in page.title()
     if path.startswith("tutorials/"):
@@ -50,8 +50,8 @@ def test_pages_open_without_console_errors(chromium, served, path):
     assert errors == [], errors
 
 
-def test_search_finds_a_function(chromium, served):
-    page, errors = _open(chromium, f"{served}/index.html")
+def test_search_finds_a_function(browser, served):
+    page, errors = _open(browser, f"{served}/index.html")
     page.fill("input.md-search__input", "write_model_card")  # the header's search box (desktop width)
     page.wait_for_selector(".md-search-result__item", timeout=10_000)
     assert "write_model_card" in page.inner_text(".md-search-result")
