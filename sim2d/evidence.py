@@ -90,6 +90,78 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return np.asarray((a + np.pi) % (2 * np.pi) - np.pi)
 
 
+def _lidar_hits(world: World, poses: np.ndarray, lid: LidarConfig, n_beams: int) -> tuple[np.ndarray, np.ndarray]:
+    """Ranges (N, B) of the first ``n_beams`` beams (the lidar's own caster) and the segment each hits."""
+    angles = lid.beam_angles[:n_beams]
+    ranges = cast_beams(poses, angles, world.segments, lid.max_range)
+    dirs = rotated_directions(poses[:, 2], angles)
+    _, seg = cast_rays(np.repeat(poses[:, :2], n_beams, axis=0), None, world.segments, lid.max_range, dirs=dirs)
+    return ranges, seg.reshape(len(poses), n_beams)
+
+
+def _cell_beams(
+    cam: Camera, cols: dict[str, np.ndarray], poses: np.ndarray, lid: LidarConfig, ranges: np.ndarray, seg: np.ndarray
+) -> np.ndarray:
+    """Rule 1: per column (N, W), the in-range beam whose cell holds the wall point the column shows
+    (on that beam's wall, or as far as its hit), else -1."""
+    n_beams = ranges.shape[1]
+    beam_in = np.isfinite(ranges)
+    origin, heading = poses[:, :2], poses[:, 2]
+    ray = cols["aim"][:, None] + cam.col_angles[None, :]  # (N, W) world angle of each column ray
+    hit_col = np.isfinite(cols["distance"])
+    safe = np.where(hit_col, cols["distance"], 0.0)
+    qx = cols["xy"][:, 0:1] + safe * np.cos(ray) - origin[:, 0:1]
+    qy = cols["xy"][:, 1:2] + safe * np.sin(ray) - origin[:, 1:2]
+    rel = _wrap(np.arctan2(qy, qx) - heading[:, None])  # bearing from the lidar, left of the heading
+    q_range = np.hypot(qx, qy)
+    cell = np.floor((lid.fov / 2 - rel) / (lid.fov / lid.n_beams)).astype(np.int64)
+    ok = hit_col & (cell >= 0) & (cell < n_beams) & (q_range <= lid.max_range)
+    cell = np.clip(cell, 0, n_beams - 1)
+    ok &= np.take_along_axis(beam_in, cell, axis=1)
+    cell_range = np.take_along_axis(np.where(beam_in, ranges, np.inf), cell, axis=1)
+    same = cols["segment"] == np.take_along_axis(seg, cell, axis=1)
+    ok &= same | (np.abs(q_range - cell_range) <= _SAME_POINT_TOL * cell_range)
+    return np.where(ok, cell, -1)
+
+
+def _projected_hits(
+    cam: Camera, cols: dict[str, np.ndarray], poses: np.ndarray, angles: np.ndarray, ranges: np.ndarray, seg: np.ndarray
+) -> dict[str, np.ndarray]:
+    """Rule 2: each beam's hit point in the image, (N, B) each: continuous column ``u``, ``foot`` and
+    ``top`` rows (NaN out of range or behind), ``inside`` the view, the ``column`` it falls in and
+    whether that column shows it (``visible``)."""
+    cfg = cam.cfg
+    beam_in = np.isfinite(ranges)
+    world_beam = poses[:, 2:3] + angles[None, :]
+    r = np.where(beam_in, ranges, 0.0)
+    px = poses[:, 0:1] + r * np.cos(world_beam) - cols["xy"][:, 0:1]
+    py = poses[:, 1:2] + r * np.sin(world_beam) - cols["xy"][:, 1:2]
+    phi = _wrap(np.arctan2(py, px) - cols["aim"][:, None])  # (N, B) angle left of the aim
+    with np.errstate(invalid="ignore", divide="ignore"):
+        depth = np.hypot(px, py) * np.cos(phi)
+        front = beam_in & (np.abs(phi) < min(cfg.fov / 2, math.pi / 2 - 1e-9)) & (depth > 0)
+        u = np.where(front, cfg.width / 2 - cam.f * np.tan(phi), np.nan)
+        foot = np.where(front, cam.cy + cam.f * cfg.mount_height / depth, np.nan)
+        above = np.where(seg >= 0, cam.wall_top_height[np.maximum(seg, 0)], 0.0)
+        top = np.where(front, cam.cy - cam.f * above / depth, np.nan)
+    col = np.floor(np.nan_to_num(u, nan=-1.0)).astype(np.int64)
+    inside = front & (col >= 0) & (col < cfg.width)
+    col = np.clip(col, 0, cfg.width - 1)
+    reach = np.take_along_axis(cols["distance"] * cam.col_cos[None, :], col, axis=1)  # the column's depth
+    col_seg = np.take_along_axis(cols["segment"], col, axis=1)
+    visible = inside & ((col_seg == seg) | (np.abs(reach - depth) <= _SAME_POINT_TOL * depth))
+    return {"u": u, "foot": foot, "top": top, "inside": inside, "column": col, "visible": visible}
+
+
+def _row_bands(cols: dict[str, np.ndarray], height: int, band: float) -> tuple[np.ndarray, ...]:
+    """(N, H, W) wall rows, foot band and top band of every column's wall."""
+    centres = np.arange(height)[None, :, None] + 0.5
+    top, foot = cols["top"][:, None, :], cols["foot"][:, None, :]  # (N, 1, W)
+    hit = np.isfinite(cols["distance"])[:, None, :]
+    wall = (centres >= top) & (centres < foot) & hit
+    return wall, (np.abs(centres - foot) < band) & hit, (np.abs(centres - top) < band) & hit
+
+
 def evidence_masks(
     world: World,
     poses: np.ndarray,
@@ -116,91 +188,38 @@ def evidence_masks(
     if not foot_band > 0:
         raise ValueError(f"foot_band: expected a positive number of pixels, got {foot_band}")
     poses = np.atleast_2d(np.asarray(poses, dtype=float))
-    n = len(poses)
+    n, w = len(poses), cam_cfg.width
     cam = Camera(world, cam_cfg)
-    h, w = cam_cfg.height, cam_cfg.width
     edges = np.asarray(lid.sector_edges[: sectors + 1])
     n_beams = int(edges[-1])
-    beam_angles = lid.beam_angles[:n_beams]
-    step = lid.fov / lid.n_beams
     beam_sector = np.searchsorted(edges, np.arange(n_beams), side="right") - 1  # (B,)
-
-    ranges = cast_beams(poses, beam_angles, world.segments, lid.max_range)  # (N, B), the lidar's own
-    dirs = rotated_directions(poses[:, 2], beam_angles)
-    _, beam_seg = cast_rays(np.repeat(poses[:, :2], n_beams, axis=0), None, world.segments, lid.max_range, dirs=dirs)
-    beam_seg = beam_seg.reshape(n, n_beams)  # (N, B) the wall each beam hits (for its top edge)
+    ranges, seg = _lidar_hits(world, poses, lid, n_beams)
     beam_in = np.isfinite(ranges)
     in_range = np.stack([beam_in[:, edges[k] : edges[k + 1]].any(axis=1) for k in range(sectors)], axis=1)
-
     cols = cam.wall_columns(poses)  # (N, W) each, aim (N,), xy (N, 2)
-    lens, aim = cols["xy"], cols["aim"]
-    origin, heading = poses[:, :2], poses[:, 2]
 
-    # Rule 1: the wall point each column shows, by bearing from the lidar, falls in an in-range beam's cell.
-    ray = aim[:, None] + cam.col_angles[None, :]  # (N, W) world angle of each column ray
-    dist = cols["distance"]
-    hit_col = np.isfinite(dist)
-    safe = np.where(hit_col, dist, 0.0)
-    qx = lens[:, 0:1] + safe * np.cos(ray)
-    qy = lens[:, 1:2] + safe * np.sin(ray)
-    rel = _wrap(np.arctan2(qy - origin[:, 1:2], qx - origin[:, 0:1]) - heading[:, None])  # (N, W)
-    q_range = np.hypot(qx - origin[:, 0:1], qy - origin[:, 1:2])
-    cell = np.floor((lid.fov / 2 - rel) / step).astype(np.int64)  # beam index whose cell holds q
-    ok = hit_col & (cell >= 0) & (cell < n_beams) & (q_range <= lid.max_range)
-    cell_c = np.clip(cell, 0, n_beams - 1)
-    ok &= np.take_along_axis(beam_in, cell_c, axis=1)
-    # ... and shows that beam's wall (same segment) or a point as far as the beam's hit (corners).
-    cell_range = np.take_along_axis(np.where(beam_in, ranges, np.inf), cell_c, axis=1)
-    same = cols["segment"] == np.take_along_axis(beam_seg, cell_c, axis=1)
-    ok &= same | (np.abs(q_range - cell_range) <= _SAME_POINT_TOL * cell_range)
     columns = np.zeros((n, sectors, w), dtype=bool)
-    rows_n, cols_w = np.nonzero(ok)
-    columns[rows_n, beam_sector[cell_c[rows_n, cols_w]], cols_w] = True
-
-    # Rule 2: each in-range beam's hit point, projected into the image.
-    world_beam = heading[:, None] + beam_angles[None, :]  # (N, B)
-    r = np.where(beam_in, ranges, 0.0)
-    px = origin[:, 0:1] + r * np.cos(world_beam) - lens[:, 0:1]
-    py = origin[:, 1:2] + r * np.sin(world_beam) - lens[:, 1:2]
-    phi = _wrap(np.arctan2(py, px) - aim[:, None])  # (N, B) angle left of the aim
-    seen_dist = np.hypot(px, py)
-    half_fov = cam_cfg.fov / 2
-    with np.errstate(invalid="ignore", divide="ignore"):
-        depth = seen_dist * np.cos(phi)
-        u = w / 2 - cam.f * np.tan(phi)
-        front = beam_in & (np.abs(phi) < min(half_fov, math.pi / 2 - 1e-9)) & (depth > 0)
-        u = np.where(front, u, np.nan)
-        foot_row = np.where(front, cam.cy + cam.f * cam_cfg.mount_height / depth, np.nan)
-        above = np.where(beam_seg >= 0, cam.wall_top_height[np.maximum(beam_seg, 0)], 0.0)
-        top_row = np.where(front, cam.cy - cam.f * above / depth, np.nan)
-    col_idx = np.floor(np.nan_to_num(u, nan=-1.0)).astype(np.int64)
-    inside = front & (col_idx >= 0) & (col_idx < w)
-    col_c = np.clip(col_idx, 0, w - 1)
-    reach = np.take_along_axis(dist * cam.col_cos[None, :], col_c, axis=1)  # the column's depth
-    col_seg = np.take_along_axis(cols["segment"], col_c, axis=1)
-    visible = inside & ((col_seg == beam_seg) | (np.abs(reach - depth) <= _SAME_POINT_TOL * depth))
-    bn, bb = np.nonzero(visible)
-    columns[bn, beam_sector[bb], col_c[bn, bb]] = True
+    cell = _cell_beams(cam, cols, poses, lid, ranges, seg)
+    fn, fw = np.nonzero(cell >= 0)
+    columns[fn, beam_sector[cell[fn, fw]], fw] = True
+    hits = _projected_hits(cam, cols, poses, lid.beam_angles[:n_beams], ranges, seg)
+    bn, bb = np.nonzero(hits["visible"])
+    columns[bn, beam_sector[bb], hits["column"][bn, bb]] = True
     in_view = np.zeros((n, sectors), dtype=bool)
-    np.logical_or.at(in_view, (np.nonzero(inside)[0], beam_sector[np.nonzero(inside)[1]]), True)
+    vn, vb = np.nonzero(hits["inside"])
+    in_view[vn, beam_sector[vb]] = True
 
-    # Rows of each evidence column: the camera's wall rows and the foot band.
-    centres = np.arange(h) + 0.5
-    top, foot = cols["top"][:, None, :], cols["foot"][:, None, :]  # (N, 1, W)
-    wall_rows = (centres[None, :, None] >= top) & (centres[None, :, None] < foot) & hit_col[:, None, :]
-    band = (np.abs(centres[None, :, None] - foot) < foot_band) & hit_col[:, None, :]
-    top_band = (np.abs(centres[None, :, None] - top) < foot_band) & hit_col[:, None, :]
-    face = columns[:, :, None, :] & wall_rows[:, None, :, :]
-    foot_mask = columns[:, :, None, :] & band[:, None, :, :]
+    wall, foot, top = _row_bands(cols, cam_cfg.height, foot_band)
+    sel = columns[:, :, None, :]
     return EvidenceMasks(
-        face=face,
-        foot=foot_mask,
-        top=columns[:, :, None, :] & top_band[:, None, :, :],
+        face=sel & wall[:, None],
+        foot=sel & foot[:, None],
+        top=sel & top[:, None],
         columns=columns,
         in_range=in_range,
         in_view=in_view,
         ranges=ranges,
-        hit_columns=u,
-        hit_foot=foot_row,
-        hit_top=top_row,
+        hit_columns=hits["u"],
+        hit_foot=hits["foot"],
+        hit_top=hits["top"],
     )
