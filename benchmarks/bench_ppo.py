@@ -33,7 +33,6 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-import xfuzzy.control.rollout as rollout_module
 from sim2d import BatchSim, SimConfig, World, load_world
 from sim2d.env import WallFollowEnv
 from xfuzzy.bundle import load_bundle
@@ -49,14 +48,26 @@ EVAL_STEPS = 2000
 HELD_OUT = 4
 
 
-class CountingSim(BatchSim):
-    """A BatchSim that counts the robot-steps of robots still running (patched into the rollouts)."""
+class StepCounter:
+    """Counts the robot-steps of robots still running in every BatchSim while active (the rollouts' batches
+    and the smaller batches they shrink to, :meth:`sim2d.BatchSim.subset`)."""
 
-    count = 0
+    def __init__(self) -> None:
+        self.count = 0
+        self._step = BatchSim.step
 
-    def step(self, steer: np.ndarray) -> Any:
-        CountingSim.count += int(np.count_nonzero(self.last.alive))
-        return super().step(steer)
+    def __enter__(self) -> StepCounter:
+        step = self._step
+
+        def counting(sim: BatchSim, steer: np.ndarray) -> Any:
+            self.count += int(np.count_nonzero(sim.last.alive))
+            return step(sim, steer)
+
+        BatchSim.step = counting  # type: ignore[method-assign]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        BatchSim.step = self._step  # type: ignore[method-assign]
 
 
 class LidarSectorsEnv(WallFollowEnv):
@@ -154,6 +165,7 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=8, help="copies of the env PPO collects from")
     ap.add_argument("--threads", type=int, default=1, help="torch threads for PPO")
     ap.add_argument("--out", default="runs/bench_ppo")
+    ap.add_argument("--count-only", action="store_true", help="train the fuzzy controller and count, no PPO")
     args = ap.parse_args()
 
     import torch
@@ -166,14 +178,14 @@ def main() -> None:
     world = load_world("train")
     stage = PRESETS["default"].baseline
 
-    rollout_module.BatchSim = CountingSim  # type: ignore[misc]
-    try:
+    with StepCounter() as counter:
         t0 = time.perf_counter()
         train_fnn(world, out / "fnn", config=stage.config(args.seed), seed=args.seed)
         fnn_seconds = time.perf_counter() - t0
-    finally:
-        rollout_module.BatchSim = BatchSim  # type: ignore[misc]
-    fnn_steps = CountingSim.count
+    fnn_steps = counter.count
+    if args.count_only:
+        print(f"MO-VBPSO: {fnn_steps:,} robot-steps simulated, {fnn_seconds:.0f} s")
+        return
     upper = stage.particles * (stage.generations + 1) * (stage.starts + stage.random_starts) * stage.steps
     print(
         f"MO-VBPSO: {fnn_steps:,} robot-steps simulated (budget at most {upper:,} + verification), {fnn_seconds:.0f} s"
