@@ -3,8 +3,9 @@
     python benchmarks/seeds_table.py runs/demo runs/demo_s1 runs/demo_s2
 
 Per controller and world: survival over every start (file + held-out) and over the held-out starts
-alone, distance along the wall, coverage(0.1), worst-run swing rate; mean +- standard deviation over
-the runs given (population std), and the lowest seed's survival.
+alone, distance along the wall, coverage(0.1), worst-run swing rate, the CNN's on-policy in/out
+agreement on its worst sector; mean +- standard deviation over the runs given (population std), and
+the lowest seed's survival.
 """
 
 from __future__ import annotations
@@ -27,8 +28,8 @@ def main(folders: list[str]) -> str:
         f"Over seeds {', '.join(map(str, seeds))} of the whole default pipeline (mean +- std; worst seed):",
         "",
         "| controller | world | survived, all starts | worst seed | survived, held out | along wall (m) | "
-        "coverage 0.1 | swings (worst run) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "coverage 0.1 | swings (worst run) | on-policy agreement (worst sector) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
 
     def ms(values: list[float], fmt: str) -> str:
@@ -40,9 +41,10 @@ def main(folders: list[str]) -> str:
         along = [m["mean"]["distance_along_wall"] for m in ms_]
         cov = [m["interpretability"]["coverage"]["0.1"] for m in ms_]
         swing = [m["interpretability"]["swing_rate_max"] for m in ms_]
+        agree = [min(m["on_policy"]["agreement"]) for m in ms_ if m.get("on_policy")]
         out.append(
             f"| {label} | {world} | {ms(surv, '.0%')} | {min(surv):.0%} | {ms(held, '.0%') if held else '-'} | "
-            f"{ms(along, '.1f')} | {ms(cov, '.2f')} | {ms(swing, '.1%')} |"
+            f"{ms(along, '.1f')} | {ms(cov, '.2f')} | {ms(swing, '.1%')} | {ms(agree, '.3f') if agree else '-'} |"
         )
     return "\n".join(out) + "\n"
 

@@ -114,6 +114,7 @@ def _check_training(kind: str, bundle: Path, out: Path, stdout: str) -> None:
     assert isinstance(trained, TSK if kind != "cnn" else HybridController)
     assert json.loads((out / "training.json").read_text())
     assert f"wrote {out / 'bundle'}" in stdout
+    assert (out / "bundle" / "README.md").is_file()  # its model card
 
 
 def _check_collect(kind: str, bundle: Path, out: Path, stdout: str) -> None:
@@ -125,6 +126,7 @@ def _check_collect(kind: str, bundle: Path, out: Path, stdout: str) -> None:
 def _check_cnn(kind: str, bundle: Path, out: Path, stdout: str) -> None:
     assert isinstance(load_bundle(out), DistanceCNN)
     assert json.loads((out / "metrics.json").read_text())["settings"]["initialised_from"]
+    assert (out / "README.md").is_file()  # its model card
 
 
 def _check_sweep(kind: str, bundle: Path, out: Path, stdout: str) -> None:

@@ -138,7 +138,9 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
         f"s-metric {summary['final_s_metric']:.4f}, {ok}/{len(summary['verification'])} verified candidates "
         f"survive every start; chosen survives {min(steps)}..{max(steps)} of {cfg.verify_steps} steps"
     )
-    print(f"wrote {out / 'bundle'} and {out / 'training.json'}")
+    from xfuzzy.modelcard import write_model_card
+
+    print(f"wrote {out / 'bundle'} and {out / 'training.json'}; model card {write_model_card(out / 'bundle')}")
     return 0
 
 
@@ -298,8 +300,10 @@ def cmd_train_cnn(args: argparse.Namespace) -> int:
             )
         except ValueError as e:
             raise UsageError(str(e)) from None
+    from xfuzzy.modelcard import write_model_card
+
     print(describe(res.metrics))
-    print(f"wrote {out}")
+    print(f"wrote {out}; model card {write_model_card(out)}")
     return 0
 
 

@@ -217,10 +217,14 @@ def run_demo(
         comparison_figures=figures,
     )
     done()
+    from xfuzzy.modelcard import write_run_cards
+
+    cards = write_run_cards(out, report=report)
     summary = {
         "preset": preset.name,
         "seed": seed,
         "train_worlds": list(names),
+        "model_cards": [str(c) for c in cards],
         "timings_s": run.timings,
         "total_s": round(sum(run.timings.values()), 1),
         "report": str(report),

@@ -65,6 +65,12 @@ def test_demo_writes_every_stage_and_the_report(demo):
     for src in re.findall(r'src="(assets/[^"]+)"', html):
         assert (out / "report" / src).exists(), src
     assert summary["report"].endswith("index.html")
+    from xfuzzy.modelcard import bundles_in, verify_model_card
+
+    bundles = bundles_in(out)  # every bundle of the run carries a card that agrees with its metrics files
+    assert len(bundles) >= 5 + 2 * quick.fig5_seeds and len(summary["model_cards"]) == len(bundles)
+    for b in bundles:
+        assert (b / "README.md").is_file() and verify_model_card(b) == [], b
     assert set(summary["timings_s"]) >= {"collect", "train-cnn multitask", "evaluate", "explain"}
 
 

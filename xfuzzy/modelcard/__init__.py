@@ -176,6 +176,7 @@ def bundles_in(target: str | Path) -> list[Path]:
     found = [p.parent for p in sorted(t.glob("*/model.json"))]
     found += [p.parent for p in sorted(t.glob("*/bundle/model.json"))]
     found += [p.parent for p in sorted(t.glob("generalisation/*/bundle/model.json"))]
+    found += [p.parent for p in sorted(t.glob("generalisation/*/seed*/bundle/model.json"))]  # one per seed
     return found
 
 
