@@ -80,7 +80,7 @@ def read_test_frames(folder: Path, n: int, seed: int) -> Frames:
     if manifest.get("worlds"):
         first = manifest["worlds"][0]
         world = first["name"] if isinstance(first, Mapping) else str(first)
-        ok = arrays["world"] == 0
+        ok = arrays["world_index"] == 0
     else:
         world = manifest["world"]["name"]
         ok = np.ones(len(arrays["poses"]), dtype=bool)

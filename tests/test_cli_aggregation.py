@@ -65,8 +65,14 @@ def test_collect_along_controllers_then_fine_tune_on_both(tmp_path: Path) -> Non
     assert set(np.unique(agg.driver).tolist()) == {0, 1}  # every episode driven, by both in turn
     assert [w["name"] for w in agg.manifest["worlds"]] == ["train", "train_cross"]
 
-    r = xfuzzy("collect", *small, "--out", tmp_path / "base", cwd=tmp_path)
+    r = xfuzzy("collect", *small, "--masks", "--out", tmp_path / "base", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
+    from xfuzzy.explain.groundtruth import load_masks
+
+    assert load_masks(tmp_path / "base")["face"].shape[:2] == (60, 4)  # the evidence masks, on request
+    r = xfuzzy("collect", *small, "--out", tmp_path / "base", cwd=tmp_path)  # overwriting takes them away
+    assert r.returncode == 0, r.stderr
+    assert not (tmp_path / "base" / "masks.safetensors").exists()
     merged = merge_datasets([tmp_path / "base", tmp_path / "agg"], tmp_path / "merged")
     both = load_dataset(tmp_path / "merged")
     assert merged["n"] == 120 and len(both) == 120

@@ -226,6 +226,10 @@ def cmd_collect(args: argparse.Namespace) -> int:
         )
     except ValueError as e:
         raise UsageError(str(e)) from None
+    if args.masks:
+        from xfuzzy.explain.groundtruth import write_masks
+
+        print(f"wrote the evidence masks {write_masks(out)}")
     counts = manifest.get("counts", {})
     names = "', '".join(w.name for w in worlds)
     print(f"collected {manifest.get('n', args.n)} frames in '{names}' ({counts}); wrote {out}")
@@ -647,6 +651,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="share of the episodes drawn in a random look (floor, walls, sky, light: sim2d.appearance); "
         "default 0, the world file's own colours",
+    )
+    p.add_argument(
+        "--masks",
+        action="store_true",
+        help="also write masks.safetensors: per frame and sector the pixels that show the wall the lidar measured "
+        "(ground truth for saliency maps; about 6 kB a frame)",
     )
     p.add_argument("--resume", action="store_true", help="reuse the parts a killed collection left")
     p.set_defaults(func=cmd_collect)

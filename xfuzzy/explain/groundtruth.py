@@ -101,7 +101,7 @@ def frame_masks(
 def write_masks(folder: Path | str, *, foot_band: float = FOOT_BAND, chunk: int = 2048) -> Path:
     """Compute the evidence masks of every frame of a data set folder and write ``masks.safetensors``.
 
-    Reads ``manifest.json`` (camera, world or worlds) and the ``poses`` (and, format 2, ``world``)
+    Reads ``manifest.json`` (camera, world or worlds) and the ``poses`` (and, format 2, ``world_index``)
     arrays of ``data.safetensors``; writes ``face``, ``foot`` and ``top`` bit-packed along the image width
     (``np.packbits(..., axis=-1)``, (N, 4, H, ceil(W / 8)) uint8), ``has_mask`` and ``in_view``
     (N, 4) bool. Returns the file's path. :func:`load_masks` unpacks them.
@@ -111,7 +111,7 @@ def write_masks(folder: Path | str, *, foot_band: float = FOOT_BAND, chunk: int 
     camera = CameraConfig(**{k: v for k, v in manifest["camera"].items() if k != "recorded"})
     arrays = load_tensors(folder / "data.safetensors")
     poses = arrays["poses"]
-    world_index = arrays.get("world")
+    world_index = arrays.get("world_index")  # format 2; format 1 data sets hold one world
     worlds = dataset_worlds(manifest)
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("face", "foot", "top", "has_mask", "in_view")}
     for s in range(0, len(poses), chunk):

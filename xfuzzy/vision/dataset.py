@@ -75,6 +75,7 @@ READABLE_VERSIONS: Final = (1, 2)
 MANIFEST: Final = "manifest.json"
 DATA: Final = "data.safetensors"
 SAMPLES: Final = "samples.png"
+MASKS: Final = "masks.safetensors"  # evidence masks, on request (xfuzzy.explain.groundtruth.write_masks)
 PARTS: Final = "parts"
 SPLITS: Final = ("train", "val", "test")
 SECTORS: Final = ("S1", "S2", "S3", "S4")
@@ -310,12 +311,12 @@ def _prepare_folder(
     """Make ``out`` ready for the parts (the manifest of a finished identical data set: nothing to do)."""
     parts_dir = out / PARTS
     if out.is_dir() and any(out.iterdir()):
-        ours = {MANIFEST, DATA, SAMPLES, PARTS}
+        ours = {MANIFEST, DATA, SAMPLES, PARTS, MASKS}
         if overwrite:
             if not {p.name for p in out.iterdir()} <= ours:
                 raise ValueError(f"out_dir: {out} holds files that are not a data set's; refusing to overwrite")
             shutil.rmtree(parts_dir, ignore_errors=True)
-            for name in (MANIFEST, DATA, SAMPLES):
+            for name in (MANIFEST, DATA, SAMPLES, MASKS):
                 (out / name).unlink(missing_ok=True)
         elif not resume:
             raise ValueError(f"out_dir: {out} is not empty; pass resume=True to continue or overwrite=True to replace")

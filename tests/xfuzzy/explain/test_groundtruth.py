@@ -158,7 +158,7 @@ def _fake_dataset(folder: Path, world: World, poses: np.ndarray, version: int) -
         manifest["world"] = {"name": world.name}
     else:
         manifest["worlds"] = [{"name": "unseen_hex"}, {"name": world.name}]
-        arrays["world"] = np.ones(len(poses), dtype=np.uint8)
+        arrays["world_index"] = np.ones(len(poses), dtype=np.uint8)
     (folder / "manifest.json").write_text(json.dumps(manifest))
     save_tensors_atomic(folder / "data.safetensors", arrays)
 
@@ -175,6 +175,23 @@ def test_write_masks_stores_the_masks_of_the_stored_poses(
     direct = frame_masks([world], poses[:12], CameraConfig())
     for key in ("face", "foot", "top", "has_mask", "in_view"):
         np.testing.assert_array_equal(back[key], direct[key])
+
+
+def test_write_masks_on_a_collected_two_world_data_set(tmp_path: Path) -> None:
+    """Each frame's masks come from its own world (a real format 2 data set of train and train_cross)."""
+    from sim2d import load_world
+    from xfuzzy.vision.dataset import CollectSettings, collect_dataset, load_dataset
+
+    camera = CameraConfig(width=32, height=32)
+    settings = CollectSettings(robots=4, episode_steps=30, record_every=5)
+    collect_dataset(["train", "train_cross"], 60, tmp_path / "ds", 0, settings=settings, camera=camera)
+    write_masks(tmp_path / "ds")
+    back, data = load_masks(tmp_path / "ds"), load_dataset(tmp_path / "ds")
+    assert set(np.unique(data.world_index).tolist()) == {0, 1}
+    for k, name in enumerate(("train", "train_cross")):
+        mine = data.world_index == k
+        direct = frame_masks([load_world(name)], data.poses[mine], camera)
+        np.testing.assert_array_equal(back["face"][mine], direct["face"])
 
 
 # ----------------------------------------------------------------------------------------------
