@@ -59,6 +59,10 @@ M_MMAP_THRESHOLD: Final = -3
 MMAP_THRESHOLD_BYTES: Final = 32 * 1024 * 1024
 TRIM_THRESHOLD_BYTES: Final = 1024 * 1024 * 1024
 PRECISIONS: Final = ("auto", "fp32", "bf16")
+#: Passes of fewer images run on one thread under ``threads="auto"`` (and are not measured): at a
+#: handful of images the threads' start and join cost more than they share (at batch 1-8, with a
+#: trained Table I net on this project's 2-core machine, 2 threads ran up to 20x slower than 1).
+MIN_PARALLEL_BATCH: Final = 16
 #: Environment variable read by :class:`DistanceEstimator` when ``threads`` is not given:
 #: ``auto``, a positive integer, or ``torch`` (leave torch's own setting, the default).
 THREADS_ENV: Final = "XFUZZY_CNN_THREADS"
@@ -81,8 +85,9 @@ class ThreadPolicy:
     with one of the candidates (1 and all usable CPUs), and now and then runs one pass with the other
     and keeps whichever did more images per second; the probes back off (every ``probe_every``
     passes, doubling up to ``max_probe_every``) while the current choice keeps winning, and come back
-    at once when a pass runs much slower per image than the current choice's recent passes (the load
-    changed). An integer fixes the count.
+    sooner when a pass runs far (3x) slower per image than the current choice's recent passes (the
+    load changed). Passes of fewer than :data:`MIN_PARALLEL_BATCH` images always run on one thread.
+    An integer fixes the count.
 
     The thread count is set around each pass and torch's own setting restored after it, so nothing
     outside the estimator's calls changes. The fp32 path may round the last bit differently at 1 and 2
@@ -125,12 +130,14 @@ class ThreadPolicy:
             raise ValueError(f"${THREADS_ENV}: expected 'auto', 'torch' or a positive integer, got {value!r}")
         return cls(n)
 
-    def choose(self) -> int:
-        """The thread count of the next pass (0: leave torch's setting)."""
+    def choose(self, images: int = MIN_PARALLEL_BATCH) -> int:
+        """The thread count of the next pass of ``images`` images (0: leave torch's setting)."""
         if isinstance(self.threads, int):
             return self.threads
         if len(self.candidates) < 2:
             return self.current
+        if images < MIN_PARALLEL_BATCH:
+            return 1
         self._until_probe -= 1
         if self._until_probe <= 0 and self._recent is not None:
             return next(c for c in self.candidates if c != self.current)
@@ -138,15 +145,15 @@ class ThreadPolicy:
 
     def record(self, threads: int, seconds: float, images: int) -> None:
         """Account a pass of ``images`` images that took ``seconds`` with ``threads`` threads."""
-        if len(self.candidates) < 2 or images < 1:
+        if len(self.candidates) < 2 or images < MIN_PARALLEL_BATCH:
             return
         per = seconds / images
         if not self._warm:
             self._warm = True
             return
         if threads == self.current:
-            if self._recent is not None and per > 1.5 * self._recent:
-                self._until_probe = min(self._until_probe, 1)  # much slower than lately: look again
+            if self._recent is not None and per > 3.0 * self._recent:
+                self._until_probe = min(self._until_probe, self.probe_every)  # far slower than lately: look soon
                 self._recent = per
             else:
                 self._recent = per if self._recent is None else 0.7 * self._recent + 0.3 * per
@@ -163,7 +170,7 @@ class ThreadPolicy:
     @contextmanager
     def applied(self, images: int) -> Iterator[None]:
         """Run the body (one forward pass of ``images`` images) with the chosen thread count."""
-        threads = self.choose()
+        threads = self.choose(images)
         before = torch.get_num_threads()
         if threads and threads != before:
             torch.set_num_threads(threads)

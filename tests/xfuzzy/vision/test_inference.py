@@ -129,21 +129,24 @@ def test_auto_policy_probes_switches_and_backs_off(monkeypatch: pytest.MonkeyPat
     policy = inference.ThreadPolicy("auto", probe_every=4, max_probe_every=16)
     assert policy.candidates == (1, 2) and policy.current == 2
     cost = {1: 1.0, 2: 3.0}  # seconds per image: one thread is faster (a busy core)
+    batch = inference.MIN_PARALLEL_BATCH
 
     def run(calls: int) -> list[int]:
         used = []
         for _ in range(calls):
-            t = policy.choose()
+            t = policy.choose(batch)
             used.append(t)
-            policy.record(t, cost[t] * 8, 8)
+            policy.record(t, cost[t] * batch, batch)
         return used
 
     assert run(3) == [2, 2, 1]  # the first pass warms up; a probe after the second wins
     assert policy.current == 1 and policy.switches == 1
     used = run(40)  # the probes of 2 lose, so they come 4, then 8, then 16 passes apart
     assert [i for i, t in enumerate(used) if t == 2] == [3, 11, 27]
-    cost[1] = 6.0  # the load changed: one pass much slower than lately triggers a probe at once
-    assert run(2) == [1, 2] and policy.current == 2
+    cost[1] = 6.0  # the load changed: a pass far slower than lately brings the next probe closer
+    used = run(6)
+    assert 2 in used and policy.current == 2
+    assert policy.choose(batch - 1) == 1  # small batches always run on one thread
 
 
 def test_threads_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
