@@ -23,18 +23,14 @@ MAX_FILE_LINES = 500
 MAX_FUNCTION_LINES = 80
 
 #: Files over 500 lines on 2026-12-15 (path -> lines then), to be split by the engineers editing them.
-FILE_ALLOW: dict[str, int] = {
-    "xfuzzy/cli.py": 711,
-    "xfuzzy/pipeline.py": 527,
-}
+FILE_ALLOW: dict[str, int] = {}
 
 #: Functions over 80 lines on 2026-12-15 ("path:qualified name" -> lines then).
 FUNCTION_ALLOW: dict[str, int] = {
     "sim2d/camera_numba.py:render_frames": 87,
     "sim2d/raycast_numba.py:cast_beams": 118,
-    "xfuzzy/cli.py:build_parser": 155,
     "xfuzzy/control/rollout.py:rollout": 115,
-    "xfuzzy/control/train.py:train_fnn": 127,
+    "xfuzzy/control/train.py:train_fnn": 93,
     "xfuzzy/fuzzy/export.py:from_fll": 102,
 }
 

@@ -53,11 +53,16 @@ print(
 
 # %% [markdown]
 # ## The Pareto front and the s-metric
-# `s_metric.png` shows the hypervolume growing per generation; `pareto.png` the final archive, with
+# Training writes numbers; `reports.training.training_figures` draws them: `s_metric.png` shows the
+# hypervolume growing per generation, `pareto.png` the final archive, with
 # the controller we keep starred. The rule for keeping one: rank by survival, then smoothness +
 # closeness, and take the first that survives a full episode from every start pose.
 
 # %%
+from reports.training import training_figures  # noqa: E402  (learning code writes numbers; this draws them)
+from xfuzzy.control.train import OBJECTIVE_NAMES  # noqa: E402
+
+training_figures(out / "baseline", OBJECTIVE_NAMES)
 history = json.loads((out / "baseline" / "history.json").read_text())
 print("s-metric per generation:", np.round(history["s_metric"], 3))
 print("chosen:", summary["chosen"])

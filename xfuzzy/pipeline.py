@@ -23,8 +23,8 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from reports.tables import evaluation_markdown, generalisation_markdown, on_policy_markdown
+from reports.training import training_figures
 from sim2d import World, load_world
 from sim2d.plots import trajectory_figure
 from xfuzzy.bundle import load_bundle, write_json_atomic
@@ -37,7 +37,7 @@ from xfuzzy.control.evaluate import (
 )
 from xfuzzy.control.hybrid import HybridController
 from xfuzzy.control.rollout import LidarInput, RolloutConfig
-from xfuzzy.control.train import FNNTrainConfig, train_fnn
+from xfuzzy.control.train import OBJECTIVE_NAMES, FNNTrainConfig, train_fnn
 from xfuzzy.optim.movbpso import PSOConfig
 
 UNSEEN = ("unseen_l", "unseen_hex", "unseen_hex_green")
@@ -194,6 +194,7 @@ def run_demo(
     cnns0 = _collect_and_train_cnns(run)
     done = run.stage("train-fnn lidar")
     train_fnn(run.worlds, out / "baseline", config=preset.baseline.config(seed), seed=seed)
+    training_figures(out / "baseline", OBJECTIVE_NAMES)
     baseline = load_bundle(out / "baseline" / "bundle", kind="tsk")
     done()
     cnns = _aggregate(run, baseline, cnns0)
@@ -334,6 +335,7 @@ def _train_hybrids(run: _Run, baseline: Any, cnns: dict[str, Any]) -> dict[str, 
             metadata={"initialised_from": "baseline/bundle (the lidar FNN)"} if p.hybrid_from_baseline else None,
             package=package,
         )
+        training_figures(run.out / f"hybrid_{kind}", OBJECTIVE_NAMES)
         hybrid = load_bundle(run.out / f"hybrid_{kind}" / "bundle", kind="hybrid")
         controllers[f"hybrid FNN ({kind})"] = (hybrid.fnn, hybrid.source(DistanceEstimator(hybrid.cnn)))
         done()
@@ -417,6 +419,7 @@ def _generalisation(
                 initial=tsk,
                 metadata={"initialised_from": f"{label} trained in {'+'.join(w.name for w in run.worlds)}"},
             )
+            training_figures(folder, OBJECTIVE_NAMES)
             history = json.loads((folder / "history.json").read_text())
             key = f"{label} in '{unseen_world.name}' (optimiser seed {run.seed + i})"
             curves[key] = history["s_metric"]
@@ -427,54 +430,6 @@ def _generalisation(
     (run.out / "generalisation" / "table.md").write_text(generalisation_markdown(finals, unseen_world.name))
     done()
     return curves, budgets
-
-
-def generalisation_markdown(finals: dict[str, list[float]], world: str) -> str:
-    """Final s-metric of the Fig. 5 runs per controller: mean, standard deviation, min and max over seeds."""
-    lines = [
-        f"| controller (trained on in '{world}') | seeds | final s-metric mean | sd | min | max |",
-        "| --- | --- | --- | --- | --- | --- |",
-    ]
-    for label, v in finals.items():
-        a = np.asarray(v, dtype=float)
-        lines.append(
-            f"| {label} | {len(a)} | {a.mean():.4f} | {a.std(ddof=1) if len(a) > 1 else 0.0:.4f} | "
-            f"{a.min():.4f} | {a.max():.4f} |"
-        )
-    return "\n".join(lines) + "\n"
-
-
-def evaluation_markdown(evaluations: list[dict[str, Any]]) -> str:
-    """The evaluation table as Markdown (survival of the held-out starts in brackets; notes say which
-    controllers were seeded from another one and which share identical rule bases)."""
-    lines = [
-        "| controller | world | survived (held out) | collisions | lost wall | mean steps | wall distance (m) "
-        "| along wall (m) | laps | coverage 0.1 / 0.5 | rules used | swings (max) | mean abs change (max, rad/s) "
-        "| notes |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for m in evaluations:
-        mean = m["mean"]
-        i = m.get("interpretability") or {}
-        cov = i.get("coverage", {})
-        held = m.get("held_out_starts", 0)
-        held_text = f" ({m.get('survived_held_out', 0)}/{held})" if held else ""
-        notes = []
-        if m["world"] in (m.get("trained_in") or []):
-            notes.append("a training world (held-out starts in brackets)")
-        if m.get("initialised_from"):
-            notes.append(f"seeded from {m['initialised_from']}")
-        if m.get("identical_rules_to"):
-            notes.append("identical rule base to " + ", ".join(m["identical_rules_to"]))
-        lines.append(
-            f"| {m.get('label', m['inputs'])} | {m['world']} | {m['survived']}/{m['starts']}{held_text} | "
-            f"{m['collisions']} | {m['lost_wall']} | {mean['steps']:.0f} | {mean['wall_distance_mean']:.2f} +- "
-            f"{mean['wall_distance_std']:.2f} | {mean['distance_along_wall']:.1f} | {mean['laps']:+.2f} | "
-            f"{cov.get('0.1', float('nan')):.2f} / {cov.get('0.5', float('nan')):.2f} | {i.get('rules_used', '-')} | "
-            f"{i.get('swing_rate_max', float('nan')):.1%} | {i.get('mean_abs_change_max', float('nan')):.3f} | "
-            f"{'; '.join(notes) or '-'} |"
-        )
-    return "\n".join(lines) + "\n"
 
 
 def offline_accuracy(metrics: dict[str, Any]) -> dict[str, list[float | None]]:
@@ -491,37 +446,23 @@ def offline_accuracy(metrics: dict[str, Any]) -> dict[str, list[float | None]]:
     }
 
 
-def on_policy_markdown(evaluations: list[dict[str, Any]]) -> str:
-    """The CNN on the frames its own controller produced, per world and sector, beside its test split and,
-    after data aggregation, beside the CNN before it measured on the same frames (every 4th step)."""
-    lines = [
-        "| controller | world | steps | in/out agreement S1..S4 | in-range MAE S1..S4 (m) | "
-        "test split: agreement; MAE (m) | before aggregation, same frames: agreement; MAE (m) |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
-    ]
-
-    def nums(values: list[float | None], fmt: str) -> str:
-        return " / ".join("-" if v is None else format(v, fmt) for v in values)
-
-    def pair(acc: dict[str, Any] | None) -> str:
-        return f"{nums(acc['agreement'], '.3f')}; {nums(acc['in_range_mae'], '.3f')}" if acc else "-"
-
-    for m in evaluations:
-        p = m.get("on_policy")
-        if not p:
-            continue
-        replay = m.get("on_policy_replay") or {}
-        before = replay.get("before_aggregation")
-        versus = f"{pair(before)} (after: {pair(replay.get('recorded'))})" if before else "-"
-        lines.append(
-            f"| {m.get('label', m['inputs'])} | {m['world']} | {p['steps']} | {nums(p['agreement'], '.3f')} | "
-            f"{nums(p['in_range_mae'], '.3f')} | {pair(m.get('offline'))} | {versus} |"
-        )
-    return "\n".join(lines) + "\n"
-
-
 def preset_by_name(name: str, **overrides: Any) -> Preset:
     """A preset by name, with some fields replaced."""
     if name not in PRESETS:
         raise ValueError(f"--preset: expected one of {sorted(PRESETS)}, got {name!r}")
     return replace(PRESETS[name], **overrides) if overrides else PRESETS[name]
+
+
+__all__ = [
+    "PRESETS",
+    "TRAIN_WORLDS",
+    "UNSEEN",
+    "FNNStage",
+    "Preset",
+    "evaluation_markdown",
+    "generalisation_markdown",
+    "offline_accuracy",
+    "on_policy_markdown",
+    "preset_by_name",
+    "run_demo",
+]

@@ -5,7 +5,8 @@ Writes, in the output folder:
 - ``bundle/``: the chosen controller (model.json, weights.safetensors, rules.fll, rules.fis);
 - ``archive.npz``: the final archive (positions (K, 90), normalised objectives (K, 3));
 - ``history.json``: per generation the s-metric, archive size, best objectives, evaluations;
-- ``s_metric.png``, ``pareto.png``: figures;
+- (the figures ``s_metric.png`` and ``pareto.png`` are drawn from these files by
+  ``reports.training.training_figures``, which the CLI and the demo call: learning code draws none);
 - ``training.json``: every parameter, the seed, the selection and its verification;
 - ``checkpoint.npz`` while running (``resume=True`` continues from it).
 
@@ -42,7 +43,6 @@ from typing import Any
 
 import numpy as np
 
-from reports.figures import pareto_figure, s_metric_figure
 from sim2d import World
 from xfuzzy.bundle import save_bundle, write_json_atomic
 from xfuzzy.control.rollout import (
@@ -55,7 +55,7 @@ from xfuzzy.control.rollout import (
     rollout,
     start_set,
 )
-from xfuzzy.fuzzy.tsk import TSK, ParticleBounds
+from xfuzzy.fuzzy.tsk import SENTINEL_UNIVERSE, TSK, ParticleBounds
 from xfuzzy.optim.indicators import Normalization
 from xfuzzy.optim.movbpso import MOVBPSO, GenerationInfo, PSOConfig, write_npz_atomically
 
@@ -220,51 +220,20 @@ def train_fnn(
     result = opt.run(callback=progress, checkpoint=out / "checkpoint.npz", resume=resume)
     train_seconds = time.perf_counter() - t0
     positions, objectives = result.archive.positions, result.archive.objectives
-    # candidates: the archive, then the particles' personal bests (a pressured archive can be tiny)
-    pool_x, pool_f = positions, objectives
-    if result.pbest_positions is not None and result.pbest_objectives is not None:
-        pool_x = np.concatenate([positions, result.pbest_positions])
-        pool_f = np.concatenate([objectives, result.pbest_objectives])
-        _, first = np.unique(pool_x, axis=0, return_index=True)
-        keep = np.sort(first)
-        pool_x, pool_f = pool_x[keep], pool_f[keep]
+    pool_x, pool_f = _candidates(result)
     chosen, checks = select_controller(pool_x, pool_f, worlds, source, cfg)
     for c in checks:
         c["candidate"] = "archive" if c["archive_index"] < len(positions) else "personal best"
     controller = TSK.from_particles(
         pool_x[chosen : chosen + 1], shoulders=cfg.shoulders, input_range=cfg.input_range
     ).controller(0)
-    meta = {
-        "inputs": source.name,
-        "trained_in": "+".join(names),
-        "trained_in_worlds": names,
-        "seed": seed,
-        "input_mode": cfg.input_mode,
-        "interpretability_pressure": asdict(cfg.rollout.pressure),
-        "objectives": list(OBJECTIVE_NAMES),
-        "archive_objectives": pool_f[chosen].tolist(),
-        **(metadata or {}),
-    }
-    # from scratch (None) unless a controller seeded the swarm; the caller may name it
-    meta["initialised_from"] = None if initial is None else (meta.get("initialised_from") or "a given controller")
+    meta = _metadata(source.name, names, seed, cfg, pool_f[chosen], metadata, initial is not None)
     if package is None:
-        save_bundle(controller, out / "bundle", metadata=meta, input_range=(0.0, 10.0))
+        save_bundle(controller, out / "bundle", metadata=meta, input_range=SENTINEL_UNIVERSE)
     else:
         save_bundle(package(controller), out / "bundle", metadata=meta)
     write_npz_atomically(out / "archive.npz", {"positions": positions, "objectives": objectives})
-    h = result.history
-    history = {
-        "s_metric": h.s_metric.tolist(),
-        "archive_size": h.archive_size.tolist(),
-        "best_objectives": h.best_objectives.tolist(),
-        "n_evaluations": h.n_evaluations.tolist(),
-        "normalization": {"lower": [0, 0, 0], "upper": [1, 1, 1], "reference_point": 1.1},
-        # what makes two s-metric curves comparable: same episodes, starts, normalisation and pressure
-        "budget": budget_text(cfg, "+".join(names)),
-    }
-    write_json_atomic(out / "history.json", history)
-    s_metric_figure({f"{source.name} ({'+'.join(names)})": h.s_metric.tolist()}, out / "s_metric.png")
-    pareto_figure(objectives, chosen if chosen < len(positions) else None, out / "pareto.png", OBJECTIVE_NAMES)
+    write_json_atomic(out / "history.json", _history(result, budget_text(cfg, "+".join(names))))
     summary = {
         "world": "+".join(names),
         "worlds": names,
@@ -276,7 +245,7 @@ def train_fnn(
         "config": _jsonable(asdict(cfg)),
         "train_seconds": round(train_seconds, 2),
         "episode_evaluations": int(problem.evaluations),
-        "final_s_metric": float(h.s_metric[-1]),
+        "final_s_metric": float(result.history.s_metric[-1]),
         "archive_size": len(objectives),
         "chosen": {
             "archive_index": chosen,
@@ -284,13 +253,70 @@ def train_fnn(
             "objectives": pool_f[chosen].tolist(),
         },
         "verification": checks,
-        "selection_rule": "candidates: the archive, then the personal bests (indices past the archive); "
-        "rank by f1, then f2n + f3n; first of the top candidates that survives a full "
-        "episode from every start pose and meets the interpretability targets on each, else the first "
-        "that survives every start, else the largest mean survival x interpretability factor",
+        "selection_rule": SELECTION_RULE,
     }
     write_json_atomic(out / "training.json", summary)
     return summary
+
+
+#: How :func:`select_controller` picks, as recorded in ``training.json``.
+SELECTION_RULE = (
+    "candidates: the archive, then the personal bests (indices past the archive); "
+    "rank by f1, then f2n + f3n; first of the top candidates that survives a full "
+    "episode from every start pose and meets the interpretability targets on each, else the first "
+    "that survives every start, else the largest mean survival x interpretability factor"
+)
+
+
+def _metadata(
+    inputs: str,
+    names: list[str],
+    seed: int,
+    cfg: FNNTrainConfig,
+    objectives: np.ndarray,
+    extra: dict[str, Any] | None,
+    seeded: bool,
+) -> dict[str, Any]:
+    """The bundle's ``metadata``: inputs, worlds, seed, input mode, pressure, objectives, initialisation."""
+    meta = {
+        "inputs": inputs,
+        "trained_in": "+".join(names),
+        "trained_in_worlds": names,
+        "seed": seed,
+        "input_mode": cfg.input_mode,
+        "interpretability_pressure": asdict(cfg.rollout.pressure),
+        "objectives": list(OBJECTIVE_NAMES),
+        "archive_objectives": objectives.tolist(),
+        **(extra or {}),
+    }
+    # from scratch (None) unless a controller seeded the swarm; the caller may name it
+    meta["initialised_from"] = (meta.get("initialised_from") or "a given controller") if seeded else None
+    return meta
+
+
+def _candidates(result: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The archive, then the particles' personal bests not in it (a pressured archive can be tiny)."""
+    pool_x, pool_f = result.archive.positions, result.archive.objectives
+    if result.pbest_positions is not None and result.pbest_objectives is not None:
+        pool_x = np.concatenate([pool_x, result.pbest_positions])
+        pool_f = np.concatenate([pool_f, result.pbest_objectives])
+        _, first = np.unique(pool_x, axis=0, return_index=True)
+        keep = np.sort(first)
+        pool_x, pool_f = pool_x[keep], pool_f[keep]
+    return pool_x, pool_f
+
+
+def _history(result: Any, budget: str) -> dict[str, Any]:
+    h = result.history
+    return {
+        "s_metric": h.s_metric.tolist(),
+        "archive_size": h.archive_size.tolist(),
+        "best_objectives": h.best_objectives.tolist(),
+        "n_evaluations": h.n_evaluations.tolist(),
+        "normalization": {"lower": [0, 0, 0], "upper": [1, 1, 1], "reference_point": 1.1},
+        # what makes two s-metric curves comparable: same episodes, starts, normalisation and pressure
+        "budget": budget,
+    }
 
 
 def _jsonable(value: Any) -> Any:

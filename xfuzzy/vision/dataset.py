@@ -465,8 +465,10 @@ def load_dataset(folder: Path | str) -> Dataset:
             shape = arrays["look"].shape
             raise DatasetError(f"{folder / DATA}: array 'look': expected (N, {len(LOOK_FIELDS)}), got {shape}")
         worlds, drivers = manifest.get("worlds"), manifest.get("drivers")
-        if not isinstance(worlds, list) or not worlds or not isinstance(drivers, list):
-            raise DatasetError(f"{mpath}: fields 'worlds' and 'drivers': expected lists (worlds not empty)")
+        if not isinstance(worlds, list) or not worlds:
+            raise DatasetError(f"{mpath}: field 'worlds': expected a non-empty list")
+        if not isinstance(drivers, list):
+            raise DatasetError(f"{mpath}: field 'drivers': expected a list")
         if n and (int(arrays["world_index"].max()) >= len(worlds) or int(arrays["driver"].max()) >= len(drivers)):
             raise DatasetError(f"{folder / DATA}: arrays 'world_index'/'driver': index past the manifest's lists")
         extra = {k: arrays[k] for k in EXTRA_ARRAYS}

@@ -27,6 +27,11 @@ def test_rank_archive_prefers_survival_then_quality():
 def test_small_training_run_learns_to_follow_the_wall(tmp_path):
     world = load_world("train")
     summary = train_fnn(world, tmp_path / "fnn", config=SMALL, seed=3)
+    assert not (tmp_path / "fnn" / "s_metric.png").exists()  # learning code draws no figures
+    from reports.training import training_figures
+    from xfuzzy.control.train import OBJECTIVE_NAMES
+
+    training_figures(tmp_path / "fnn", OBJECTIVE_NAMES)
     tsk = load_bundle(tmp_path / "fnn" / "bundle")
     for name in ["archive.npz", "history.json", "s_metric.png", "pareto.png", "training.json"]:
         assert (tmp_path / "fnn" / name).exists()

@@ -1,0 +1,85 @@
+"""The demo's result tables as Markdown, from the plain data the evaluation writes (``eval/table.json``,
+``generalisation/final_s_metric.json``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+def evaluation_markdown(evaluations: list[dict[str, Any]]) -> str:
+    """The evaluation table as Markdown (survival of the held-out starts in brackets; notes say which
+    controllers were seeded from another one and which share identical rule bases)."""
+    lines = [
+        "| controller | world | survived (held out) | collisions | lost wall | mean steps | wall distance (m) "
+        "| along wall (m) | laps | coverage 0.1 / 0.5 | rules used | swings (max) | mean abs change (max, rad/s) "
+        "| notes |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for m in evaluations:
+        mean = m["mean"]
+        i = m.get("interpretability") or {}
+        cov = i.get("coverage", {})
+        held = m.get("held_out_starts", 0)
+        held_text = f" ({m.get('survived_held_out', 0)}/{held})" if held else ""
+        notes = []
+        if m["world"] in (m.get("trained_in") or []):
+            notes.append("a training world (held-out starts in brackets)")
+        if m.get("initialised_from"):
+            notes.append(f"seeded from {m['initialised_from']}")
+        if m.get("identical_rules_to"):
+            notes.append("identical rule base to " + ", ".join(m["identical_rules_to"]))
+        lines.append(
+            f"| {m.get('label', m['inputs'])} | {m['world']} | {m['survived']}/{m['starts']}{held_text} | "
+            f"{m['collisions']} | {m['lost_wall']} | {mean['steps']:.0f} | {mean['wall_distance_mean']:.2f} +- "
+            f"{mean['wall_distance_std']:.2f} | {mean['distance_along_wall']:.1f} | {mean['laps']:+.2f} | "
+            f"{cov.get('0.1', float('nan')):.2f} / {cov.get('0.5', float('nan')):.2f} | {i.get('rules_used', '-')} | "
+            f"{i.get('swing_rate_max', float('nan')):.1%} | {i.get('mean_abs_change_max', float('nan')):.3f} | "
+            f"{'; '.join(notes) or '-'} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def on_policy_markdown(evaluations: list[dict[str, Any]]) -> str:
+    """The CNN on the frames its own controller produced, per world and sector, beside its test split and,
+    after data aggregation, beside the CNN before it measured on the same frames (every 4th step)."""
+    lines = [
+        "| controller | world | steps | in/out agreement S1..S4 | in-range MAE S1..S4 (m) | "
+        "test split: agreement; MAE (m) | before aggregation, same frames: agreement; MAE (m) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+
+    def nums(values: list[float | None], fmt: str) -> str:
+        return " / ".join("-" if v is None else format(v, fmt) for v in values)
+
+    def pair(acc: dict[str, Any] | None) -> str:
+        return f"{nums(acc['agreement'], '.3f')}; {nums(acc['in_range_mae'], '.3f')}" if acc else "-"
+
+    for m in evaluations:
+        p = m.get("on_policy")
+        if not p:
+            continue
+        replay = m.get("on_policy_replay") or {}
+        before = replay.get("before_aggregation")
+        versus = f"{pair(before)} (after: {pair(replay.get('recorded'))})" if before else "-"
+        lines.append(
+            f"| {m.get('label', m['inputs'])} | {m['world']} | {p['steps']} | {nums(p['agreement'], '.3f')} | "
+            f"{nums(p['in_range_mae'], '.3f')} | {pair(m.get('offline'))} | {versus} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def generalisation_markdown(finals: dict[str, list[float]], world: str) -> str:
+    """Final s-metric of the Fig. 5 runs per controller: mean, standard deviation, min and max over seeds."""
+    lines = [
+        f"| controller (trained on in '{world}') | seeds | final s-metric mean | sd | min | max |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for label, v in finals.items():
+        a = np.asarray(v, dtype=float)
+        lines.append(
+            f"| {label} | {len(a)} | {a.mean():.4f} | {a.std(ddof=1) if len(a) > 1 else 0.0:.4f} | "
+            f"{a.min():.4f} | {a.max():.4f} |"
+        )
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,334 @@
+"""The ``xfuzzy`` commands: one function per verb, each taking the parsed arguments (``xfuzzy.cli``
+builds the parser and reports errors)."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from xfuzzy.cli_support import (
+    UsageError,
+    bars,
+    bundle_folder,
+    bundle_kind,
+    controller_tsk,
+    dask_client,
+    driver,
+    guard_out,
+    input_source,
+    load_cnn,
+    load_controller,
+    load_init,
+    prepare_out,
+    progress,
+    refuse_pickle,
+    world_arg,
+)
+
+
+def cmd_train_fnn(args: argparse.Namespace) -> int:
+    from sim2d import SimConfig
+    from xfuzzy.control.objectives import InterpretabilityPressure
+    from xfuzzy.control.rollout import RolloutConfig
+    from xfuzzy.control.train import FNNTrainConfig, train_fnn
+    from xfuzzy.optim.movbpso import PSOConfig
+
+    world = world_arg(args.world)
+    source, package, camera = input_source(args)
+    initial = load_init(args.init) if args.init else None
+    out = prepare_out(args.out, args.force)
+    cfg = FNNTrainConfig(
+        pso=PSOConfig(n_particles=args.particles, n_generations=args.generations),
+        rollout=RolloutConfig(
+            max_steps=args.steps,
+            n_starts=args.starts,
+            random_starts=args.random_starts,
+            start_seed=args.seed,
+            sim=SimConfig(camera=camera),
+            pressure=InterpretabilityPressure(enabled=not args.no_pressure),
+        ),
+        input_mode=args.input_mode,
+        verify_steps=args.verify_steps,
+    )
+    problem = None
+    client = dask_client(args)
+    if client is not None:
+        from xfuzzy.control.distributed import DistributedProblem, SourceSpec
+
+        spec = SourceSpec("lidar") if args.inputs == "lidar" else SourceSpec("cnn", str(bundle_folder(args.cnn)))
+        problem = DistributedProblem(world, client, spec, cfg.rollout, input_range=cfg.input_range)
+    bar = progress(args, args.generations + 1, f"train-fnn ({source.name})")
+
+    def tick(info: Any) -> None:
+        bar.update(1)
+        bar.set_postfix(s_metric=f"{info.history.s_metric[-1]:.4f}", archive=len(info.archive))
+
+    summary = train_fnn(
+        world,
+        out,
+        config=cfg,
+        source=source,
+        seed=args.seed,
+        resume=args.resume,
+        initial=initial,
+        progress=tick,
+        package=package,
+        problem=problem,
+        metadata={"initialised_from": str(args.init)} if args.init else None,
+    )
+    bar.close()
+    ok = sum(c["survived_all"] for c in summary["verification"])
+    chosen = summary["chosen"]["archive_index"]
+    steps = next(c["steps"] for c in summary["verification"] if c["archive_index"] == chosen)
+    print(
+        f"trained {source.name} FNN in '{world.name}' in {summary['train_seconds']:.1f} s: "
+        f"s-metric {summary['final_s_metric']:.4f}, {ok}/{len(summary['verification'])} verified candidates "
+        f"survive every start; chosen survives {min(steps)}..{max(steps)} of {cfg.verify_steps} steps"
+    )
+    from reports.training import training_figures
+    from xfuzzy.control.train import OBJECTIVE_NAMES
+    from xfuzzy.modelcard import write_model_card
+
+    training_figures(out, OBJECTIVE_NAMES)
+    print(f"wrote {out / 'bundle'} and {out / 'training.json'}; model card {write_model_card(out / 'bundle')}")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from sim2d import SimConfig
+    from xfuzzy.control.evaluate import HELD_OUT_SEED_OFFSET, EvalConfig, evaluate, write_evaluation
+    from xfuzzy.control.rollout import RolloutConfig
+
+    world = world_arg(args.world)
+    controller, source, label, camera = load_controller(args.bundle)
+    out = prepare_out(args.out, args.force)
+    rollout = RolloutConfig(sim=SimConfig(camera=camera))  # a hybrid's images come from its own camera
+    config = EvalConfig(
+        max_steps=args.steps,
+        n_starts=args.starts,
+        held_out=args.held_out,
+        held_out_seed=args.seed + HELD_OUT_SEED_OFFSET,
+        rollout=rollout,
+    )
+    summary, res = evaluate(controller, world, source, config)
+    write_evaluation(summary, res, world, out, label)
+    m = summary["mean"]
+    held = f", {summary['survived_held_out']}/{summary['held_out_starts']} held out" if args.held_out else ""
+    print(
+        f"{label} in '{world.name}': survived {summary['survived']}/{summary['starts']} starts{held} "
+        f"(collisions {summary['collisions']}, lost the wall {summary['lost_wall']}); mean steps {m['steps']:.0f}, "
+        f"wall distance {m['wall_distance_mean']:.2f} +- {m['wall_distance_std']:.2f} m, "
+        f"{m['distance_along_wall']:.1f} m along the wall, {m['laps']:+.2f} laps"
+    )
+    print(interpretability_line(summary["interpretability"]))
+    print(f"wrote {out / 'metrics.json'}, {out / 'trajectory.json'}, {out / 'trajectory.png'}")
+    from xfuzzy.modelcard import refresh_quietly
+
+    cards, problem = refresh_quietly(args.bundle, evaluation=out)  # the bundle's README.md gains this evaluation
+    print(f"updated the model card {cards[0]}" if cards else f"model card not updated: {problem}")
+    return 0
+
+
+def interpretability_line(i: dict[str, Any]) -> str:
+    """One line of the interpretability measures of an evaluation (``xfuzzy.fuzzy.interpretability``)."""
+    cov = i["coverage"]
+    d = i["distinguishability"]
+    return (
+        f"interpretability: coverage {cov['0.1']:.3f} (eps 0.1) / {cov['0.5']:.3f} (eps 0.5) of "
+        f"{i['steps']} visited inputs; {i['rules_used']} rules used (>= 1% of decisions); steering swings "
+        f"across +-0.1 rad/s on {i['swing_rate_mean']:.1%} of steps (worst run {i['swing_rate_max']:.1%}), "
+        f"mean |change| {i['mean_abs_change_mean']:.3f} rad/s per step (worst {i['mean_abs_change_max']:.3f}); "
+        f"distinguishability (max Jaccard) {d['max']:.2f}"
+    )
+
+
+def cmd_collect(args: argparse.Namespace) -> int:
+    from xfuzzy.vision.dataset import collect_dataset
+    from xfuzzy.vision.driving import CollectSettings
+
+    worlds = [world_arg(w) for w in (args.world or ["train"])]
+    out = Path(args.out)
+    guard_out(out, args.force, ours=lambda p: (p / "manifest.json").exists() or (p / "parts").exists())
+    drivers = [driver(path) for path in args.controller or []]
+    share = args.controller_share if args.controller_share is not None else (0.5 if drivers else 0.0)
+    try:
+        base = CollectSettings()
+        rest = 1.0 - share
+        settings = CollectSettings(
+            robots=args.robots,
+            episode_steps=args.episode_steps,
+            follow=base.follow * rest,
+            restart=base.restart * rest,
+            drift=base.drift * rest,
+            controller=share,
+            appearance=args.appearance,
+        )
+        manifest = collect_dataset(
+            worlds,
+            args.n,
+            out,
+            seed=args.seed,
+            settings=settings,
+            drivers=drivers,
+            resume=args.resume,
+            overwrite=not args.resume,
+            progress=bars(args),
+        )
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    if args.masks:
+        from xfuzzy.explain.groundtruth import write_masks
+
+        print(f"wrote the evidence masks {write_masks(out)}")
+    counts = manifest.get("counts", {})
+    names = "', '".join(w.name for w in worlds)
+    print(f"collected {manifest.get('n', args.n)} frames in '{names}' ({counts}); wrote {out}")
+    return 0
+
+
+def cmd_train_cnn(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from xfuzzy.vision.aggregate import merge_datasets
+    from xfuzzy.vision.inference import configure_allocator
+    from xfuzzy.vision.train import describe, train_cnn
+
+    configure_allocator()
+    for d in args.dataset:
+        refuse_pickle(d)
+        if not (Path(d) / "manifest.json").exists():
+            raise UsageError(f"--dataset {d}: no manifest.json (make one with xfuzzy collect)")
+    out = Path(args.out)
+    guard_out(out, args.force, ours=lambda p: (p / "model.json").exists() or (p / "checkpoint").exists())
+    init = load_cnn(args.init, "--init") if args.init else None
+    with tempfile.TemporaryDirectory(prefix="xfuzzy-merged-") as tmp:
+        dataset = args.dataset[0]
+        if len(args.dataset) > 1:  # aggregated data: one data set of all (each frame keeps its split)
+            dataset = str(Path(tmp) / "merged")
+            try:
+                merge_datasets(args.dataset, dataset)
+            except ValueError as e:
+                raise UsageError(str(e)) from None
+        try:
+            res = train_cnn(
+                dataset,
+                args.kind,
+                out,
+                seed=args.seed,
+                epochs=args.epochs,
+                batch_size=args.batch_size,
+                lr=args.lr,
+                resume=args.resume,
+                progress=bars(args),
+                init=init,
+            )
+        except ValueError as e:
+            raise UsageError(str(e)) from None
+    from xfuzzy.modelcard import write_model_card
+
+    print(describe(res.metrics))
+    print(f"wrote {out}; model card {write_model_card(out)}")
+    return 0
+
+
+def cmd_explain(args: argparse.Namespace) -> int:
+    from xfuzzy.explain_report import explain
+    from xfuzzy.vision.inference import configure_allocator
+
+    configure_allocator()
+    target = Path(args.target)
+    refuse_pickle(target)
+    if not target.exists():
+        raise UsageError(f"{target}: no such bundle or run folder")
+    # default: next to the model: RUN/report for a run folder, BUNDLE/report for a bundle (travels with it)
+    run = (target / "config.json").exists() and not (target / "model.json").exists()
+    out = Path(args.out) if args.out else (target if run else bundle_folder(target)) / "report"
+    if out.exists() and any(out.iterdir()) and not (out / "index.html").exists() and not args.force:
+        raise UsageError(f"--out {out}: a non-empty folder that is not a report; pass --force to replace it")
+    try:
+        index = explain(
+            target,
+            out,
+            world=args.world,
+            n_images=args.images,
+            stride=args.stride,
+            timeline_steps=args.timeline_steps,
+            seed=args.seed,
+        )
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    from xfuzzy.modelcard import refresh_quietly
+
+    cards, problem = refresh_quietly(target, report=index)  # every card the target names links the report
+    print(f"wrote {index}")
+    print(f"open in a browser: {Path(index).resolve()}")
+    print("updated the model card " + ", ".join(map(str, cards)) if cards else f"model card not updated: {problem}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from xfuzzy.pipeline import evaluation_markdown, preset_by_name, run_demo
+    from xfuzzy.vision.inference import configure_allocator
+
+    configure_allocator()  # process-wide (mallopt): the command's choice, never a library call's
+
+    try:
+        preset = preset_by_name(args.preset)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    out = prepare_out(args.out, args.force)
+    if args.hybrid_from_baseline:
+        preset = replace(preset, hybrid_from_baseline=True)
+    summary = run_demo(out, preset, seed=args.seed, progress=bars(args), log=lambda m: print(m, flush=True))
+    print()
+    print(evaluation_markdown(summary["evaluation"]))
+    print(f"stages (s): {summary['timings_s']}")
+    print(f"total {summary['total_s']:.0f} s; report: {summary['report']}")
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from xfuzzy.bundle import write_json_atomic
+    from xfuzzy.control.distributed import sweep, sweep_markdown
+
+    for w in args.worlds:
+        world_arg(w)  # fail early on a bad world
+    if "cnn" in args.inputs and not args.cnn:
+        raise UsageError("--inputs cnn needs --cnn CNN_BUNDLE")
+    cnn = str(bundle_kind(args.cnn, ("cnn",), "is not a CNN", "--cnn")[0]) if args.cnn else None
+    out = prepare_out(args.out, args.force)
+    settings = {
+        "particles": args.particles,
+        "generations": args.generations,
+        "steps": args.steps,
+        "starts": args.starts,
+        "eval_steps": args.eval_steps,
+        "cnn": cnn,
+    }
+    rows = sweep(args.seeds, args.worlds, args.inputs, out, settings, client=dask_client(args))
+    write_json_atomic(out / "sweep.json", {"settings": settings, "rows": rows})
+    table = sweep_markdown(rows)
+    (out / "sweep.md").write_text(table)
+    print(table)
+    print(f"wrote {out / 'sweep.json'} and {out / 'sweep.md'}")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from xfuzzy.fuzzy.export import to_fis, to_fll
+    from xfuzzy.fuzzy.labels import rule_table
+
+    folder, kind = bundle_kind(args.bundle, ("tsk", "hybrid"), "has no fuzzy rules to export")
+    tsk = controller_tsk(folder, kind)
+    out = prepare_out(args.out, args.force)
+    if kind == "hybrid":
+        print(f"exporting the FNN part of the hybrid bundle {folder} (fnn/); its CNN has no rules")
+    (out / "rules.fll").write_text(to_fll(tsk, input_range=(0.0, 10.0)))
+    (out / "rules.fis").write_text(to_fis(tsk, input_range=(0.0, 10.0)))
+    table = rule_table(tsk)
+    (out / "rules.md").write_text(table.to_markdown() + "\n")
+    print(table.to_text())
+    print(f"wrote {out / 'rules.fll'}, {out / 'rules.fis'}, {out / 'rules.md'}")
+    return 0
