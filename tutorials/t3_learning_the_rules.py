@@ -79,3 +79,16 @@ metrics, _ = evaluate(tsk, world, LidarInput(), EvalConfig(max_steps=size(300, 2
 print(
     f"survived {metrics['survived']}/{metrics['starts']}, {metrics['mean']['distance_along_wall']:.1f} m along the wall"
 )
+
+# %% [markdown]
+# ## What deep RL would give you instead
+# A wall follower today is often trained with deep reinforcement learning. `benchmarks/bench_ppo.py`
+# (install the extra first: `pip install -e '.[rl]'`, stable-baselines3) trains PPO on the same
+# simulator (`gymnasium.make("sim2d/WallFollow-v0")`, lidar sectors S1..S4 in, steering out) for
+# exactly as many robot-steps as the default preset's MO-VBPSO baseline, and drives both from the same
+# starts. Measured once (seed 0, README "The baseline a user would pick instead"): PPO survives the
+# concave corner of `unseen_l` that a fuzzy controller trained in `train` alone never passes, but it
+# swings its steering 3-25 times as often, trains about 30 times longer on this machine, and what it
+# learned is a 64x64 weight matrix, not the ten lines you just read. Questions for class: which of
+# the table's rules would you change by hand to pass a concave corner (hint: S4 reads the wall ahead),
+# and how would you check the change with `evaluate` on `unseen_l`?
