@@ -89,6 +89,6 @@ print(
 # starts. Measured once (seed 0, README "The baseline a user would pick instead"): PPO survives the
 # concave corner of `unseen_l` that a fuzzy controller trained in `train` alone never passes, but it
 # swings its steering 3-25 times as often, trains about 30 times longer on this machine, and what it
-# learned is a neural network (two hidden layers of 64 units), not the ten lines you just read. Questions for class: which of
-# the table's rules would you change by hand to pass a concave corner (hint: S4 reads the wall ahead),
-# and how would you check the change with `evaluate` on `unseen_l`?
+# learned is a neural network (two hidden layers of 64 units), not the ten lines you just read.
+# Questions for class: which of the table's rules would you change by hand to pass a concave corner
+# (hint: S4 reads the wall ahead), and how would you check the change with `evaluate` on `unseen_l`?
