@@ -55,6 +55,7 @@ from sim2d.appearance import LOOK_FIELDS, Look
 from sim2d.config import CameraConfig, FailureConfig, SimConfig
 from sim2d.world import World, load_world
 from xfuzzy.bundle import BundleError, load_tensors, save_tensors_atomic, write_json_atomic
+from xfuzzy.fsio import FieldError, camera_from_dict
 from xfuzzy.vision.driving import MODES, CollectSettings, Driver, as_worlds, collect_part
 
 __all__ = [
@@ -441,7 +442,8 @@ def load_dataset(folder: Path | str) -> Dataset:
         arrays = load_tensors(folder / DATA)
     except BundleError as exc:
         raise DatasetError(str(exc)) from exc
-    n = manifest.get("counts", {}).get("frames")
+    counts = manifest.get("counts")
+    n = counts.get("frames") if isinstance(counts, dict) else None
     if not isinstance(n, int) or isinstance(n, bool) or n < 0:
         raise DatasetError(f"{mpath}: field 'counts.frames': expected a non-negative integer")
     expected = {**ARRAYS, **EXTRA_ARRAYS} if version >= 2 else ARRAYS
@@ -458,8 +460,12 @@ def load_dataset(folder: Path | str) -> Dataset:
     for key in ("distances", "in_range"):
         if arrays[key].shape[1:] != (4,):
             raise DatasetError(f"{folder / DATA}: array '{key}': expected (N, 4), got {arrays[key].shape}")
-    if "camera" not in manifest:
-        raise DatasetError(f"{mpath}: field 'camera': missing")
+    if not isinstance(manifest.get("camera"), dict):
+        raise DatasetError(f"{mpath}: field 'camera': expected the camera settings")
+    try:
+        camera_from_dict(manifest["camera"], mpath, "camera")
+    except FieldError as exc:
+        raise DatasetError(str(exc)) from None
     if version >= 2:
         if arrays["look"].shape[1:] != (len(LOOK_FIELDS),):
             shape = arrays["look"].shape
