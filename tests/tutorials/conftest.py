@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 import time
@@ -52,15 +51,3 @@ def site(executed, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, floa
     t0 = time.perf_counter()
     index = build_docs.build(notebooks, src=root / "src", site=root / "site")
     return index.parent, time.perf_counter() - t0
-
-
-def _reports_conftest():
-    spec = importlib.util.spec_from_file_location("_reports_conftest", ROOT / "tests" / "reports" / "conftest.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-#: The report tests' Chromium (Debian's, driven by playwright; skipped where absent), shared, not copied.
-browser = _reports_conftest().browser

@@ -1,3 +1,7 @@
+"""Fixtures shared by every test folder: one Chromium for the whole session (two session-scoped
+playwright instances cannot overlap in one process: the second refuses to start inside the first's
+event loop)."""
+
 import shutil
 
 import pytest
