@@ -154,17 +154,9 @@ def cmd_collect(args: argparse.Namespace) -> int:
     drivers = [driver(path) for path in args.controller or []]
     share = args.controller_share if args.controller_share is not None else (0.5 if drivers else 0.0)
     try:
-        base = CollectSettings()
-        rest = 1.0 - share
         settings = CollectSettings(
-            robots=args.robots,
-            episode_steps=args.episode_steps,
-            follow=base.follow * rest,
-            restart=base.restart * rest,
-            drift=base.drift * rest,
-            controller=share,
-            appearance=args.appearance,
-        )
+            robots=args.robots, episode_steps=args.episode_steps, appearance=args.appearance
+        ).with_controller_share(share)
         manifest = collect_dataset(
             worlds,
             args.n,

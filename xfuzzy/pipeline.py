@@ -271,15 +271,7 @@ def _aggregate(run: _Run, baseline: Any, cnns0: dict[str, Any]) -> dict[str, Any
 
     p = run.preset
     done = run.stage("collect along the baseline")
-    rest = 1.0 - p.aggregate_share
-    base = CollectSettings()
-    settings = CollectSettings(
-        follow=base.follow * rest,
-        restart=base.restart * rest,
-        drift=base.drift * rest,
-        controller=p.aggregate_share,
-        appearance=p.appearance,
-    )
+    settings = CollectSettings(appearance=p.appearance).with_controller_share(p.aggregate_share)
     driver = ControllerDriver(baseline, LidarInput(), "lidar FNN (baseline/bundle)")
     collect_dataset(
         run.worlds,

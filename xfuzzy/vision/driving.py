@@ -153,6 +153,14 @@ class CollectSettings:
         if not 0.0 <= self.appearance <= 1.0:
             raise ValueError(f"appearance: expected a share in [0, 1], got {self.appearance}")
 
+    def with_controller_share(self, share: float) -> CollectSettings:
+        """These settings with ``share`` of the episodes driven by the given controllers and the scripted
+        policies keeping their proportions in the rest."""
+        rest = (1.0 - share) / max(self.follow + self.restart + self.drift, 1e-12)
+        return dataclasses.replace(
+            self, follow=self.follow * rest, restart=self.restart * rest, drift=self.drift * rest, controller=share
+        )
+
     def to_dict(self) -> dict[str, Any]:
         out = {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
         out["ranges"] = self.ranges.to_dict()
