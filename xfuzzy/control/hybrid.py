@@ -24,6 +24,7 @@ import torch
 import xfuzzy
 from sim2d import BatchSim, CameraConfig, Observation
 from xfuzzy.bundle import BundleError, BundleKind, load_bundle, save_bundle
+from xfuzzy.fsio import camera_from_dict
 from xfuzzy.fuzzy.tsk import TSK
 from xfuzzy.vision.models import DistanceCNN
 
@@ -122,20 +123,7 @@ def _read_hybrid(folder: Path, data: Mapping[str, Any]) -> HybridController:
     cam = config.get("camera")
     if not isinstance(cam, dict):
         raise BundleError(path, "config.camera", "missing or not an object")
-    fields = {f.name for f in dataclasses.fields(CameraConfig)}
-    unknown = set(cam) - fields
-    if unknown:
-        raise BundleError(path, "config.camera", f"unknown fields {sorted(unknown)}")
-    for f in dataclasses.fields(CameraConfig):
-        v = cam.get(f.name)
-        if f.name in cam and (isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v)):
-            raise BundleError(path, f"config.camera.{f.name}", f"expected a finite number, got {v!r:.40}")
-    try:
-        camera = CameraConfig(**cam)
-    except TypeError as e:
-        raise BundleError(path, "config.camera", str(e)) from None
-    if camera.width < 1 or camera.height < 1 or camera.width > 4096 or camera.height > 4096 or camera.supersample < 1:
-        raise BundleError(path, "config.camera", "width and height must be 1..4096 pixels, supersample >= 1")
+    camera = camera_from_dict(cam, path, "config.camera", error=BundleError)
     selection = data.get("selection", "")
     if not isinstance(selection, str):
         raise BundleError(path, "selection", "expected a string")

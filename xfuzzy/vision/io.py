@@ -49,6 +49,7 @@ from xfuzzy.bundle import (
     load_checked_tensors,
     save_tensors_atomic,
 )
+from xfuzzy.fsio import camera_from_dict
 from xfuzzy.vision.models import CNNConfig, DistanceCNN
 
 KIND: Final = "cnn"
@@ -170,17 +171,7 @@ def _read_config(data: Mapping[str, Any], path: Path) -> CNNConfig:
 def _read_camera(data: Mapping[str, Any], path: Path) -> CameraConfig | None:
     inp = _get(data, "input", dict, path)
     cam = _get(inp, "camera", dict, path, "input")
-    names = {f.name: f.type for f in dataclasses.fields(CameraConfig)}
-    values = {k: v for k, v in cam.items() if k in names}
-    if set(values) != set(names):
-        raise BundleError(path, "input.camera", f"expected the fields {sorted(names)}")
-    for key, value in values.items():
-        if not isinstance(value, int | float) or isinstance(value, bool):
-            raise BundleError(path, f"input.camera.{key}", f"expected a number, got {value!r}")
-    try:
-        camera = CameraConfig(**values)
-    except (TypeError, ValueError) as exc:
-        raise BundleError(path, "input.camera", str(exc)) from exc
+    camera = camera_from_dict(cam, path, "input.camera", error=BundleError)
     return camera if cam.get("recorded", True) else None
 
 
