@@ -348,8 +348,9 @@ def _evaluate_all(
     p = run.preset
     done = run.stage("evaluate")
     offline = {f"hybrid FNN ({k})": offline_accuracy(t.metrics) for k, t in cnns.items()}
-    offline_before = {f"hybrid FNN ({k})": offline_accuracy(t.metrics) for k, t in cnns0.items() if cnns0 != cnns}
-    before = {f"hybrid FNN ({k})": DistanceEstimator(t.model) for k, t in cnns0.items() if cnns0 != cnns}
+    aggregated = cnns is not cnns0  # _aggregate returns the first CNNs themselves when it does nothing
+    offline_before = {f"hybrid FNN ({k})": offline_accuracy(t.metrics) for k, t in cnns0.items() if aggregated}
+    before = {f"hybrid FNN ({k})": DistanceEstimator(t.model) for k, t in cnns0.items() if aggregated}
     cameras = {f"hybrid FNN ({k})": t.model.camera for k, t in cnns.items()}
     seeded = "the lidar FNN" if p.hybrid_from_baseline else None
     evaluations: list[dict[str, Any]] = []

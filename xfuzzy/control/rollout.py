@@ -249,8 +249,18 @@ def merge_results(results: Sequence[RolloutResult]) -> RolloutResult:
     (K = the sum of the worlds' starts, in order); recordings are not merged (their lengths differ)."""
     if len(results) == 1:
         return results[0]
-    names = ("raw", "normalised", "steps", "collision", "lost_wall", "coverage", "swing_rate", "mean_abs_change")
-    merged = {n: np.concatenate([getattr(r, n) for r in results], axis=1) for n in (*names, "pressure")}
+    names = (
+        "raw",
+        "normalised",
+        "steps",
+        "collision",
+        "lost_wall",
+        "coverage",
+        "swing_rate",
+        "mean_abs_change",
+        "pressure",
+    )
+    merged = {n: np.concatenate([getattr(r, n) for r in results], axis=1) for n in names}
     return RolloutResult(**merged)
 
 

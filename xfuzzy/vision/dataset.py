@@ -493,5 +493,5 @@ def _v1_look(manifest: dict[str, Any]) -> np.ndarray:
     try:
         cam = CameraConfig(**manifest["camera"])
         return Look.of(load_world(manifest["world"]["name"]), cam).to_array()
-    except Exception:  # a world that is not shipped: the look is unknown
+    except (KeyError, TypeError, ValueError):  # a world that is not shipped (WorldError): the look is unknown
         return np.full(len(LOOK_FIELDS), np.nan, dtype=np.float32)
