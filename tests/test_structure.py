@@ -31,7 +31,6 @@ FUNCTION_ALLOW: dict[str, int] = {
     "sim2d/raycast_numba.py:cast_beams": 118,
     "xfuzzy/control/rollout.py:rollout": 115,
     "xfuzzy/control/train.py:train_fnn": 93,
-    "xfuzzy/fuzzy/export.py:from_fll": 102,
 }
 
 

@@ -40,6 +40,7 @@ from numpy.typing import ArrayLike
 from xfuzzy.explain.maps import (
     HEADS,
     OCCLUSION_WINDOW,
+    CNNExplainer,
     SaliencyMaps,
     _check_head,
     _targets,
@@ -139,7 +140,7 @@ def last_conv_layer(model: DistanceCNN) -> torch.nn.Module:
     return nxt if isinstance(nxt, torch.nn.ReLU) else modules[i]
 
 
-class CNNAttribution:
+class CNNAttribution(CNNExplainer):
     """Saliency, Integrated Gradients, GradientShap and Grad-CAM maps of a :class:`DistanceCNN`.
 
     >>> from xfuzzy.vision.models import CNNConfig
@@ -148,10 +149,6 @@ class CNNAttribution:
     >>> m.maps.shape, m.method
     ((2, 4, 32, 32), 'gradcam')
     """
-
-    def __init__(self, model: DistanceCNN, sky_rows: ArrayLike | int | None = None) -> None:
-        self.model = model
-        self.sky_rows = sky_rows
 
     def attribute(
         self,

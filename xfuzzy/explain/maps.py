@@ -227,6 +227,15 @@ def smoothgrad_forward(
 # ----------------------------------------------------------------------------------------------
 
 
+class CNNExplainer:
+    """What every explainer of a :class:`DistanceCNN` holds: the network (left as it is: no mode change,
+    no hooks) and the rows its maps exclude (``sky_rows``: a (H,) mask, a number of top rows, or None)."""
+
+    def __init__(self, model: DistanceCNN, sky_rows: ArrayLike | int | None = None) -> None:
+        self.model = model
+        self.sky_rows = sky_rows
+
+
 @dataclass(frozen=True, eq=False)
 class SaliencyMaps:
     """Saliency maps of N images for K outputs, as plain data.

@@ -57,7 +57,6 @@ from typing import Any
 
 import torch
 from captum.attr import NoiseTunnel, Occlusion, Saliency
-from numpy.typing import ArrayLike
 
 from xfuzzy.explain import incremental
 from xfuzzy.explain.maps import (
@@ -69,6 +68,7 @@ from xfuzzy.explain.maps import (
     SMOOTHGRAD_SAMPLES,
     SMOOTHGRAD_STDEV,
     BoolArray,
+    CNNExplainer,
     FloatArray,
     SaliencyMaps,
     _check_head,
@@ -89,7 +89,6 @@ from xfuzzy.explain.maps import (
     top_rows_mask,
 )
 from xfuzzy.fuzzy.tsk import default_input_names
-from xfuzzy.vision.models import DistanceCNN
 
 __all__ = [
     "FORWARD_BATCH",
@@ -126,7 +125,7 @@ __all__ = [
 # ----------------------------------------------------------------------------------------------
 
 
-class CNNOcclusion:
+class CNNOcclusion(CNNExplainer):
     """Occlusion maps (black square patch) of every output of both heads of a :class:`DistanceCNN`.
 
     Arguments:
@@ -134,17 +133,13 @@ class CNNOcclusion:
         sky_rows: rows excluded from every map: a (H,) mask, a number of top rows, or None.
 
     >>> import numpy as np
-    >>> from xfuzzy.vision.models import CNNConfig
+    >>> from xfuzzy.vision.models import CNNConfig, DistanceCNN
     >>> net = DistanceCNN(CNNConfig(image_size=32, filters=8, hidden=16))
     >>> occ = CNNOcclusion(net, sky_rows=8)
     >>> m = occ.attribute(torch.zeros(1, 3, 32, 32), head="classification", stride=4, perturbations_per_eval=64)
     >>> m.maps.shape, m.outputs, bool(np.isnan(m.maps[..., :8, :]).all())
     ((1, 4, 32, 32), ('S1', 'S2', 'S3', 'S4'), True)
     """
-
-    def __init__(self, model: DistanceCNN, sky_rows: ArrayLike | int | None = None) -> None:
-        self.model = model
-        self.sky_rows = sky_rows
 
     def _prepare(self, images: Any, window: int, stride: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         x = as_image_batch(images, self.model)  # (N, 3, H, W)
@@ -332,14 +327,14 @@ class CNNOcclusion:
         return saliency_maps(raw, offset, excluded, method="occlusion", head=head, outputs=names, params=params)
 
 
-class CNNSmoothGrad:
+class CNNSmoothGrad(CNNExplainer):
     """SmoothGrad maps (Captum NoiseTunnel over Saliency) of the outputs of a :class:`DistanceCNN`.
 
     Arguments:
         model: the network (left as it is).
         sky_rows: rows excluded from every map: a (H,) mask, a number of top rows, or None.
 
-    >>> from xfuzzy.vision.models import CNNConfig
+    >>> from xfuzzy.vision.models import CNNConfig, DistanceCNN
     >>> sg = CNNSmoothGrad(DistanceCNN(CNNConfig(image_size=32, filters=8, hidden=16)), sky_rows=8)
     >>> images = torch.rand(1, 3, 32, 32, generator=torch.Generator().manual_seed(0))
     >>> before = torch.get_rng_state()
@@ -347,10 +342,6 @@ class CNNSmoothGrad:
     >>> m.maps.shape, bool(torch.equal(before, torch.get_rng_state()))
     ((1, 1, 32, 32), True)
     """
-
-    def __init__(self, model: DistanceCNN, sky_rows: ArrayLike | int | None = None) -> None:
-        self.model = model
-        self.sky_rows = sky_rows
 
     def attribute(
         self,

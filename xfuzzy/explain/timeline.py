@@ -17,7 +17,7 @@ explains it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -33,22 +33,38 @@ from xfuzzy.vision.models import DistanceCNN
 
 FloatArray = NDArray[np.float64]
 
-#: The fields a :class:`DecisionTimeline` takes from the :class:`RuleTimeline` of its CNN distances.
-_FROM_RULES = (
-    "membership_degrees",
-    "firing_strengths",
-    "normalised_firing_strengths",
-    "dominant_rule",
-    "sensitivity",
-    "flip_delta",
-)
-
 #: Chain saliency methods a timeline can show.
 TIMELINE_METHODS: tuple[str, ...] = ("occlusion", "gradient")
 
 
-@dataclass(frozen=True, eq=False)
-class RuleTimeline:
+@dataclass(frozen=True, eq=False, kw_only=True)
+class RuleDecisions:
+    """What the rules did at each of T steps, the part both timelines share (arrays indexed by step).
+
+    Attributes:
+        membership_degrees: (T, R, n); firing_strengths, normalised_firing_strengths: (T, R).
+        dominant_rule: (T,) rule with the largest normalised strength.
+        steer: (T,) the command, rad/s, positive turns left.
+        sensitivity: (T, n) d steer / d S_k, rad/s per m.
+        flip_delta: (T, n) smallest change of S_k that flips the turn, m (NaN: none in the search range).
+    """
+
+    membership_degrees: FloatArray
+    firing_strengths: FloatArray
+    normalised_firing_strengths: FloatArray
+    dominant_rule: NDArray[np.int64]
+    steer: FloatArray
+    sensitivity: FloatArray
+    flip_delta: FloatArray
+
+
+#: The fields a :class:`DecisionTimeline` takes from the :class:`RuleTimeline` of its CNN distances (its
+#: command comes from the chain itself).
+_FROM_RULES = tuple(f.name for f in fields(RuleDecisions) if f.name != "steer")
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class RuleTimeline(RuleDecisions):
     """What the rules did at each of T steps of a trajectory, whatever produced their inputs.
 
     Attributes:
@@ -67,13 +83,6 @@ class RuleTimeline:
     steps: NDArray[np.int64]
     inputs: FloatArray
     lidar: FloatArray | None
-    membership_degrees: FloatArray
-    firing_strengths: FloatArray
-    normalised_firing_strengths: FloatArray
-    dominant_rule: NDArray[np.int64]
-    steer: FloatArray
-    sensitivity: FloatArray
-    flip_delta: FloatArray
     search_range: tuple[float, float]
     input_names: tuple[str, ...]
     rules: tuple[str, ...]
@@ -167,8 +176,8 @@ def chain_saliency(
     return np.asarray(explained.saliency.maps[:, 0], dtype=np.float64), explained.note
 
 
-@dataclass(frozen=True, eq=False)
-class DecisionTimeline:
+@dataclass(frozen=True, eq=False, kw_only=True)
+class DecisionTimeline(RuleDecisions):
     """The decision timeline of one trajectory of T steps (arrays indexed by step).
 
     Attributes:
@@ -199,13 +208,6 @@ class DecisionTimeline:
     in_range: NDArray[np.bool_]
     lidar: FloatArray | None
     poses: FloatArray | None
-    membership_degrees: FloatArray
-    firing_strengths: FloatArray
-    normalised_firing_strengths: FloatArray
-    dominant_rule: NDArray[np.int64]
-    steer: FloatArray
-    sensitivity: FloatArray
-    flip_delta: FloatArray
     saliency_steps: NDArray[np.int64]
     saliency: FloatArray
     saliency_method: str

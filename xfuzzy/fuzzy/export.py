@@ -106,6 +106,18 @@ def _shoulder(tsk: TSK) -> np.ndarray:
     return out
 
 
+def _product_centres(m: float, shoulder: str) -> tuple[float, float]:
+    """The two centres of a shoulder's two-sided Gaussian (FuzzyLite ``GaussianProduct``, MATLAB
+    ``gauss2mf``): infinite on the flat side(s), ``m`` on the other (``""``: a plain Gaussian, (m, m)).
+
+    >>> _product_centres(2.0, "above"), _product_centres(2.0, "both")
+    ((2.0, inf), (-inf, inf))
+    """
+    left = -math.inf if shoulder in ("below", "both") else m
+    right = math.inf if shoulder in ("above", "both") else m
+    return left, right
+
+
 def to_fll(tsk: TSK, *, name: str = "xfuzzy_tsk", input_range: tuple[float, float] | None = None) -> str:
     """Return one controller in the FuzzyLite language (loadable by pyfuzzylite's ``FllImporter``).
 
@@ -142,12 +154,12 @@ def to_fll(tsk: TSK, *, name: str = "xfuzzy_tsk", input_range: tuple[float, floa
         for i in range(tsk.n_rules):
             m, s = float(tsk.centres[i, j]), float(tsk.widths[i, j])
             sigma = _num(gaussian_sigma(s))
-            params = {
-                "": f"Gaussian {_num(m)} {sigma}",
-                "above": f"GaussianProduct {_num(m)} {sigma} inf {sigma}",
-                "below": f"GaussianProduct -inf {sigma} {_num(m)} {sigma}",
-                "both": f"GaussianProduct -inf {sigma} inf {sigma}",
-            }[shoulder[i, j]]
+            left, right = _product_centres(m, shoulder[i, j])
+            params = (
+                f"Gaussian {_num(m)} {sigma}"
+                if shoulder[i, j] == ""
+                else f"GaussianProduct {_num(left)} {sigma} {_num(right)} {sigma}"
+            )
             lines.append(f"  term: {_term_name(i)} {params}  # m={_num(m)} s={_num(s)}")
     lines += [
         f"OutputVariable: {tsk.output_name}",
@@ -217,13 +229,13 @@ def to_fis(tsk: TSK, *, name: str = "xfuzzy_tsk", input_range: tuple[float, floa
         lines += ["", f"[Input{j + 1}]", f"Name='{var}'", f"Range=[{fis_num(in_lo)} {fis_num(in_hi)}]"]
         lines.append(f"NumMFs={tsk.n_rules}")
         for i in range(tsk.n_rules):
-            m, sigma = fis_num(tsk.centres[i, j]), fis_num(gaussian_sigma(tsk.widths[i, j]))
-            mf = {
-                "": f"'gaussmf',[{sigma} {m}]",
-                "above": f"'gauss2mf',[{sigma} {m} {sigma} Inf]",
-                "below": f"'gauss2mf',[{sigma} -Inf {sigma} {m}]",
-                "both": f"'gauss2mf',[{sigma} -Inf {sigma} Inf]",
-            }[shoulder[i, j]]
+            m, sigma = float(tsk.centres[i, j]), fis_num(gaussian_sigma(tsk.widths[i, j]))
+            left, right = _product_centres(m, shoulder[i, j])
+            mf = (
+                f"'gaussmf',[{sigma} {fis_num(m)}]"
+                if shoulder[i, j] == ""
+                else f"'gauss2mf',[{sigma} {fis_num(left)} {sigma} {fis_num(right)}]"
+            )
             lines.append(f"MF{i + 1}='{_term_name(i)}':{mf}")
     lines += ["", "[Output1]", f"Name='{tsk.output_name}'", f"Range=[{fis_num(out_lo)} {fis_num(out_hi)}]"]
     lines.append(f"NumMFs={tsk.n_rules}")
@@ -348,6 +360,90 @@ def _parse_rule(text: str, line: int) -> tuple[dict[str, str], str, str]:
     return conditions, tail[0], tail[2]
 
 
+@dataclass
+class _Parsed:
+    """What :func:`from_fll` reads from the text before it builds the controller."""
+
+    inputs: list[_Variable] = field(default_factory=list)
+    output: _Variable | None = None
+    rules: list[tuple[dict[str, str], str, str, int]] = field(default_factory=list)
+    settings: dict[str, str] = field(default_factory=lambda: {"conjunction": "", "activation": "", "defuzzifier": ""})
+
+
+#: Keys read and ignored (or checked elsewhere) in any section.
+_IGNORED_KEYS = frozenset(
+    {"description", "enabled", "range", "lock-range", "default", "lock-previous", "aggregation", "disjunction",
+     "implication"}
+)  # fmt: skip
+
+#: What eq. 3-4 allows for each engine setting.
+_EXPECTED_SETTINGS = {
+    "conjunction": ("AlgebraicProduct",),
+    "activation": ("General",),
+    "defuzzifier": ("WeightedAverage", "WeightedAverage TakagiSugeno", "WeightedAverage Automatic"),
+}
+
+
+def _add_term(var: _Variable, value: str, comment: str, number: int) -> None:
+    """Read ``term: name Kind parameters`` into ``var``."""
+    parts = value.split()
+    if len(parts) < 2:
+        raise _fll_error(number, f"expected 'term: name Kind parameters'; got {value!r}")
+    try:
+        values = [float(p) for p in parts[2:]]
+    except ValueError as exc:
+        raise _fll_error(number, f"term parameters must be numbers; got {parts[2:]}") from exc
+    if parts[0] in var.terms:
+        raise _fll_error(number, f"term {parts[0]!r} defined twice in {var.name!r}")
+    var.terms[parts[0]] = _Term(parts[1], values, _parse_comment(comment), number)
+
+
+def _open_section(parsed: _Parsed, key: str, value: str, number: int) -> None:
+    """A line that starts a section (``InputVariable: S1``, ``OutputVariable``, ``RuleBlock``, ``Engine``)."""
+    if key == "InputVariable":
+        parsed.inputs.append(_Variable(value))
+    elif key == "OutputVariable":
+        if parsed.output is not None:
+            raise _fll_error(number, "a TSK controller has exactly one output variable")
+        parsed.output = _Variable(value)
+    elif key == "RuleBlock" and parsed.rules:
+        raise _fll_error(number, "expected a single rule block")
+
+
+def _parse_fll(text: str) -> _Parsed:
+    """Read the variables, terms, rules and engine settings of FuzzyLite text, line by line."""
+    parsed = _Parsed()
+    section = ""
+    for number, raw in enumerate(text.splitlines(), start=1):
+        code, _, comment = raw.partition("#")
+        code = code.strip()
+        if not code:
+            continue
+        key, sep, value = (part.strip() for part in code.partition(":"))
+        if not sep:
+            raise _fll_error(number, f"expected 'key: value'; got {code!r}")
+        if key in ("Engine", "InputVariable", "OutputVariable", "RuleBlock"):
+            section = key
+            _open_section(parsed, key, value, number)
+        elif key == "term" and section in ("InputVariable", "OutputVariable"):
+            var = parsed.inputs[-1] if section == "InputVariable" else parsed.output
+            assert var is not None
+            _add_term(var, value, comment, number)
+        elif key in ("range", "lock-range") and section == "InputVariable":
+            _input_setting(parsed.inputs[-1], key, value, number)
+        elif key == "rule" and section == "RuleBlock":
+            parsed.rules.append((*_parse_rule(value, number), number))
+        elif key in parsed.settings and section in ("RuleBlock", "OutputVariable"):
+            parsed.settings[key] = value
+        elif key == "enabled" and value != "true":
+            raise _fll_error(number, "disabled components are not part of the TSK")
+        elif key == "aggregation" and value not in ("none", "UnboundedSum"):
+            raise _fll_error(number, f"aggregation must be none (or UnboundedSum) for eq. 3; got {value!r}")
+        elif key not in _IGNORED_KEYS:
+            raise _fll_error(number, f"unexpected {key!r} in {section or 'the file'}")
+    return parsed
+
+
 def from_fll(text: str) -> TSK:
     """Read a controller from FuzzyLite text of the form :func:`to_fll` writes.
 
@@ -360,65 +456,13 @@ def from_fll(text: str) -> TSK:
     >>> from_fll(to_fll(tsk)) == tsk
     True
     """
-    inputs: list[_Variable] = []
-    output: _Variable | None = None
-    rules: list[tuple[dict[str, str], str, str, int]] = []
-    section = ""
-    settings = {"conjunction": "", "activation": "", "defuzzifier": ""}
-    for number, raw in enumerate(text.splitlines(), start=1):
-        code, _, comment = raw.partition("#")
-        code = code.strip()
-        if not code:
-            continue
-        key, sep, value = (part.strip() for part in code.partition(":"))
-        if not sep:
-            raise _fll_error(number, f"expected 'key: value'; got {code!r}")
-        if key in ("Engine", "InputVariable", "OutputVariable", "RuleBlock"):
-            section = key
-            if key == "InputVariable":
-                inputs.append(_Variable(value))
-            elif key == "OutputVariable":
-                if output is not None:
-                    raise _fll_error(number, "a TSK controller has exactly one output variable")
-                output = _Variable(value)
-            elif key == "RuleBlock" and rules:
-                raise _fll_error(number, "expected a single rule block")
-        elif key == "term" and section in ("InputVariable", "OutputVariable"):
-            parts = value.split()
-            if len(parts) < 2:
-                raise _fll_error(number, f"expected 'term: name Kind parameters'; got {value!r}")
-            try:
-                values = [float(p) for p in parts[2:]]
-            except ValueError as exc:
-                raise _fll_error(number, f"term parameters must be numbers; got {parts[2:]}") from exc
-            var = inputs[-1] if section == "InputVariable" else output
-            assert var is not None
-            if parts[0] in var.terms:
-                raise _fll_error(number, f"term {parts[0]!r} defined twice in {var.name!r}")
-            var.terms[parts[0]] = _Term(parts[1], values, _parse_comment(comment), number)
-        elif key in ("range", "lock-range") and section == "InputVariable":
-            _input_setting(inputs[-1], key, value, number)
-        elif key == "rule" and section == "RuleBlock":
-            rules.append((*_parse_rule(value, number), number))
-        elif key in settings and section in ("RuleBlock", "OutputVariable"):
-            settings[key] = value
-        elif key == "enabled" and value != "true":
-            raise _fll_error(number, "disabled components are not part of the TSK")
-        elif key == "aggregation" and value not in ("none", "UnboundedSum"):
-            raise _fll_error(number, f"aggregation must be none (or UnboundedSum) for eq. 3; got {value!r}")
-        elif key not in {
-            "description", "enabled", "range", "lock-range", "default", "lock-previous",
-            "aggregation", "disjunction", "implication",
-        }:  # fmt: skip
-            raise _fll_error(number, f"unexpected {key!r} in {section or 'the file'}")
-    expected = {
-        "conjunction": ("AlgebraicProduct",),
-        "activation": ("General",),
-        "defuzzifier": ("WeightedAverage", "WeightedAverage TakagiSugeno", "WeightedAverage Automatic"),
-    }
-    for key, allowed in expected.items():
-        if settings[key] not in allowed:
-            raise ValueError(f"FuzzyLite text: {key} must be one of {allowed} for eq. 3-4; got {settings[key]!r}")
+    parsed = _parse_fll(text)
+    for key, allowed in _EXPECTED_SETTINGS.items():
+        if parsed.settings[key] not in allowed:
+            raise ValueError(
+                f"FuzzyLite text: {key} must be one of {allowed} for eq. 3-4; got {parsed.settings[key]!r}"
+            )
+    inputs, output, rules = parsed.inputs, parsed.output, parsed.rules
     if not inputs or output is None or not rules:
         raise ValueError("FuzzyLite text: expected input variables, one output variable and rules")
     names = [v.name for v in inputs]
