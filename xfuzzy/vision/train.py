@@ -55,6 +55,7 @@ import torch
 from tqdm import tqdm
 
 from xfuzzy.bundle import is_bundle, load_bundle, load_tensors, save_bundle
+from xfuzzy.vision.augment import ColorAugment, color_augment
 from xfuzzy.vision.checkpoint import STATE, load_state, optimizer_from_data, save_checkpoint
 from xfuzzy.vision.dataset import Dataset, load_dataset
 from xfuzzy.vision.losses import LossParts, batch_images, eq8_loss
@@ -106,8 +107,9 @@ def _torch_settings(threads: int | None) -> Iterator[None]:
         torch.set_num_threads(was_threads)
 
 
-def _epoch_generator(seed: int, epoch: int) -> torch.Generator:
-    s = int(np.random.SeedSequence(seed, spawn_key=(3, epoch)).generate_state(1, np.uint64)[0]) >> 1
+def _epoch_generator(seed: int, epoch: int, stream: int = 3) -> torch.Generator:
+    """The generator of one epoch's batch order (stream 3) or colour augmentation (stream 4)."""
+    s = int(np.random.SeedSequence(seed, spawn_key=(stream, epoch)).generate_state(1, np.uint64)[0]) >> 1
     return torch.Generator().manual_seed(s)
 
 
@@ -129,6 +131,7 @@ class CNNTrainConfig:
     target: str | None = None  # out-of-range regression target, "masked" / "sentinel" (None: by kind)
     patience: int = 5  # stop after this many epochs without a lower validation loss
     channels_last: bool = True  # memory layout (faster on CPU, same result)
+    color_augment: bool = False  # photometric colour augmentation of every batch (xfuzzy.vision.augment)
 
     @property
     def multitask(self) -> bool:
@@ -279,6 +282,7 @@ def _net_config(data: Dataset, c: CNNTrainConfig, init: DistanceCNN | None) -> t
         "optimizer": "Adam",
         "dataset_sha256": data.manifest.get("content_sha256"),  # the data itself, wherever it lies
         "initialised_from": None if init is None else _weights_sha256(init),
+        "color_augment": ColorAugment().to_dict() if c.color_augment else None,
     }
     if init is None:
         return cfg, settings
@@ -342,11 +346,16 @@ class _Run:
         train_idx = data.indices("train")
         order = train_idx[torch.randperm(len(train_idx), generator=_epoch_generator(c.seed, epoch)).numpy()]
         running, seen = 0.0, 0
+        colors = _epoch_generator(c.seed, epoch, stream=4) if c.color_augment else None
         desc = f"{c.kind} epoch {epoch + 1}/{c.epochs}"
         bar = tqdm(range(0, len(order), c.batch_size), desc=desc, unit="batch", disable=not self.progress, leave=False)
         for s in bar:
             idx = np.sort(order[s : s + c.batch_size])  # sorted: faster gathers, same batch
-            reg, logits = net(batch_images(data.images[idx], c.channels_last))  # (B, 3, H, W) in
+            x = batch_images(data.images[idx], c.channels_last)  # (B, 3, H, W) in [0, 1]
+            if colors is not None:
+                x = color_augment(x, colors, ColorAugment())
+                x = x.contiguous(memory_format=torch.channels_last) if c.channels_last else x.contiguous()
+            reg, logits = net(x)
             distances, in_range = torch.from_numpy(data.distances[idx]), torch.from_numpy(data.in_range[idx])
             parts = eq8_loss(reg, logits, distances, in_range, alpha=c.loss_alpha, masked=self.masked)
             self.opt.zero_grad(set_to_none=True)
