@@ -182,6 +182,7 @@ def train_cnn(
     patience: int = 5,
     threads: int | None = None,
     channels_last: bool = True,
+    color_augment: bool = False,
     resume: bool = False,
     progress: bool = True,
     on_epoch: EpochCallback | None = None,
@@ -192,7 +193,7 @@ def train_cnn(
 
     Arguments:
         dataset_dir: a folder written by :func:`xfuzzy.vision.dataset.collect_dataset`.
-        kind, seed, epochs, batch_size, lr, alpha, target, patience, channels_last: the fields of
+        kind, seed, epochs, batch_size, lr, alpha, target, patience, channels_last, color_augment: the fields of
             :class:`CNNTrainConfig` (ignored when ``config`` is given).
         out_dir: the bundle folder to write (``checkpoint/`` lives inside it during training).
         threads: torch threads for the run (default: leave torch's setting); resume with the same.
@@ -205,7 +206,9 @@ def train_cnn(
             records a hash of its weights under ``settings.initialised_from``.
         config: the run's settings as one object.
     """
-    c = config or CNNTrainConfig(kind, seed, epochs, batch_size, lr, alpha, target, patience, channels_last)
+    c = config or CNNTrainConfig(
+        kind, seed, epochs, batch_size, lr, alpha, target, patience, channels_last, color_augment
+    )
     c.validate()
     if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
         raise ValueError(f"threads: expected a positive integer or None, got {threads!r}")
