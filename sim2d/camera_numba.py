@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim2d.raycast_numba import _jit, _pair
+from sim2d.raycast_numba import _jit, _nearest_wall
 
 
 @_jit
@@ -54,7 +54,6 @@ def render_frames(
         palette: (P, 3) uint8 colours: 0 sky, 1-2 floor tiles, 3 + s wall segment s.
     """
     n, h, w = out.shape[0], out.shape[1], out.shape[2]
-    s_count = walls.shape[0]
     top = np.empty(w)
     foot = np.empty(w)
     code = np.empty(w, dtype=np.int64)
@@ -67,13 +66,7 @@ def render_frames(
         for c in range(w):
             dx = cos_ray[k, c]
             dy = sin_ray[k, c]
-            best = np.inf
-            kbest = -1
-            for j in range(s_count):
-                t = _pair(walls[j], x, y0, dx, dy)
-                if t < best:
-                    best = t
-                    kbest = j
+            best, kbest = _nearest_wall(walls, x, y0, dx, dy)
             if kbest >= 0 and best < np.inf:
                 depth = best * col_cos[c]
                 top[c] = cy - f * wall_top[kbest] / depth
@@ -102,8 +95,14 @@ def render_frames(
                     s = np.floor(gx) + np.floor(gy)
                     floor = (np.int64(np.int32(s)) & 1) + 1
                     row[c] = code[c] if y >= top[c] and y < foot[c] else floor
-            for c in range(w):
-                p = row[c]
-                out[k, r, c, 0] = palette[p, 0]
-                out[k, r, c, 1] = palette[p, 1]
-                out[k, r, c, 2] = palette[p, 2]
+            _put_row(out[k, r], row, palette)
+
+
+@_jit
+def _put_row(pixels: np.ndarray, codes: np.ndarray, palette: np.ndarray) -> None:
+    """One image row (W, 3) uint8 from its palette codes (W,)."""
+    for c in range(codes.shape[0]):
+        p = codes[c]
+        pixels[c, 0] = palette[p, 0]
+        pixels[c, 1] = palette[p, 1]
+        pixels[c, 2] = palette[p, 2]

@@ -132,16 +132,12 @@ def _march(
     dy: float,
     reach: float,
     walls: np.ndarray,
-    gx0: float,
-    gy0: float,
-    inv_cell: float,
-    nx: int,
-    ny: int,
-    starts: np.ndarray,
-    items: np.ndarray,
+    grid: tuple[float, float, float, int, int, np.ndarray, np.ndarray],
 ) -> float:
     """First hit within ``reach`` of one ray, walking the grid's cells along it (Amanatides-Woo) and
-    stopping in the first cell that holds a hit nearer than the cell's far side."""
+    stopping in the first cell that holds a hit nearer than the cell's far side. ``grid`` is
+    (gx0, gy0, inv_cell, nx, ny, starts, items), as :func:`cast_beams` takes them."""
+    gx0, gy0, inv_cell, nx, ny, starts, items = grid
     fx = (x - gx0) * inv_cell
     fy = (y - gy0) * inv_cell
     ci = math.floor(fx)
@@ -226,7 +222,7 @@ def cast_beams(
     cand = np.empty(s, dtype=np.int64)
     stamp = np.full(s, -1, dtype=np.int64)  # robot that last gathered each wall (grid cells share walls)
     reach = max_range * (1.0 + 1e-9) + 1e-9  # walls farther than this cannot be hit within range
-    reach2 = reach * reach
+    grid = (gx0, gy0, inv_cell, nx, ny, starts, items)
     for k in range(n):
         x = ox[k]
         y = oy[k]
@@ -238,74 +234,126 @@ def cast_beams(
             best[i] = np.inf
         if nx > 0 and not uniform and not math.isinf(reach):  # few beams in a big world: walk the grid
             for i in range(b):
-                t = _march(x, y, dxs[i], dys[i], reach, walls, gx0, gy0, inv_cell, nx, ny, starts, items)
+                t = _march(x, y, dxs[i], dys[i], reach, walls, grid)
                 out[k, i] = t if t <= max_range else np.inf
             continue
-        m = 0
-        if nx == 0:
-            for j in range(s):
-                if _near(walls[j], x, y, reach, reach2):
-                    cand[m] = j
-                    m += 1
-        elif math.isinf(reach):  # every wall is in range
-            for j in range(s):
-                cand[m] = j
-                m += 1
-        else:
-            ci0 = max(math.floor((x - reach - gx0) * inv_cell), 0)
-            ci1 = min(math.floor((x + reach - gx0) * inv_cell), nx - 1)
-            cj0 = max(math.floor((y - reach - gy0) * inv_cell), 0)
-            cj1 = min(math.floor((y + reach - gy0) * inv_cell), ny - 1)
-            for cj in range(cj0, cj1 + 1):
-                for ci in range(ci0, ci1 + 1):
-                    cell = cj * nx + ci
-                    for q in range(starts[cell], starts[cell + 1]):
-                        j = items[q]
-                        if stamp[j] != k:
-                            stamp[j] = k
-                            if _near(walls[j], x, y, reach, reach2):
-                                cand[m] = j
-                                m += 1
+        m = _gather(x, y, reach, walls, grid, k, stamp, cand)
         # Few walls in range: every beam against each is cheapest. Many: each only against its beams.
         spans = uniform and m > SPAN_MIN_WALLS
         for q in range(m):
-            w = walls[cand[q]]
-            ex = w[2]
-            ey = w[3]
-            rx = w[0] - x
-            ry = w[1] - y
-            tn = rx * ey - ry * ex
-            if not spans:
-                _hit_beams(0, b, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
-                continue
-            # angular extent of the segment seen from the robot, relative to the heading
-            a0 = fast_atan2(-sn * rx + c * ry, c * rx + sn * ry)
-            bx = rx + ex
-            by = ry + ey
-            a1 = fast_atan2(-sn * bx + c * by, c * bx + sn * by)
-            diff = a1 - a0
-            if diff > _PI:
-                diff -= _TWO_PI
-            elif diff < -_PI:
-                diff += _TWO_PI
-            if abs(diff) > _PI - 1e-3:  # the robot (nearly) on the segment's line between its ends
-                _hit_beams(0, b, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
-                continue
-            lo = a0 + min(diff, 0.0) - ANGLE_MARGIN  # in (-2 pi, pi]
-            hi = lo + abs(diff) + 2 * ANGLE_MARGIN  # in (-2 pi, 2 pi)
-            i0, i1 = _span(lo, hi, phi0, dphi, b)
-            if i0 < i1:
-                _hit_beams(i0, i1, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
-            if lo < -_PI + 0.1:  # the extent also covers angles just below pi (or wraps past -pi)
-                i0, i1 = _span(lo + _TWO_PI, hi + _TWO_PI, phi0, dphi, b)
-                if i0 < i1:
-                    _hit_beams(i0, i1, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
-            if hi > _PI - 0.1:
-                i0, i1 = _span(lo - _TWO_PI, hi - _TWO_PI, phi0, dphi, b)
-                if i0 < i1:
-                    _hit_beams(i0, i1, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
+            _hit_wall(walls[cand[q]], x, y, c, sn, dxs, dys, best, spans, phi0, dphi)
         for i in range(b):
             out[k, i] = best[i] if best[i] <= max_range else np.inf
+
+
+@_jit
+def _gather(
+    x: float,
+    y: float,
+    reach: float,
+    walls: np.ndarray,
+    grid: tuple[float, float, float, int, int, np.ndarray, np.ndarray],
+    k: int,
+    stamp: np.ndarray,
+    cand: np.ndarray,
+) -> int:
+    """Put the walls within ``reach`` of robot ``k`` at (x, y) into ``cand[:m]``; return m. With a grid
+    only the walls of the cells the range box overlaps are looked at (``stamp`` skips a wall already seen)."""
+    gx0, gy0, inv_cell, nx, ny, starts, items = grid
+    reach2 = reach * reach
+    m = 0
+    if nx == 0:
+        for j in range(walls.shape[0]):
+            if _near(walls[j], x, y, reach, reach2):
+                cand[m] = j
+                m += 1
+    elif math.isinf(reach):  # every wall is in range
+        for j in range(walls.shape[0]):
+            cand[m] = j
+            m += 1
+    else:
+        ci0 = max(math.floor((x - reach - gx0) * inv_cell), 0)
+        ci1 = min(math.floor((x + reach - gx0) * inv_cell), nx - 1)
+        cj0 = max(math.floor((y - reach - gy0) * inv_cell), 0)
+        cj1 = min(math.floor((y + reach - gy0) * inv_cell), ny - 1)
+        for cj in range(cj0, cj1 + 1):
+            for ci in range(ci0, ci1 + 1):
+                cell = cj * nx + ci
+                for q in range(starts[cell], starts[cell + 1]):
+                    j = items[q]
+                    if stamp[j] != k:
+                        stamp[j] = k
+                        if _near(walls[j], x, y, reach, reach2):
+                            cand[m] = j
+                            m += 1
+    return m
+
+
+@_jit
+def _hit_wall(
+    w: np.ndarray,
+    x: float,
+    y: float,
+    c: float,
+    sn: float,
+    dxs: np.ndarray,
+    dys: np.ndarray,
+    best: np.ndarray,
+    spans: bool,
+    phi0: float,
+    dphi: float,
+) -> None:
+    """Lower ``best`` by wall row ``w`` for the beams (``dxs``, ``dys``) of a robot at (x, y) with heading
+    cosine/sine (c, sn): every beam, or with ``spans`` only those within the wall's angular extent."""
+    b = dxs.shape[0]
+    ex = w[2]
+    ey = w[3]
+    rx = w[0] - x
+    ry = w[1] - y
+    tn = rx * ey - ry * ex
+    if not spans:
+        _hit_beams(0, b, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
+        return
+    # angular extent of the segment seen from the robot, relative to the heading
+    a0 = fast_atan2(-sn * rx + c * ry, c * rx + sn * ry)
+    bx = rx + ex
+    by = ry + ey
+    a1 = fast_atan2(-sn * bx + c * by, c * bx + sn * by)
+    diff = a1 - a0
+    if diff > _PI:
+        diff -= _TWO_PI
+    elif diff < -_PI:
+        diff += _TWO_PI
+    if abs(diff) > _PI - 1e-3:  # the robot (nearly) on the segment's line between its ends
+        _hit_beams(0, b, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
+        return
+    lo = a0 + min(diff, 0.0) - ANGLE_MARGIN  # in (-2 pi, pi]
+    hi = lo + abs(diff) + 2 * ANGLE_MARGIN  # in (-2 pi, 2 pi)
+    i0, i1 = _span(lo, hi, phi0, dphi, b)
+    if i0 < i1:
+        _hit_beams(i0, i1, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
+    if lo < -_PI + 0.1:  # the extent also covers angles just below pi (or wraps past -pi)
+        i0, i1 = _span(lo + _TWO_PI, hi + _TWO_PI, phi0, dphi, b)
+        if i0 < i1:
+            _hit_beams(i0, i1, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
+    if hi > _PI - 0.1:
+        i0, i1 = _span(lo - _TWO_PI, hi - _TWO_PI, phi0, dphi, b)
+        if i0 < i1:
+            _hit_beams(i0, i1, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
+
+
+@_jit
+def _nearest_wall(walls: np.ndarray, x: float, y: float, dx: float, dy: float) -> tuple[float, int]:
+    """(t, index) of the nearest wall row the ray (x, y) + t (dx, dy) hits: the lowest index among equally
+    near ones, (inf, -1) for no hit."""
+    best = np.inf
+    kbest = -1
+    for j in range(walls.shape[0]):
+        t = _pair(walls[j], x, y, dx, dy)  # inf for a miss
+        if t < best:
+            best = t
+            kbest = j
+    return best, kbest
 
 
 @_jit
@@ -325,19 +373,12 @@ def cast_rays(
     equally near segments, -1 for no hit), as the reference does.
     """
     r = ox.shape[0]
-    s = walls.shape[0]
     for i in range(r):
         x = ox[i]
         y = oy[i]
         dx = dxs[i]
         dy = dys[i]
-        best = np.inf
-        kbest = -1
-        for j in range(s):
-            t = _pair(walls[j], x, y, dx, dy)  # inf for a miss
-            if t < best:
-                best = t
-                kbest = j
+        best, kbest = _nearest_wall(walls, x, y, dx, dy)
         if best <= max_range:
             dist[i] = best
             seg[i] = kbest

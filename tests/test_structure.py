@@ -27,8 +27,6 @@ FILE_ALLOW: dict[str, int] = {}
 
 #: Functions over 80 lines on 2026-12-15 ("path:qualified name" -> lines then).
 FUNCTION_ALLOW: dict[str, int] = {
-    "sim2d/camera_numba.py:render_frames": 87,
-    "sim2d/raycast_numba.py:cast_beams": 118,
     "xfuzzy/control/rollout.py:rollout": 115,
     "xfuzzy/control/train.py:train_fnn": 93,
 }
