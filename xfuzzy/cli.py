@@ -21,6 +21,7 @@ from xfuzzy.commands import (
     cmd_demo,
     cmd_evaluate,
     cmd_explain,
+    cmd_explore,
     cmd_export,
     cmd_sweep,
     cmd_train_cnn,
@@ -43,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     _train_cnn_parser(sub)
     _explain_parser(sub)
     _export_parser(sub)
+    _explore_parser(sub)
     return ap
 
 
@@ -238,6 +240,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"xfuzzy {args.command}: interrupted", file=sys.stderr)
         return 130
+
+def _explore_parser(sub: Any) -> None:
+    from xfuzzy.explore.server import port_number
+
+    p = sub.add_parser(
+        "explore",
+        help="a live web app on 127.0.0.1: move the robot, watch the camera, the CNN, the rules and the steering",
+    )
+    p.add_argument("bundle", help="a tsk or hybrid bundle (or a training folder with bundle/)")
+    p.add_argument("--world", default=None, help="world name or file (default: the world the bundle was trained in)")
+    p.add_argument("--port", type=port_number, default=8765, help="port on 127.0.0.1 (default 8765; 0: any free port)")
+    p.set_defaults(func=cmd_explore)
+
 
 
 if __name__ == "__main__":

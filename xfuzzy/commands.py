@@ -324,3 +324,12 @@ def cmd_export(args: argparse.Namespace) -> int:
     print(table.to_text())
     print(f"wrote {out / 'rules.fll'}, {out / 'rules.fis'}, {out / 'rules.md'}")
     return 0
+
+
+def cmd_explore(args: argparse.Namespace) -> int:
+    from xfuzzy.explore import serve
+
+    try:
+        return serve(args.bundle, args.world, args.port)
+    except OSError as e:  # the port is taken or not ours to use
+        raise UsageError(f"--port {args.port}: cannot listen on 127.0.0.1:{args.port} ({e.strerror or e})") from None
