@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -74,8 +73,8 @@ class LidarSectorsEnv(WallFollowEnv):
     """The sim2d env observed as the fuzzy controller sees it: S1..S4 in [0, 3] m scaled to [0, 1]; episodes
     start from the given poses (the fuzzy baseline's training starts); no camera image is rendered."""
 
-    def __init__(self, world: World, config: SimConfig, starts: np.ndarray) -> None:
-        super().__init__(world, config, max_steer=MAX_STEER)
+    def __init__(self, world: World, config: SimConfig, starts: np.ndarray, max_steps: int) -> None:
+        super().__init__(world, config, max_steer=MAX_STEER, max_steps=max_steps)
         self.observation_space = spaces.Box(0.0, 1.0, (4,), dtype=np.float32)  # type: ignore[assignment]
         self._starts = np.asarray(starts, dtype=float)
 
@@ -194,9 +193,8 @@ def main() -> None:
 
     budget = args.budget or fnn_steps
     sim = SimConfig()
-    sim = replace(sim, failure=replace(sim.failure, max_steps=stage.steps))
     starts = start_set(world, stage.starts, stage.random_starts, args.seed, sim)
-    env = make_vec_env(lambda: LidarSectorsEnv(world, sim, starts), n_envs=args.envs, seed=args.seed)
+    env = make_vec_env(lambda: LidarSectorsEnv(world, sim, starts, stage.steps), n_envs=args.envs, seed=args.seed)
     model = PPO("MlpPolicy", env, seed=args.seed, device="cpu", verbose=0)
     t0 = time.perf_counter()
     model.learn(total_timesteps=budget)

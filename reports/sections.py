@@ -309,8 +309,9 @@ def history_figures(
     return figs
 
 
-def world_section(world: Any, sim: Any, figures: list[dict[str, str]]) -> dict[str, Any]:
-    """The world and the simulator's settings (``sim2d.World``, ``sim2d.SimConfig``)."""
+def world_section(world: Any, sim: Any, figures: list[dict[str, str]], episode_steps: int) -> dict[str, Any]:
+    """The world and the simulator's settings (``sim2d.World``, ``sim2d.SimConfig``; ``episode_steps``:
+    the length of the episodes shown)."""
     c, lidar, failure = sim.camera, sim.lidar, sim.failure
     return {
         "name": world.name,
@@ -328,7 +329,7 @@ def world_section(world: Any, sim: Any, figures: list[dict[str, str]]) -> dict[s
             (
                 "failure",
                 f"collision < {failure.collision_distance:g} m, lost wall: S1 > "
-                f"{failure.lost_distance:g} m, episode {failure.max_steps} steps",
+                f"{failure.lost_distance:g} m, episode {episode_steps} steps",
             ),
         ],
         "figures": figures,

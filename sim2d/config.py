@@ -14,6 +14,10 @@ import numpy as np
 
 #: The default reading of an out-of-range lidar sector (eq. 9 of the paper uses 10).
 SENTINEL = 10.0
+#: Control steps of one episode (the paper's 2000), the default of every episode length: training and
+#: verification rollouts (``xfuzzy.control``), evaluations and the gymnasium env's truncation. Each
+#: of those takes its own length; nothing else reads this.
+EPISODE_STEPS = 2000
 
 
 @dataclass(frozen=True)
@@ -90,7 +94,6 @@ class FailureConfig:
 
     collision_distance: float = 0.5  # m (lab controller: 0.5)
     lost_distance: float = 2.5  # m (lab: 3.5 with a longer lidar range, paper: 5)
-    max_steps: int = 2000  # control steps in one episode
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sim2d.batch import BatchSim
-from sim2d.config import SimConfig
+from sim2d.config import EPISODE_STEPS, SimConfig
 from sim2d.topview import TopView
 from sim2d.world import World, load_world
 
@@ -37,13 +37,14 @@ class WallFollowEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
     ## Episode end
     Terminated on failure (collision or lost the wall, thresholds in ``SimConfig.failure``);
-    truncated after ``max_steps`` (2000) steps.
+    truncated after ``max_steps`` steps (default ``sim2d.config.EPISODE_STEPS``, 2000).
 
     ## Arguments
     ``world``: a World or a shipped world's name / a path (default ``"train"``); ``config``: a
     ``SimConfig``; ``render_mode``: ``None`` or ``"rgb_array"`` (a top view); ``target``: the wall
-    distance of the reward, m (default 0.8). ``reset(options={"pose": (x, y, heading_rad)})`` starts
-    at a given pose; otherwise a start pose of the world is drawn with the seeded generator.
+    distance of the reward, m (default 0.8); ``max_steps``: the episode length.
+    ``reset(options={"pose": (x, y, heading_rad)})`` starts at a given pose; otherwise a start pose
+    of the world is drawn with the seeded generator.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}  # noqa: RUF012  (gymnasium API)
@@ -55,7 +56,11 @@ class WallFollowEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         render_mode: str | None = None,
         target: float = 0.8,
         max_steer: float = 3.0,
+        max_steps: int = EPISODE_STEPS,
     ) -> None:
+        if max_steps < 1:
+            raise ValueError(f"max_steps: expected a positive number of steps, got {max_steps}")
+        self.max_steps = max_steps
         self.world = load_world(world) if isinstance(world, str) else world
         self.config = config or SimConfig()
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -115,7 +120,7 @@ class WallFollowEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         terminated = not bool(last.alive[0])
         sn2 = float(last.aux[0, 1])
         reward = 0.0 if terminated else 1.0 - min(1.0, abs(sn2 - self.target) / self.target)
-        truncated = (not terminated) and int(last.steps[0]) >= self.config.failure.max_steps
+        truncated = (not terminated) and int(last.steps[0]) >= self.max_steps
         return self._obs(), reward, terminated, truncated, self._info()
 
     def render(self) -> np.ndarray | None:

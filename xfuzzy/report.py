@@ -23,7 +23,7 @@ from reports import sections
 from reports.render import write_report
 from sim2d import Camera, SimConfig, World
 from xfuzzy.control.evaluate import EvalConfig, evaluate
-from xfuzzy.control.rollout import InputSource
+from xfuzzy.control.rollout import InputSource, RolloutConfig
 from xfuzzy.explain.rules import check_weighted_sum, firing_trace, membership_curves, rule_usage
 from xfuzzy.explain.timeline import rule_timeline
 from xfuzzy.fsio import atomic_folder
@@ -176,7 +176,7 @@ def _sections(inp: ReportInputs, res: Any, summary: dict[str, Any], assets: dict
         firing = sections.firing_section(data, assets, tmp)
         timeline = _timeline(inp, longest, picks, frames, assets)
     return {
-        "world": sections.world_section(inp.world, inp.sim, figs),
+        "world": sections.world_section(inp.world, inp.sim, figs, int(summary["max_steps"])),
         "rules": sections.rules_section(rules_data(inp.controller), assets, tmp),
         "firing": firing,
         "evaluation": eval_section.evaluation_section(inp.evaluations, inp.evaluation_figures, assets),
@@ -189,7 +189,7 @@ def build_report(inp: ReportInputs, out: str | Path) -> Path:
     write ``out/index.html`` atomically (the folder is replaced as a whole)."""
     assets: dict[str, Any] = dict(inp.cnn_assets)
     summary, res = inp.run or evaluate(
-        inp.controller, inp.world, inp.source, EvalConfig(max_steps=inp.sim.failure.max_steps)
+        inp.controller, inp.world, inp.source, EvalConfig(rollout=RolloutConfig(sim=inp.sim))
     )
     with tempfile.TemporaryDirectory() as tmpdir:
         parts = _sections(inp, res, summary, assets, Path(tmpdir))

@@ -42,3 +42,10 @@ def test_top_view_and_pose_option():
     frame = env.render()
     assert frame.shape == (300, 360, 3) and frame.dtype == np.uint8
     assert obs["camera"].shape == (64, 64, 3)
+
+
+def test_truncated_after_max_steps():
+    env = WallFollowEnv("train", max_steps=3)
+    env.reset(seed=0)  # a start pose of the world file
+    ends = [env.step(np.zeros(1, dtype=np.float32))[2:4] for _ in range(3)]
+    assert ends == [(False, False), (False, False), (False, True)]

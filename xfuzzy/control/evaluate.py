@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from sim2d import World
+from sim2d.config import EPISODE_STEPS
 from sim2d.plots import trajectory_figure
 from xfuzzy.bundle import write_json_atomic
 from xfuzzy.control.rollout import InputSource, RolloutConfig, RolloutResult, rollout, start_set
@@ -23,6 +24,11 @@ FOLLOWING_DISTANCE = 1.5
 #: seed itself, evaluation from seed + HELD_OUT_SEED_OFFSET, so the two sets are independent draws.
 HELD_OUT_SEED_OFFSET = 104_729
 
+#: The rollout settings an evaluation replaces with its own, at their defaults.
+_ROLLOUT_STARTS = {
+    name: getattr(RolloutConfig(), name) for name in ("max_steps", "n_starts", "random_starts", "start_seed")
+}
+
 
 @dataclass(frozen=True)
 class EvalConfig:
@@ -31,13 +37,32 @@ class EvalConfig:
     The world file's start poses come first, then ``held_out`` random poses beside the walls drawn
     from ``held_out_seed`` (:func:`sim2d.starts.wall_poses`), which neither training nor the selection
     of the controller used when that seed differs from the training seed (``HELD_OUT_SEED_OFFSET``).
+
+    ``max_steps`` is the episode length and ``n_starts``, ``held_out``, ``held_out_seed`` the start
+    poses; ``rollout`` gives the rest (simulation, objectives, interpretability pressure). A
+    ``rollout`` that sets its own length or starts is refused: the evaluation would not use them.
     """
 
-    max_steps: int = 2000
+    max_steps: int = EPISODE_STEPS
     n_starts: int = 0  # 0: every start pose of the world
     held_out: int = 0  # random start poses beside the walls, after the file's
     held_out_seed: int = HELD_OUT_SEED_OFFSET
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
+
+    def __post_init__(self) -> None:
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps: expected a positive number of steps, got {self.max_steps}")
+        set_here = {name: getattr(self.rollout, name) for name in _ROLLOUT_STARTS}
+        unused = {
+            name: value
+            for name, value in set_here.items()
+            if value != _ROLLOUT_STARTS[name] and not (name == "max_steps" and value == self.max_steps)
+        }
+        if unused:
+            raise ValueError(
+                f"EvalConfig.rollout: {unused} would be ignored; an evaluation takes its episode length from "
+                "EvalConfig.max_steps and its starts from n_starts, held_out and held_out_seed"
+            )
 
 
 def trajectory_metrics(world: World, poses: np.ndarray, steps: int) -> dict[str, float]:

@@ -16,6 +16,7 @@ from typing import Protocol
 import numpy as np
 
 from sim2d import BatchSim, Observation, SimConfig, World
+from sim2d.config import EPISODE_STEPS
 from sim2d.starts import wall_poses
 from xfuzzy.control.objectives import InterpretabilityPressure, ObjectiveAccumulator, ObjectiveConfig, normalise
 from xfuzzy.fuzzy.interpretability import EpisodeMeasures
@@ -45,7 +46,7 @@ class LidarInput:
 class RolloutConfig:
     """How each controller is tried."""
 
-    max_steps: int = 2000  # control steps of an episode
+    max_steps: int = EPISODE_STEPS  # control steps of an episode
     n_starts: int = 1  # start poses per controller, taken in order from the world's list (cycling)
     random_starts: int = 0  # more start poses beside the walls, drawn from start_seed (sim2d.starts)
     start_seed: int = 0  # seed of the random start poses (held-out evaluations use other seeds)

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from sim2d import World
+from sim2d.config import EPISODE_STEPS
 from xfuzzy.bundle import save_bundle, write_json_atomic
 from xfuzzy.control.rollout import (
     InputSource,
@@ -77,11 +78,11 @@ class FNNTrainConfig:
     """Everything that defines a training run of the fuzzy controller."""
 
     pso: PSOConfig = field(default_factory=PSOConfig)
-    rollout: RolloutConfig = field(default_factory=lambda: RolloutConfig(max_steps=2000, n_starts=1))
+    rollout: RolloutConfig = field(default_factory=RolloutConfig)  # training episodes: their length and starts
     input_mode: str = INPUT_MODES[0]  # "saturate" (clamp to the lidar range) or "sentinel" (the paper's)
     bounds: ParticleBounds | None = None  # None: the input mode's bounds (MODE_BOUNDS)
     shoulders: bool = False
-    verify_steps: int = 2000  # episode length of the verification of candidates
+    verify_steps: int = EPISODE_STEPS  # episode length of the verification of candidates (not rollout.max_steps)
     verify_candidates: int = 10  # how many top archive members are verified
 
     def __post_init__(self) -> None:
