@@ -41,7 +41,6 @@ accuracy per sector, eq. 9's output) and ``learning_curve.png``.
 from __future__ import annotations
 
 import json
-import math
 import shutil
 import time
 from collections.abc import Callable, Iterator, Mapping
@@ -57,6 +56,7 @@ from tqdm import tqdm
 from xfuzzy.bundle import is_bundle, load_bundle, load_tensors, save_bundle
 from xfuzzy.vision.augment import ColorAugment, color_augment
 from xfuzzy.vision.checkpoint import STATE, load_state, optimizer_from_data, save_checkpoint
+from xfuzzy.vision.config import KINDS, TARGETS, CNNTrainConfig
 from xfuzzy.vision.dataset import Dataset, load_dataset
 from xfuzzy.vision.losses import LossParts, batch_images, eq8_loss
 from xfuzzy.vision.models import CNNConfig, DistanceCNN
@@ -75,8 +75,6 @@ __all__ = [
     "train_cnn",
 ]
 
-KINDS: Final = ("multitask", "regression")
-TARGETS: Final = ("masked", "sentinel")
 CHECKPOINT: Final = "checkpoint"
 METRICS: Final = "metrics.json"
 CURVE: Final = "learning_curve.png"
@@ -116,56 +114,6 @@ def _epoch_generator(seed: int, epoch: int, stream: int = 3) -> torch.Generator:
 # ----------------------------------------------------------------------------------------------
 # The training run
 # ----------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class CNNTrainConfig:
-    """Everything that defines a CNN training run besides its data, output folder and machine."""
-
-    kind: str = "multitask"  # "multitask" (regression + in-range classifier) or "regression"
-    seed: int = 0  # initial weights and batch order
-    epochs: int = 20  # most epochs (fewer if early stopping triggers)
-    batch_size: int = 64  # frames per Adam step (the paper's)
-    lr: float = 1e-4  # Adam learning rate (the paper's)
-    alpha: float | None = None  # weight of eq. 8's classification term (None: 1 multitask, 0 regression)
-    target: str | None = None  # out-of-range regression target, "masked" / "sentinel" (None: by kind)
-    patience: int = 5  # stop after this many epochs without a lower validation loss
-    channels_last: bool = True  # memory layout (faster on CPU, same result)
-    color_augment: bool = False  # photometric colour augmentation of every batch (xfuzzy.vision.augment)
-
-    @property
-    def multitask(self) -> bool:
-        return self.kind == "multitask"
-
-    @property
-    def loss_alpha(self) -> float:
-        return float(self.alpha if self.alpha is not None else (1.0 if self.multitask else 0.0))
-
-    @property
-    def loss_target(self) -> str:
-        return self.target or ("masked" if self.multitask else "sentinel")
-
-    def validate(self) -> None:
-        """Raise a one-line ValueError naming the first setting out of its range."""
-        if self.kind not in KINDS:
-            raise ValueError(f"kind: expected one of {KINDS}, got {self.kind!r}")
-        alpha = self.loss_alpha
-        if not self.multitask and alpha != 0:
-            raise ValueError(f"alpha: the regression-only model has no classifier, so alpha must be 0, got {alpha}")
-        if not (isinstance(self.alpha, int | float | None) and math.isfinite(alpha) and alpha >= 0):
-            raise ValueError(f"alpha: expected a finite number >= 0, got {self.alpha!r}")
-        if self.loss_target not in TARGETS:
-            raise ValueError(f"target: expected one of {TARGETS}, got {self.target!r}")
-        if self.loss_target == "masked" and not self.multitask:
-            raise ValueError("target: 'masked' needs the classifier of the multitask model; use 'sentinel'")
-        for name in ("epochs", "batch_size", "patience"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name}: expected a positive integer, got {value!r}")
-        if not (isinstance(self.lr, int | float) and 0 < self.lr < 1):
-            raise ValueError(f"lr: expected a learning rate in (0, 1), got {self.lr!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed: expected a non-negative integer, got {self.seed!r}")
 
 
 def train_cnn(
