@@ -15,7 +15,7 @@ from typing import Any
 
 from sim2d import WorldError
 from xfuzzy.bundle import BundleError
-from xfuzzy.cli_support import UsageError, count, positive, share
+from xfuzzy.cli_support import UsageError, config_default, count, positive, share
 from xfuzzy.commands import (
     cmd_collect,
     cmd_demo,
@@ -28,7 +28,13 @@ from xfuzzy.commands import (
     cmd_train_fnn,
     interpretability_line,
 )
+from xfuzzy.control.evaluate import EvalConfig
+from xfuzzy.control.rollout import RolloutConfig
+from xfuzzy.control.train import INPUT_MODES, FNNTrainConfig
+from xfuzzy.optim.config import PSOConfig
+from xfuzzy.vision.config import KINDS, CNNTrainConfig
 from xfuzzy.vision.dataset import DatasetError
+from xfuzzy.vision.driving import CollectSettings
 
 __all__ = ["UsageError", "build_parser", "interpretability_line", "main"]
 
@@ -66,11 +72,23 @@ def _train_fnn_parser(sub: Any) -> None:
     _common(p, None)
     p.add_argument("--inputs", choices=["lidar", "cnn"], default="lidar", help="where S1..S4 come from")
     p.add_argument("--world", default="train", help="world name or file (default train)")
-    p.add_argument("--particles", type=positive("--particles"), default=50)
-    p.add_argument("--generations", type=positive("--generations"), default=200)
-    p.add_argument("--steps", type=positive("--steps"), default=2000, help="steps per training episode")
-    p.add_argument("--starts", type=positive("--starts"), default=1, help="start poses per particle")
-    p.add_argument("--verify-steps", type=positive("--verify-steps"), default=2000)
+    p.add_argument(
+        "--particles", type=positive("--particles"), **config_default(PSOConfig, "n_particles", "swarm size")
+    )
+    p.add_argument(
+        "--generations", type=positive("--generations"), **config_default(PSOConfig, "n_generations", "generations")
+    )
+    p.add_argument(
+        "--steps", type=positive("--steps"), **config_default(RolloutConfig, "max_steps", "steps per training episode")
+    )
+    p.add_argument(
+        "--starts", type=positive("--starts"), **config_default(RolloutConfig, "n_starts", "start poses per particle")
+    )
+    p.add_argument(
+        "--verify-steps",
+        type=positive("--verify-steps"),
+        **config_default(FNNTrainConfig, "verify_steps", "steps per episode of the verification of candidates"),
+    )
     p.add_argument("--cnn", help="CNN bundle for --inputs cnn")
     p.add_argument(
         "--init",
@@ -79,16 +97,20 @@ def _train_fnn_parser(sub: Any) -> None:
     )
     p.add_argument(
         "--input-mode",
-        choices=["saturate", "sentinel"],
-        default="saturate",
-        help="saturate: inputs clamped to the lidar range, so out of range reads 3 m (default); "
-        "sentinel: the paper's unclamped form (out of range reads 10)",
+        choices=INPUT_MODES,
+        **config_default(
+            FNNTrainConfig,
+            "input_mode",
+            "saturate: inputs clamped to the lidar range, so out of range reads 3 m; "
+            "sentinel: the paper's unclamped form (out of range reads 10)",
+        ),
     )
     p.add_argument(
         "--random-starts",
         type=count("--random-starts"),
-        default=0,
-        help="more start poses per particle, drawn beside the walls from --seed (default 0)",
+        **config_default(
+            RolloutConfig, "random_starts", "more start poses per particle, drawn beside the walls from --seed"
+        ),
     )
     p.add_argument(
         "--no-pressure",
@@ -111,7 +133,11 @@ def _sweep_parser(sub: Any) -> None:
     p.add_argument("--generations", type=positive("--generations"), default=10)
     p.add_argument("--steps", type=positive("--steps"), default=1000)
     p.add_argument("--starts", type=positive("--starts"), default=1)
-    p.add_argument("--eval-steps", type=positive("--eval-steps"), default=2000)
+    p.add_argument(
+        "--eval-steps",
+        type=positive("--eval-steps"),
+        **config_default(EvalConfig, "max_steps", "steps per evaluation episode"),
+    )
     _cluster(p)
     p.set_defaults(func=cmd_sweep)
 
@@ -121,13 +147,20 @@ def _evaluate_parser(sub: Any) -> None:
     _common(p, None)
     p.add_argument("bundle", help="controller bundle (or a training folder with bundle/)")
     p.add_argument("--world", default="train")
-    p.add_argument("--steps", type=positive("--steps"), default=2000)
-    p.add_argument("--starts", type=int, default=0, help="start poses (0: all of the world's)")
+    p.add_argument("--steps", type=positive("--steps"), **config_default(EvalConfig, "max_steps", "steps per episode"))
+    p.add_argument(
+        "--starts",
+        type=count("--starts"),
+        **config_default(EvalConfig, "n_starts", "start poses (0: all of the world's)"),
+    )
     p.add_argument(
         "--held-out",
         type=count("--held-out"),
-        default=0,
-        help="more random start poses beside the walls, drawn from --seed + 104729 (training draws from --seed)",
+        **config_default(
+            EvalConfig,
+            "held_out",
+            "more random start poses beside the walls, drawn from --seed + 104729 (training draws from --seed)",
+        ),
     )
     p.set_defaults(func=cmd_evaluate)
 
@@ -151,8 +184,16 @@ def _collect_parser(sub: Any) -> None:
     _common(p, None)
     p.add_argument("--world", action="append", help="a world to drive in (repeat for several; default train)")
     p.add_argument("--n", type=positive("--n"), default=20000, help="frames (default 20000)")
-    p.add_argument("--robots", type=positive("--robots"), default=64, help="episodes driven at once (one part)")
-    p.add_argument("--episode-steps", type=positive("--episode-steps"), default=240, help="control steps per episode")
+    p.add_argument(
+        "--robots",
+        type=positive("--robots"),
+        **config_default(CollectSettings, "robots", "episodes driven at once (one part)"),
+    )
+    p.add_argument(
+        "--episode-steps",
+        type=positive("--episode-steps"),
+        **config_default(CollectSettings, "episode_steps", "control steps per episode"),
+    )
     p.add_argument(
         "--controller",
         action="append",
@@ -168,9 +209,12 @@ def _collect_parser(sub: Any) -> None:
     p.add_argument(
         "--appearance",
         type=share("--appearance"),
-        default=0.0,
-        help="share of the episodes drawn in a random look (floor, walls, sky, light: sim2d.appearance); "
-        "default 0, the world file's own colours",
+        **config_default(
+            CollectSettings,
+            "appearance",
+            "share of the episodes drawn in a random look (floor, walls, sky, light: sim2d.appearance); "
+            "0: the world file's own colours",
+        ),
     )
     p.add_argument(
         "--masks",
@@ -192,10 +236,12 @@ def _train_cnn_parser(sub: Any) -> None:
         help="a data set folder from xfuzzy collect (repeat to train on several, e.g. aggregated data)",
     )
     p.add_argument("--init", metavar="CNN_BUNDLE", help="start from this CNN's weights (fine-tuning)")
-    p.add_argument("--kind", choices=["multitask", "regression"], default="multitask")
-    p.add_argument("--epochs", type=positive("--epochs"), default=20)
-    p.add_argument("--batch-size", type=positive("--batch-size"), default=64)
-    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--kind", choices=KINDS, **config_default(CNNTrainConfig, "kind", "the CNN's heads"))
+    p.add_argument("--epochs", type=positive("--epochs"), **config_default(CNNTrainConfig, "epochs", "most epochs"))
+    p.add_argument(
+        "--batch-size", type=positive("--batch-size"), **config_default(CNNTrainConfig, "batch_size", "frames per step")
+    )
+    p.add_argument("--lr", type=float, **config_default(CNNTrainConfig, "lr", "Adam learning rate"))
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in OUT")
     p.set_defaults(func=cmd_train_cnn)
 
@@ -241,6 +287,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"xfuzzy {args.command}: interrupted", file=sys.stderr)
         return 130
 
+
 def _explore_parser(sub: Any) -> None:
     from xfuzzy.explore.server import port_number
 
@@ -252,7 +299,6 @@ def _explore_parser(sub: Any) -> None:
     p.add_argument("--world", default=None, help="world name or file (default: the world the bundle was trained in)")
     p.add_argument("--port", type=port_number, default=8765, help="port on 127.0.0.1 (default 8765; 0: any free port)")
     p.set_defaults(func=cmd_explore)
-
 
 
 if __name__ == "__main__":

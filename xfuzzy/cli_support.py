@@ -4,6 +4,7 @@ loading bundles named on the command line (with the one-line errors the CLI prom
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -36,6 +37,27 @@ def guard_out(out: Path, force: bool, ours: Callable[[Path], bool]) -> None:
         raise UsageError(f"--out {out}: exists and is not a folder")
     if out.exists() and any(out.iterdir()) and not ours(out) and not force:
         raise UsageError(f"--out {out}: a non-empty folder that xfuzzy did not create; pass --force to use it")
+
+
+def config_default(config: type, name: str, help: str = "") -> dict[str, Any]:
+    """``default=`` and ``help=`` of a flag that sets field ``name`` of the dataclass ``config``: the
+    default is the field's (typed once, in the config), and the help ends with it.
+
+    >>> from xfuzzy.optim.config import PSOConfig
+    >>> config_default(PSOConfig, "n_particles", "swarm size")
+    {'default': 50, 'help': 'swarm size (default 50)'}
+    """
+    found = {f.name: f for f in dataclasses.fields(config)}
+    if name not in found:
+        raise KeyError(f"{config.__name__} has no field {name!r}")
+    f = found[name]
+    if f.default is not dataclasses.MISSING:
+        value = f.default
+    elif f.default_factory is not dataclasses.MISSING:
+        value = f.default_factory()
+    else:
+        raise KeyError(f"{config.__name__}.{name} has no default")
+    return {"default": value, "help": f"{help} (default {value})" if help else f"default {value}"}
 
 
 def world_arg(name: str) -> World:

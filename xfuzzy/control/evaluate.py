@@ -10,7 +10,6 @@ import numpy as np
 
 from sim2d import World
 from sim2d.config import EPISODE_STEPS
-from sim2d.plots import trajectory_figure
 from xfuzzy.bundle import write_json_atomic
 from xfuzzy.control.rollout import InputSource, RolloutConfig, RolloutResult, rollout, start_set
 from xfuzzy.fuzzy.interpretability import measure
@@ -217,6 +216,8 @@ def replay_on_policy(
 
 def write_evaluation(summary: dict[str, Any], res: RolloutResult, world: World, out: str | Path, label: str) -> Path:
     """Write metrics.json, trajectory.json and a top-view PNG for one controller in one world."""
+    from sim2d.plots import trajectory_figure  # matplotlib: only when a figure is drawn
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     assert res.poses is not None and res.inputs is not None and res.steer is not None and res.truth is not None
