@@ -28,7 +28,6 @@ FILE_ALLOW: dict[str, int] = {}
 #: Functions over 80 lines on 2026-12-15 ("path:qualified name" -> lines then).
 FUNCTION_ALLOW: dict[str, int] = {
     "xfuzzy/control/rollout.py:rollout": 115,
-    "xfuzzy/control/train.py:train_fnn": 93,
 }
 
 

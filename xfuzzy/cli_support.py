@@ -64,12 +64,6 @@ def world_arg(name: str) -> World:
     return load_world(name)
 
 
-def progress(args: argparse.Namespace, total: int, desc: str) -> Any:
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, disable=args.quiet or not sys.stderr.isatty(), leave=False)
-
-
 def integer(name: str, least: int, wanted: str) -> Callable[[str], int]:
     """An argparse type for an integer of at least ``least`` (``wanted`` says so in the error)."""
 
@@ -125,6 +119,7 @@ def share(name: str) -> Callable[[str], float]:
 
 
 def bars(args: argparse.Namespace) -> bool:
+    """The ``progress=`` of a command's long call (:mod:`xfuzzy.progress`): bars on a terminal, unless ``--quiet``."""
     return not args.quiet and sys.stderr.isatty()
 
 

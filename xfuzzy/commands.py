@@ -22,7 +22,6 @@ from xfuzzy.cli_support import (
     load_controller,
     load_init,
     prepare_out,
-    progress,
     refuse_pickle,
     world_arg,
 )
@@ -59,12 +58,6 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
 
         spec = SourceSpec("lidar") if args.inputs == "lidar" else SourceSpec("cnn", str(bundle_folder(args.cnn)))
         problem = DistributedProblem(world, client, spec, cfg.rollout, input_range=cfg.input_range)
-    bar = progress(args, args.generations + 1, f"train-fnn ({source.name})")
-
-    def tick(info: Any) -> None:
-        bar.update(1)
-        bar.set_postfix(s_metric=f"{info.history.s_metric[-1]:.4f}", archive=len(info.archive))
-
     summary = train_fnn(
         world,
         out,
@@ -73,12 +66,11 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
         seed=args.seed,
         resume=args.resume,
         initial=initial,
-        progress=tick,
+        progress=bars(args),
         package=package,
         problem=problem,
         metadata={"initialised_from": str(args.init)} if args.init else None,
     )
-    bar.close()
     ok = sum(c["survived_all"] for c in summary["verification"])
     chosen = summary["chosen"]["archive_index"]
     steps = next(c["steps"] for c in summary["verification"] if c["archive_index"] == chosen)

@@ -36,7 +36,8 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -59,6 +60,7 @@ from xfuzzy.control.rollout import (
 from xfuzzy.fuzzy.tsk import SENTINEL_UNIVERSE, TSK, ParticleBounds
 from xfuzzy.optim.indicators import Normalization
 from xfuzzy.optim.movbpso import MOVBPSO, GenerationInfo, PSOConfig, write_npz_atomically
+from xfuzzy.progress import Progress, notify, shows_bar
 
 OBJECTIVE_NAMES = ("f1n survival", "f2n smoothness", "f3n closeness")
 #: The fixed normalisation of the s-metric: every normalised objective lies in [0, 1].
@@ -165,6 +167,29 @@ def select_controller(
     return checks[best]["archive_index"], checks
 
 
+@contextmanager
+def _generation_bar(
+    progress: Progress[GenerationInfo], total: int, desc: str
+) -> Iterator[Callable[[GenerationInfo], None] | None]:
+    """The optimiser's callback for ``progress``: a bar (``True``), the caller's callable, or None."""
+    if not progress:
+        yield None
+        return
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=desc, disable=not shows_bar(progress), leave=False)
+
+    def callback(info: GenerationInfo) -> None:
+        bar.update(1)
+        bar.set_postfix(s_metric=f"{info.history.s_metric[-1]:.4f}", archive=len(info.archive))
+        notify(progress, info)
+
+    try:
+        yield callback
+    finally:
+        bar.close()
+
+
 def train_fnn(
     world: World | Sequence[World],
     out: str | Path,
@@ -174,7 +199,7 @@ def train_fnn(
     seed: int = 0,
     resume: bool = False,
     initial: TSK | None = None,
-    progress: Callable[[GenerationInfo], object] | None = None,
+    progress: Progress[GenerationInfo] = None,
     metadata: dict[str, Any] | None = None,
     package: Callable[[TSK], Any] | None = None,
     problem: Any = None,
@@ -193,7 +218,8 @@ def train_fnn(
             experiment trains on in a new world from a pretrained controller); the bundle's
             model.json then records it under ``metadata.initialised_from`` (pass its name in
             ``metadata["initialised_from"]``; default "a given controller"). None: from scratch.
-        progress: called after every generation.
+        progress: ``True``: a bar of the generations with the s-metric; a callable: called after every
+            generation with its :class:`GenerationInfo` (:mod:`xfuzzy.progress`).
         metadata: extra fields stored in the bundle's model.json.
         package: turns the chosen TSK into the model saved in ``bundle/`` (the hybrid controller
             wraps it with its CNN); default: the TSK itself.
@@ -212,29 +238,15 @@ def train_fnn(
     problem = problem or WallFollowProblem(
         worlds, source, cfg.rollout, shoulders=cfg.shoulders, input_range=cfg.input_range
     )
-    lower, upper = cfg.particle_bounds.arrays()
-    init = None
-    if initial is not None:
-        init = np.clip(initial.to_particles().reshape(1, -1), lower, upper)
-    opt = MOVBPSO(problem, lower, upper, cfg.pso, seed=seed, normalization=UNIT_NORMALIZATION, initial_positions=init)
+    opt = _optimiser(problem, cfg, seed, initial)
     t0 = time.perf_counter()
-    result = opt.run(callback=progress, checkpoint=out / "checkpoint.npz", resume=resume)
+    with _generation_bar(progress, cfg.pso.n_generations + 1, f"train-fnn ({source.name})") as callback:
+        result = opt.run(callback=callback, checkpoint=out / "checkpoint.npz", resume=resume)
     train_seconds = time.perf_counter() - t0
     positions, objectives = result.archive.positions, result.archive.objectives
-    pool_x, pool_f = _candidates(result)
-    chosen, checks = select_controller(pool_x, pool_f, worlds, source, cfg)
-    for c in checks:
-        c["candidate"] = "archive" if c["archive_index"] < len(positions) else "personal best"
-    controller = TSK.from_particles(
-        pool_x[chosen : chosen + 1], shoulders=cfg.shoulders, input_range=cfg.input_range
-    ).controller(0)
-    meta = _metadata(source.name, names, seed, cfg, pool_f[chosen], metadata, initial is not None)
-    if package is None:
-        save_bundle(controller, out / "bundle", metadata=meta, input_range=SENTINEL_UNIVERSE)
-    else:
-        save_bundle(package(controller), out / "bundle", metadata=meta)
-    write_npz_atomically(out / "archive.npz", {"positions": positions, "objectives": objectives})
-    write_json_atomic(out / "history.json", _history(result, budget_text(cfg, "+".join(names))))
+    controller, chosen, chosen_f, checks = _choose(result, worlds, source, cfg)
+    meta = _metadata(source.name, names, seed, cfg, chosen_f, metadata, initial is not None)
+    _write_run(out, controller, package, meta, result, cfg, names)
     summary = {
         "world": "+".join(names),
         "worlds": names,
@@ -251,13 +263,55 @@ def train_fnn(
         "chosen": {
             "archive_index": chosen,
             "candidate": "archive" if chosen < len(positions) else "personal best",
-            "objectives": pool_f[chosen].tolist(),
+            "objectives": chosen_f.tolist(),
         },
         "verification": checks,
         "selection_rule": SELECTION_RULE,
     }
     write_json_atomic(out / "training.json", summary)
     return summary
+
+
+def _optimiser(problem: Any, cfg: FNNTrainConfig, seed: int, initial: TSK | None) -> MOVBPSO:
+    """MO-VBPSO over the particle bounds, ``initial`` (clipped into them) given to the first particle."""
+    lower, upper = cfg.particle_bounds.arrays()
+    init = None if initial is None else np.clip(initial.to_particles().reshape(1, -1), lower, upper)
+    return MOVBPSO(problem, lower, upper, cfg.pso, seed=seed, normalization=UNIT_NORMALIZATION, initial_positions=init)
+
+
+def _choose(
+    result: Any, worlds: Sequence[World], source: InputSource, cfg: FNNTrainConfig
+) -> tuple[TSK, int, np.ndarray, list[dict[str, Any]]]:
+    """The controller :func:`select_controller` keeps from the archive and personal bests: (controller,
+    its candidate index, its objectives, the verification of every candidate)."""
+    pool_x, pool_f = _candidates(result)
+    chosen, checks = select_controller(pool_x, pool_f, worlds, source, cfg)
+    for c in checks:
+        c["candidate"] = "archive" if c["archive_index"] < len(result.archive.positions) else "personal best"
+    controller = TSK.from_particles(
+        pool_x[chosen : chosen + 1], shoulders=cfg.shoulders, input_range=cfg.input_range
+    ).controller(0)
+    return controller, chosen, pool_f[chosen], checks
+
+
+def _write_run(
+    out: Path,
+    controller: TSK,
+    package: Callable[[TSK], Any] | None,
+    meta: dict[str, Any],
+    result: Any,
+    cfg: FNNTrainConfig,
+    names: Sequence[str],
+) -> None:
+    """``bundle/`` (the TSK with the sentinel universe, or the model ``package`` makes of it),
+    ``archive.npz`` and ``history.json``."""
+    if package is None:
+        save_bundle(controller, out / "bundle", metadata=meta, input_range=SENTINEL_UNIVERSE)
+    else:
+        save_bundle(package(controller), out / "bundle", metadata=meta)
+    archive = result.archive
+    write_npz_atomically(out / "archive.npz", {"positions": archive.positions, "objectives": archive.objectives})
+    write_json_atomic(out / "history.json", _history(result, budget_text(cfg, "+".join(names))))
 
 
 #: How :func:`select_controller` picks, as recorded in ``training.json``.

@@ -56,6 +56,7 @@ from sim2d.config import CameraConfig, FailureConfig, SimConfig
 from sim2d.world import World, load_world
 from xfuzzy.bundle import BundleError, load_tensors, save_tensors_atomic, write_json_atomic
 from xfuzzy.fsio import FieldError, camera_from_dict
+from xfuzzy.progress import Progress, notify, shows_bar
 from xfuzzy.vision.driving import MODES, CollectSettings, Driver, as_worlds, collect_part
 
 __all__ = [
@@ -97,7 +98,7 @@ EXTRA_ARRAYS: Final[Mapping[str, tuple[str, str]]] = {
     "driver": ("int16", "(N,) index into manifest.drivers; -1 a scripted policy"),
 }
 
-ProgressCallback = Callable[[int, int], None]
+PartCallback = Callable[[int, int], None]
 
 
 class DatasetError(ValueError):
@@ -252,8 +253,8 @@ def collect_dataset(
     drivers: Sequence[Driver] = (),
     resume: bool = False,
     overwrite: bool = False,
-    progress: bool = False,
-    on_part: ProgressCallback | None = None,
+    progress: Progress[int] = False,
+    on_part: PartCallback | None = None,
     keep_parts: bool = False,
 ) -> dict[str, Any]:
     """Drive robots, record ``n`` camera frames with S1..S4 and in-range labels; return the manifest.
@@ -270,7 +271,7 @@ def collect_dataset(
             (:class:`xfuzzy.vision.driving.ControllerDriver`), in turn.
         resume: reuse the parts a killed collection left in ``out_dir/parts`` (same settings only).
         overwrite: replace an existing data set in ``out_dir`` (otherwise that is an error).
-        progress: show a tqdm bar of frames recorded.
+        progress: ``True``: a tqdm bar of frames recorded; a callable: given the frames so far after each part.
         on_part: called as ``on_part(part_index, frames_so_far)`` after each part is saved.
         keep_parts: keep ``out_dir/parts`` after the data set is written (default: delete them).
     """
@@ -345,13 +346,13 @@ def _collect_parts(
     cam: CameraConfig,
     drivers: tuple[Driver, ...],
     resume: bool,
-    progress: bool,
-    on_part: ProgressCallback | None,
+    progress: Progress[int],
+    on_part: PartCallback | None,
 ) -> list[dict[str, np.ndarray]]:
     """Drive (or, resuming, reload) parts until ``n`` frames are recorded; part ``i`` in world ``i mod W``."""
     chunks: list[dict[str, np.ndarray]] = []
     have = 0
-    bar = tqdm(total=n, desc="collect", unit="frame", disable=not progress)
+    bar = tqdm(total=n, desc="collect", unit="frame", disable=not shows_bar(progress))
     try:
         part = 0
         while have < n:
@@ -365,6 +366,7 @@ def _collect_parts(
             got = min(len(chunk["images"]), n - have)
             have += got
             bar.update(got)
+            notify(progress, have)
             if on_part is not None:
                 on_part(part, have)
             part += 1

@@ -54,6 +54,7 @@ import torch
 from tqdm import tqdm
 
 from xfuzzy.bundle import is_bundle, load_bundle, load_tensors, save_bundle
+from xfuzzy.progress import Progress, notify, shows_bar
 from xfuzzy.vision.augment import ColorAugment, color_augment
 from xfuzzy.vision.checkpoint import STATE, load_state, optimizer_from_data, save_checkpoint
 from xfuzzy.vision.config import KINDS, TARGETS, CNNTrainConfig
@@ -132,7 +133,7 @@ def train_cnn(
     channels_last: bool = True,
     color_augment: bool = False,
     resume: bool = False,
-    progress: bool = True,
+    progress: Progress[Mapping[str, Any]] = True,
     on_epoch: EpochCallback | None = None,
     init: DistanceCNN | None = None,
     config: CNNTrainConfig | None = None,
@@ -147,7 +148,8 @@ def train_cnn(
         threads: torch threads for the run (default: leave torch's setting); resume with the same.
         resume: continue from ``out_dir/checkpoint`` (same data and settings only); a finished run
             with the same settings is returned as it is.
-        progress: show a tqdm bar per epoch with the running loss.
+        progress: ``True``: a tqdm bar per epoch with the running loss and a line per epoch; a callable:
+            called with each epoch's record after its checkpoint (:mod:`xfuzzy.progress`).
         on_epoch: called as ``on_epoch(epoch, record)`` after each epoch's checkpoint is written.
         init: start from this network's weights (fine-tuning, e.g. after data aggregation) instead
             of a seeded initialisation; it must have the same architecture and head. ``metrics.json``
@@ -187,6 +189,7 @@ def train_cnn(
             record = run.train_epoch()
             if on_epoch is not None:
                 on_epoch(run.epoch, record)
+            notify(progress, record)
         metrics = run.finish(threads, str(Path(dataset_dir)))
     _save(net, out, c, settings, metrics)
     return TrainResult(net, metrics, out)
@@ -258,7 +261,7 @@ class _Run:
         opt: torch.optim.Optimizer,
         settings: dict[str, Any],
         ckpt: Path,
-        progress: bool,
+        progress: Progress[Mapping[str, Any]],
     ) -> None:
         self.c, self.data, self.net, self.opt, self.ckpt, self.progress = c, data, net, opt, ckpt, progress
         self.masked = c.loss_target == "masked"
@@ -299,7 +302,8 @@ class _Run:
         running, seen = 0.0, 0
         colors = _epoch_generator(c.seed, epoch, stream=4) if c.color_augment else None
         desc = f"{c.kind} epoch {epoch + 1}/{c.epochs}"
-        bar = tqdm(range(0, len(order), c.batch_size), desc=desc, unit="batch", disable=not self.progress, leave=False)
+        batches = range(0, len(order), c.batch_size)
+        bar = tqdm(batches, desc=desc, unit="batch", disable=not shows_bar(self.progress), leave=False)
         for s in bar:
             idx = np.sort(order[s : s + c.batch_size])  # sorted: faster gathers, same batch
             x = batch_images(data.images[idx], c.channels_last)  # (B, 3, H, W) in [0, 1]
@@ -333,7 +337,7 @@ class _Run:
             self.best = {k: v.detach().clone() for k, v in net.state_dict().items()}
         else:
             st["bad_epochs"] += 1
-        if self.progress:
+        if shows_bar(self.progress):
             acc = val["label_accuracy_mean"]
             tqdm.write(
                 f"{c.kind} epoch {epoch + 1}: train {record['train_loss']:.4f}  val {val['loss']:.4f}"
