@@ -57,7 +57,7 @@ def chain_occlusion_maps(
     >>> maps.shape, bool(np.isnan(maps[:, :8]).all()), bool(np.isfinite(maps[:, 8:]).all())
     ((1, 32, 32), True, True)
     """
-    chain = SteeringChain(model, tsk)  # checks the controller against the network
+    SteeringChain(model, tsk)  # checks the controller against the network
     x = as_image_batch(images, model)
     n, _, h, w = x.shape
     check_window(window, stride, h, w)
@@ -73,16 +73,19 @@ def chain_occlusion_maps(
     needed = (row_cover.bool() & ~torch.from_numpy(excluded)[None, :]).any(dim=1)  # rows of patches that matter
     if not needed.any():
         needed[0] = True
+    k = model.regression.out_features
+
+    def steer(heads_out: torch.Tensor) -> np.ndarray:  # (..., 4 or 8) head outputs -> (...) commands
+        flat = heads_out.reshape(-1, heads_out.shape[-1])
+        d = combine_eq9(flat[:, :k], flat[:, k : 2 * k] if flat.shape[1] > k else None, model.cfg)
+        return np.asarray(tsk.output(d.double().cpu().numpy())).reshape(heads_out.shape[:-1])
+
     with torch.inference_mode():
-        original = chain(x).double().cpu().numpy()  # (N,), the full forward pass Captum compares with
         base, change = incremental.patched_changes(*stack, heads, x, rows[needed], cols, window)
-        k = model.regression.out_features
-        patched = base[:, None, None, :] + change  # (N, R', Q, 4 or 8): the heads under each patch
-        flat = patched.reshape(-1, patched.shape[-1])
-        distances = combine_eq9(flat[:, :k], flat[:, k : 2 * k] if len(heads) > 1 else None, model.cfg)
-    steer = np.asarray(tsk.output(distances.double().cpu().numpy())).reshape(patched.shape[:3])
+        original = steer(base)  # (N,): the unpatched forward pass (Captum's reference)
+        patched = steer(base[:, None, None, :] + change)  # (N, R', Q): the command under each patch
     values = torch.zeros(n, len(rows), len(cols), 1, dtype=torch.float64)
-    values[:, needed] = torch.from_numpy(original[:, None, None] - steer)[..., None]
+    values[:, needed] = torch.from_numpy(original[:, None, None] - patched)[..., None]
     maps = incremental.patch_mean(values, row_cover, incremental.coverage(w, cols, window))[:, 0].numpy()
     maps[:, excluded, :] = np.nan
     return np.asarray(maps, dtype=np.float64)

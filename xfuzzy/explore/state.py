@@ -11,8 +11,10 @@ it does (:meth:`Explorer.state`), the chain occlusion map of the steering for a 
 - the camera frame: :class:`sim2d.Camera`; the CNN's eq. 9 distances: the input source's estimator
   (:func:`xfuzzy.control.hybrid.torch_estimator`, as ``xfuzzy evaluate`` drives it), its regression
   head and in-range probability: :func:`xfuzzy.explain.chain.chain_trace`;
-- the rules: :func:`xfuzzy.explain.timeline.rule_timeline` (memberships, raw and normalised firing,
-  d steer / d S, the smallest one-input change that flips the turn);
+- the rules: :func:`xfuzzy.explain.rules.firing_trace` (memberships, raw and normalised firing) and
+  :func:`xfuzzy.explain.chain.decision_sensitivity` (d steer / d S, the smallest one-input change
+  that flips the turn, searched over the controller's input universe), what
+  :func:`xfuzzy.explain.timeline.rule_timeline` runs for the report's timeline;
 - the occlusion map: :func:`xfuzzy.explain.chain_incremental.chain_occlusion_maps`;
 - the trajectory: :func:`xfuzzy.control.evaluate.evaluate` from a world whose only start pose is the
   requested one, with the configuration ``xfuzzy evaluate`` uses.
@@ -40,8 +42,10 @@ from xfuzzy.fuzzy.tsk import TSK, input_universe
 MAX_PLAY_STEPS = 2000
 #: Occlusion strides the page may ask for, pixels (patch side = stride): coarse first, then fine.
 OCCLUSION_STRIDES = (8, 4)
-#: Grid step of the flip search, m (the report's timeline uses 0.02).
+#: Grid step of the flip search, m (the report's timeline uses 0.02), and its bisection tolerance, m (the page
+#: shows millimetres).
 FLIP_RESOLUTION = 0.01
+FLIP_TOLERANCE = 1e-6
 #: Points of each membership curve sent to the page.
 CURVE_POINTS = 121
 
@@ -166,7 +170,8 @@ class Explorer:
 
     def state(self, pose: np.ndarray) -> dict[str, Any]:
         """Everything the page shows at a pose (a valid one: :func:`xfuzzy.explore.params.pose`)."""
-        from xfuzzy.explain.timeline import rule_timeline
+        from xfuzzy.explain.chain import decision_sensitivity
+        from xfuzzy.explain.rules import firing_trace
 
         t0 = time.perf_counter()
         tsk = self.loaded.controller
@@ -179,7 +184,10 @@ class Explorer:
             inputs, out["cnn"], out["frame"] = self._camera_part(p)
         else:
             inputs = truth  # LidarInput: S1..S4 as the lidar reads them
-        tl = rule_timeline(tsk, inputs, lidar=truth, flip_resolution=FLIP_RESOLUTION)
+        fuzzy = firing_trace(tsk, inputs)
+        sens = decision_sensitivity(
+            tsk, inputs, search_range=input_universe(tsk), resolution=FLIP_RESOLUTION, tol=FLIP_TOLERANCE
+        )
         out.update(
             {
                 "pose": p[0],
@@ -189,16 +197,16 @@ class Explorer:
                 "lidar_in_range": reading.in_range[0, : tsk.n_inputs],
                 "inputs": inputs[0],
                 "read_as": tsk.clamp_inputs(inputs)[0],
-                "membership": tl.membership_degrees[0],
-                "raw": tl.firing_strengths[0],
-                "log10_raw": tsk.log_firing_strengths(inputs)[0] / math.log(10.0),
-                "normalised": tl.normalised_firing_strengths[0],
-                "dominant": int(tl.dominant_rule[0]),
-                "steer": float(tl.steer[0]),
-                "gradient": tl.sensitivity[0],
-                "flip_delta": tl.flip_delta[0],
-                "flip_value": tl.inputs[0] + tl.flip_delta[0],
-                "search_range": list(tl.search_range),
+                "membership": fuzzy.membership_degrees[0],
+                "raw": fuzzy.firing_strengths[0],
+                "log10_raw": fuzzy.log_firing_strengths[0] / math.log(10.0),
+                "normalised": fuzzy.normalised_firing_strengths[0],
+                "dominant": int(fuzzy.dominant_rule[0]),
+                "steer": float(fuzzy.outputs[0]),
+                "gradient": sens.gradient[0],
+                "flip_delta": sens.flip_delta[0],
+                "flip_value": sens.flip_value[0],
+                "search_range": list(sens.search_range),
             }
         )
         data = jsonable(out)

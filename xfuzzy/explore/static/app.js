@@ -4,7 +4,7 @@
 
 const app = {
   info: null, state: null, occlusion: null, trajectory: null, pose: null, step: 0,
-  busy: 0, fine: false, timer: null, drag: null,
+  busy: 0, fine: false, timer: null, drag: null, timing: {},  // timing: ms marks of the last move's panels
 };
 window.explore = app;
 const $ = (id) => document.getElementById(id);
@@ -206,9 +206,11 @@ function moveTo(pose, keepTrajectory) {
   stopPlay();
   if (!keepTrajectory) { app.trajectory = null; scrubber(); }
   app.pose = [pose[0], pose[1], pose[2]];
+  app.timing = { moved: performance.now() };
   drawWorld();
   requestState();
 }
+app.moveTo = moveTo;
 
 function pointer(ev) {
   const c = $("world"), r = c.getBoundingClientRect();
@@ -259,6 +261,7 @@ async function requestState() {
       app.state = s;
       showState(s);
       drawWorld();
+      app.timing.state = performance.now();
       status(`computed in ${s.ms.toFixed(1)} ms`);
       if (app.info.camera) await requestOcclusion(pose);
     }
@@ -270,13 +273,16 @@ async function requestState() {
   if (pending.state) { pending.state = false; requestState(); } else if (!app.info.camera) app.fine = true;
 }
 
+// The maps come after the state, coarse first, then fine; a newer pose cuts the sequence short. (Asking for
+// the coarse map beside the state did not bring it sooner on the two loaded cores, and slowed the state.)
 async function requestOcclusion(pose) {
-  for (const stride of app.info.limits.strides) {  // coarse first, then fine
+  for (const stride of app.info.limits.strides) {
     if (!samePose(pose, app.pose) || pending.state) return;
     const o = await getJSON("/api/occlusion", { ...poseParams(pose), stride: String(stride) });
     if (!samePose(pose, app.pose)) return;
     app.occlusion = o;
     drawOcclusion(o);
+    app.timing[`map${stride}`] = performance.now();
   }
   app.fine = true;
 }
