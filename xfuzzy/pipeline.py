@@ -91,6 +91,7 @@ class Preset:
     aggregate_share: float = 0.6  # share of those episodes the baseline drives (the rest scripted)
     aggregate_epochs: int = 3  # fine-tuning epochs of each CNN on the scripted + aggregated data
     fig5_seeds: int = 3  # optimiser seeds of the Fig. 5 runs (same starts and budget: comparable curves)
+    color_augment: bool = True  # photometric colour augmentation of the CNNs' batches (xfuzzy.vision.augment)
 
 
 PRESETS = {
@@ -251,7 +252,14 @@ def _collect_and_train_cnns(run: _Run) -> dict[str, Any]:
         done = run.stage(f"train-cnn {kind}")
         folder = run.out / (f"cnn_{kind}_before_aggregation" if p.aggregate_images else f"cnn_{kind}")
         cnns[kind] = train_cnn(
-            run.out / "dataset", kind, folder, seed=run.seed, epochs=p.cnn_epochs, lr=p.cnn_lr, progress=run.progress
+            run.out / "dataset",
+            kind,
+            folder,
+            seed=run.seed,
+            epochs=p.cnn_epochs,
+            lr=p.cnn_lr,
+            color_augment=p.color_augment,
+            progress=run.progress,
         )
         done()
     return cnns
@@ -296,6 +304,7 @@ def _aggregate(run: _Run, baseline: Any, cnns0: dict[str, Any]) -> dict[str, Any
                 seed=run.seed,
                 epochs=p.aggregate_epochs,
                 lr=p.cnn_lr,
+                color_augment=p.color_augment,
                 progress=run.progress,
                 init=before.model,
             )
