@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim2d.raycast_numba import _jit, _nearest_wall
+from sim2d.raycast_numba import _jit, _jit_inline, _nearest_wall
 
 
 @_jit
@@ -98,7 +98,7 @@ def render_frames(
             _put_row(out[k, r], row, palette)
 
 
-@_jit
+@_jit_inline
 def _put_row(pixels: np.ndarray, codes: np.ndarray, palette: np.ndarray) -> None:
     """One image row (W, 3) uint8 from its palette codes (W,)."""
     for c in range(codes.shape[0]):

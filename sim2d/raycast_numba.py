@@ -42,6 +42,17 @@ def _jit(fn: Callable[..., Any]) -> Any:
         return numba.njit(cache=False, nogil=True, error_model="numpy")(fn)
 
 
+def _jit_inline(fn: Callable[..., Any]) -> Any:
+    """:func:`_jit` for a helper inlined into its callers by numba (no call in the inner loops): a kernel
+    split into readable parts runs as fast as the one it was."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", numba.NumbaWarning)
+            return numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(fn)
+    except (RuntimeError, numba.NumbaWarning, OSError):
+        return numba.njit(cache=False, nogil=True, error_model="numpy", inline="always")(fn)
+
+
 _PI = math.pi
 #: Widening (rad) of a wall's angular extent before beams are pruned: 5x the arctangent's error.
 ANGLE_MARGIN = 1e-3
@@ -240,13 +251,12 @@ def cast_beams(
         m = _gather(x, y, reach, walls, grid, k, stamp, cand)
         # Few walls in range: every beam against each is cheapest. Many: each only against its beams.
         spans = uniform and m > SPAN_MIN_WALLS
-        for q in range(m):
-            _hit_wall(walls[cand[q]], x, y, c, sn, dxs, dys, best, spans, phi0, dphi)
+        _hit_walls(walls, cand, m, x, y, c, sn, dxs, dys, best, spans, phi0, dphi)
         for i in range(b):
             out[k, i] = best[i] if best[i] <= max_range else np.inf
 
 
-@_jit
+@_jit_inline
 def _gather(
     x: float,
     y: float,
@@ -259,10 +269,9 @@ def _gather(
 ) -> int:
     """Put the walls within ``reach`` of robot ``k`` at (x, y) into ``cand[:m]``; return m. With a grid
     only the walls of the cells the range box overlaps are looked at (``stamp`` skips a wall already seen)."""
-    gx0, gy0, inv_cell, nx, ny, starts, items = grid
     reach2 = reach * reach
     m = 0
-    if nx == 0:
+    if grid[3] == 0:  # no grid (nx == 0)
         for j in range(walls.shape[0]):
             if _near(walls[j], x, y, reach, reach2):
                 cand[m] = j
@@ -272,6 +281,7 @@ def _gather(
             cand[m] = j
             m += 1
     else:
+        gx0, gy0, inv_cell, nx, ny, starts, items = grid
         ci0 = max(math.floor((x - reach - gx0) * inv_cell), 0)
         ci1 = min(math.floor((x + reach - gx0) * inv_cell), nx - 1)
         cj0 = max(math.floor((y - reach - gy0) * inv_cell), 0)
@@ -289,9 +299,11 @@ def _gather(
     return m
 
 
-@_jit
-def _hit_wall(
-    w: np.ndarray,
+@_jit_inline
+def _hit_walls(
+    walls: np.ndarray,
+    cand: np.ndarray,
+    m: int,
     x: float,
     y: float,
     c: float,
@@ -303,46 +315,48 @@ def _hit_wall(
     phi0: float,
     dphi: float,
 ) -> None:
-    """Lower ``best`` by wall row ``w`` for the beams (``dxs``, ``dys``) of a robot at (x, y) with heading
-    cosine/sine (c, sn): every beam, or with ``spans`` only those within the wall's angular extent."""
+    """Lower ``best`` by the walls ``cand[:m]`` for the beams (``dxs``, ``dys``) of a robot at (x, y) with
+    heading cosine/sine (c, sn): every beam, or with ``spans`` only those within each wall's angular extent."""
     b = dxs.shape[0]
-    ex = w[2]
-    ey = w[3]
-    rx = w[0] - x
-    ry = w[1] - y
-    tn = rx * ey - ry * ex
-    if not spans:
-        _hit_beams(0, b, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
-        return
-    # angular extent of the segment seen from the robot, relative to the heading
-    a0 = fast_atan2(-sn * rx + c * ry, c * rx + sn * ry)
-    bx = rx + ex
-    by = ry + ey
-    a1 = fast_atan2(-sn * bx + c * by, c * bx + sn * by)
-    diff = a1 - a0
-    if diff > _PI:
-        diff -= _TWO_PI
-    elif diff < -_PI:
-        diff += _TWO_PI
-    if abs(diff) > _PI - 1e-3:  # the robot (nearly) on the segment's line between its ends
-        _hit_beams(0, b, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
-        return
-    lo = a0 + min(diff, 0.0) - ANGLE_MARGIN  # in (-2 pi, pi]
-    hi = lo + abs(diff) + 2 * ANGLE_MARGIN  # in (-2 pi, 2 pi)
-    i0, i1 = _span(lo, hi, phi0, dphi, b)
-    if i0 < i1:
-        _hit_beams(i0, i1, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
-    if lo < -_PI + 0.1:  # the extent also covers angles just below pi (or wraps past -pi)
-        i0, i1 = _span(lo + _TWO_PI, hi + _TWO_PI, phi0, dphi, b)
+    for q in range(m):
+        w = walls[cand[q]]
+        ex = w[2]
+        ey = w[3]
+        rx = w[0] - x
+        ry = w[1] - y
+        tn = rx * ey - ry * ex
+        if not spans:
+            _hit_beams(0, b, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
+            continue
+        # angular extent of the segment seen from the robot, relative to the heading
+        a0 = fast_atan2(-sn * rx + c * ry, c * rx + sn * ry)
+        bx = rx + ex
+        by = ry + ey
+        a1 = fast_atan2(-sn * bx + c * by, c * bx + sn * by)
+        diff = a1 - a0
+        if diff > _PI:
+            diff -= _TWO_PI
+        elif diff < -_PI:
+            diff += _TWO_PI
+        if abs(diff) > _PI - 1e-3:  # the robot (nearly) on the segment's line between its ends
+            _hit_beams(0, b, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
+            continue
+        lo = a0 + min(diff, 0.0) - ANGLE_MARGIN  # in (-2 pi, pi]
+        hi = lo + abs(diff) + 2 * ANGLE_MARGIN  # in (-2 pi, 2 pi)
+        i0, i1 = _span(lo, hi, phi0, dphi, b)
         if i0 < i1:
             _hit_beams(i0, i1, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
-    if hi > _PI - 0.1:
-        i0, i1 = _span(lo - _TWO_PI, hi - _TWO_PI, phi0, dphi, b)
-        if i0 < i1:
-            _hit_beams(i0, i1, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
+        if lo < -_PI + 0.1:  # the extent also covers angles just below pi (or wraps past -pi)
+            i0, i1 = _span(lo + _TWO_PI, hi + _TWO_PI, phi0, dphi, b)
+            if i0 < i1:
+                _hit_beams(i0, i1, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
+        if hi > _PI - 0.1:
+            i0, i1 = _span(lo - _TWO_PI, hi - _TWO_PI, phi0, dphi, b)
+            if i0 < i1:
+                _hit_beams(i0, i1, dxs, dys, best, rx, ry, tn, ex, ey, w[4])
 
 
-@_jit
+@_jit_inline
 def _nearest_wall(walls: np.ndarray, x: float, y: float, dx: float, dy: float) -> tuple[float, int]:
     """(t, index) of the nearest wall row the ray (x, y) + t (dx, dy) hits: the lowest index among equally
     near ones, (inf, -1) for no hit."""

@@ -26,9 +26,7 @@ MAX_FUNCTION_LINES = 80
 FILE_ALLOW: dict[str, int] = {}
 
 #: Functions over 80 lines on 2026-12-15 ("path:qualified name" -> lines then).
-FUNCTION_ALLOW: dict[str, int] = {
-    "xfuzzy/control/rollout.py:rollout": 115,
-}
+FUNCTION_ALLOW: dict[str, int] = {}
 
 
 def _sources() -> list[Path]:

@@ -117,6 +117,13 @@ def start_set(
     return np.concatenate([fixed, wall_poses(world, random_starts, seed, config=sim)])
 
 
+def _start_poses(world: World, cfg: RolloutConfig, starts: np.ndarray | None) -> np.ndarray:
+    """The explicit ``starts`` (K, 3), or else the configured start poses of ``world`` (:func:`start_set`)."""
+    if starts is not None:
+        return np.asarray(starts, dtype=float).reshape(-1, 3)
+    return start_set(world, cfg.n_starts, cfg.random_starts, cfg.start_seed, cfg.sim)
+
+
 def rollout(
     controllers: TSK,
     world: World,
@@ -140,76 +147,38 @@ def rollout(
     source = source or LidarInput()
     swarm = controllers if controllers.is_swarm else TSK.stack([controllers])
     p = swarm.swarm_size or 1
-    k_starts = (
-        start_set(world, cfg.n_starts, cfg.random_starts, cfg.start_seed, cfg.sim)
-        if starts is None
-        else np.asarray(starts, dtype=float).reshape(-1, 3)
-    )
+    k_starts = _start_poses(world, cfg, starts)
     k = len(k_starts)
     sim = BatchSim(world, np.tile(k_starts, (p, 1)), cfg.sim)  # robot i runs controller i // K
     acc = ObjectiveAccumulator(p * k, cfg.objectives)
     measures = EpisodeMeasures(p * k, cfg.pressure.coverage_eps)
     obs = sim.last
     traj, ins, raw_ins, truth, steers = [obs.poses.copy()], [], [], [], []
-    # Once at most half the robots of the batch still run (and nothing is recorded), the batch shrinks
-    # to the running ones (BatchSim.subset; ``act`` holds their indices in the full batch, ``ctl`` their
-    # rule bases, one per robot): physics, sensors, camera and rules then work on those alone, with the
-    # same numbers. The accumulators keep the full batch; robots that left it have stopped running.
-    n = p * k
-    act = np.arange(n)
-    ctl = swarm
-    aux, alive = obs.aux.copy(), obs.alive.copy()
-    collision, lost_wall = obs.failure.collision.copy(), obs.failure.lost_wall.copy()
-    steer_all, strongest_all = np.zeros(n), np.zeros(n)
+    batch = _Batch(sim, swarm, k)
     for _ in range(cfg.max_steps):
         running = obs.alive
         live = int(np.count_nonzero(running))
         if not live:
             break
-        if not record and len(act) >= 8 and 2 * live <= len(act):
-            collision[act], lost_wall[act] = obs.failure.collision, obs.failure.lost_wall  # final for those leaving
-            aux, alive = aux.copy(), alive.copy()
-            keep = np.flatnonzero(running)
-            sim, act = sim.subset(keep), act[keep]
-            obs, running = sim.last, sim.last.alive
-            owner = act // k
-            ctl = TSK(
-                swarm.centres[owner],
-                swarm.widths[owner],
-                swarm.consequents[owner],
-                swarm.input_names,
-                swarm.output_name,
-                swarm.shoulders,
-                swarm.input_range,
-            )
-        x = source(sim, obs, running)  # (robots in the batch, 4)
+        if not record and len(batch.act) >= 8 and 2 * live <= len(batch.act):
+            obs = batch.shrink(obs)
+            running = obs.alive
+        x = source(batch.sim, obs, running)  # (robots in the batch, 4)
         if not np.all(np.isfinite(x[running])):
             raise ValueError(f"input source '{source.name}' returned non-finite distances")
         x = np.where(running[:, None], x, 0.0)
-        if len(act) == n:
-            out, strongest = swarm.output_and_strongest(x.reshape(p, k, -1))
-            steer = np.asarray(out).reshape(n)
-            strongest = np.asarray(strongest).reshape(n)
-        else:
-            out, strongest = ctl.output_and_strongest(x[:, None, :])
-            steer_all[act], strongest_all[act] = np.asarray(out)[:, 0], np.asarray(strongest)[:, 0]
-            steer, strongest = steer_all, strongest_all
+        steer, strongest, own = batch.decide(x)
         if record:  # the lidar at the pose the inputs were read at (not after the step)
             truth.append(obs.lidar.left.copy())
-        obs = sim.step(np.where(running, steer if len(act) == n else steer[act], 0.0))
-        if len(act) == n:
-            aux, alive = obs.aux, obs.alive
-        else:  # robots that left the batch keep their last readings and stay stopped
-            aux[act], alive[:] = obs.aux, False
-            alive[act] = obs.alive
-        acc.add(aux, alive)  # a step counts when the robot is still running after it
-        measures.add(steer, strongest, alive)  # so does its decision
+        obs = batch.step(own, running)
+        acc.add(batch.aux, batch.alive)  # a step counts when the robot is still running after it
+        measures.add(steer, strongest, batch.alive)  # so does its decision
         if record:
             traj.append(obs.poses.copy())
             raw_ins.append(x)
             ins.append(swarm.clamp_inputs(x))
             steers.append(steer)
-    collision[act], lost_wall[act] = obs.failure.collision, obs.failure.lost_wall
+    collision, lost_wall = batch.finish(obs)
     raw = acc.raw().reshape(p, k, 3)
     cov, swing, change = (
         v.reshape(p, k) for v in (measures.coverage(), measures.swing_rate(), measures.mean_abs_change())
@@ -232,6 +201,75 @@ def rollout(
         res.truth = np.array(truth).reshape(-1, p * k, 4)
         res.steer = np.array(steers).reshape(-1, p * k)
     return res
+
+
+class _Batch:
+    """The robots of a rollout still simulated, and what the full batch of N = P * K keeps of them.
+
+    Once at most half the robots of the batch still run (and nothing is recorded), the batch shrinks
+    to the running ones (:meth:`shrink`, ``BatchSim.subset``; ``act`` holds their indices in the full
+    batch, ``ctl`` their rule bases, one per robot): physics, sensors, camera and rules then work on
+    those alone, with the same numbers. The full-batch arrays (``aux``, ``alive``, the failure flags)
+    keep every robot; robots that left the batch have stopped running.
+    """
+
+    def __init__(self, sim: BatchSim, swarm: TSK, k: int) -> None:
+        obs = sim.last
+        self.sim, self.swarm, self.k, self.n = sim, swarm, k, len(obs.alive)
+        self.act = np.arange(self.n)
+        self.ctl = swarm
+        self.aux, self.alive = obs.aux.copy(), obs.alive.copy()
+        self.collision, self.lost_wall = obs.failure.collision.copy(), obs.failure.lost_wall.copy()
+        self.steer_all, self.strongest_all = np.zeros(self.n), np.zeros(self.n)
+
+    @property
+    def full(self) -> bool:
+        return len(self.act) == self.n
+
+    def shrink(self, obs: Observation) -> Observation:
+        """Keep only the robots running in ``obs``; return their observation."""
+        self.collision[self.act], self.lost_wall[self.act] = obs.failure.collision, obs.failure.lost_wall  # final
+        self.aux, self.alive = self.aux.copy(), self.alive.copy()
+        keep = np.flatnonzero(obs.alive)
+        self.sim, self.act = self.sim.subset(keep), self.act[keep]
+        owner = self.act // self.k
+        s = self.swarm
+        self.ctl = TSK(
+            s.centres[owner],
+            s.widths[owner],
+            s.consequents[owner],
+            s.input_names,
+            s.output_name,
+            s.shoulders,
+            s.input_range,
+        )
+        return self.sim.last
+
+    def decide(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(steering, strongest firing) of all N robots for the inputs ``x`` of the batch's, and the
+        batch's own steering."""
+        if self.full:
+            out, strongest = self.swarm.output_and_strongest(x.reshape(self.n // self.k, self.k, -1))
+            steer = np.asarray(out).reshape(self.n)
+            return steer, np.asarray(strongest).reshape(self.n), steer
+        out, strongest = self.ctl.output_and_strongest(x[:, None, :])
+        self.steer_all[self.act], self.strongest_all[self.act] = np.asarray(out)[:, 0], np.asarray(strongest)[:, 0]
+        return self.steer_all, self.strongest_all, self.steer_all[self.act]
+
+    def step(self, steer: np.ndarray, running: np.ndarray) -> Observation:
+        """One control step of the batch (robots not ``running`` get 0); the full-batch arrays follow."""
+        obs = self.sim.step(np.where(running, steer, 0.0))
+        if self.full:
+            self.aux, self.alive = obs.aux, obs.alive
+        else:  # robots that left the batch keep their last readings and stay stopped
+            self.aux[self.act], self.alive[:] = obs.aux, False
+            self.alive[self.act] = obs.alive
+        return obs
+
+    def finish(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+        """The (N,) collision and lost-the-wall flags at the end."""
+        self.collision[self.act], self.lost_wall[self.act] = obs.failure.collision, obs.failure.lost_wall
+        return self.collision, self.lost_wall
 
 
 def as_worlds(world: World | Sequence[World]) -> tuple[World, ...]:
