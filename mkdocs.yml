@@ -68,6 +68,7 @@ nav:
       - tutorials/t4_seeing_distances.ipynb
       - tutorials/t5_hybrid_and_report.ipynb
       - tutorials/t6_your_own_world.ipynb
+  - Exploring live (for teachers): explore.md
   - From the paper to the code: method.md
   - Architecture: architecture.md
   - File formats: formats.md

@@ -11,7 +11,9 @@
 # and export it to FuzzyLite.
 
 # %%
+import json
 import sys
+import urllib.request
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent) if "__file__" in globals() else "tutorials")
@@ -20,8 +22,11 @@ from _common import out_dir, size
 
 import sim2d
 from sim2d.plots import trajectory_figure
+from xfuzzy.bundle import save_bundle
 from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.rollout import LidarInput
+from xfuzzy.explore.server import running
+from xfuzzy.explore.state import Explorer, load
 from xfuzzy.fuzzy.export import to_fll
 from xfuzzy.fuzzy.labels import rule_table
 from xfuzzy.fuzzy.tsk import TSK
@@ -103,3 +108,25 @@ try:
     print("pyfuzzylite:", engine.output_variable("steer").value, " ours:", float(inf.output[0]))
 except ImportError:
     print("pyfuzzylite is not installed; skipping the cross-check")
+
+# %% [markdown]
+# ## Explore the rules live (for the classroom)
+# `xfuzzy explore BUNDLE` is a local web app: drag the robot anywhere, turn it, and every panel shows
+# why it steers as it does (the rules' memberships and firing, the steering's sensitivity to each
+# distance and the smallest change that flips the turn); *play* drives the controller from there.
+# Save the three rules as a bundle, then run in a terminal
+#
+#     xfuzzy explore runs/tutorials/t2/hand_bundle
+#
+# and open the URL it prints (`docs/explore.md` has activities for a class). Here the same server
+# runs for a moment in the background and answers one question: what does the robot do at one pose?
+
+# %%
+save_bundle(hand, out / "hand_bundle", force=True)
+with running(Explorer(load(out / "hand_bundle"), world)) as server:  # a free port of 127.0.0.1
+    with urllib.request.urlopen(server.url + "api/state?x=6.3&y=3.76&theta=1.5708", timeout=60) as res:
+        state = json.load(res)
+rule, flip = state["dominant"], state["flip_delta"][0]
+print(f"S1..S4 = {[round(v, 2) for v in state['lidar']]}, steer = {state['steer']:+.3f} rad/s")
+print(f"strongest rule: R{rule + 1} (w = {state['normalised'][rule]:.2f})")
+print("S1 change that flips the turn:", "none" if flip is None else f"{flip:+.3f} m")

@@ -40,6 +40,11 @@ for m in summary["evaluation"]:
 # slider: for each step you see the camera frame, the pixels that changed the steering most when
 # covered (occlusion of the whole chain), the CNN's distances next to the lidar's, every rule's
 # memberships and firing strength, and the steering. A rule with a large bar is the one that decided.
+#
+# To ask "what if" instead of reading one recorded run, explore the hybrid live: in a terminal,
+# `xfuzzy explore runs/tutorials/t5/run/hybrid_multitask/bundle`, then open the URL it prints. Drag
+# the robot and the camera frame, the CNN's S1..S4 next to the lidar's, the occlusion map of the
+# steering, the rules and the steering follow; play drives it from there (`docs/explore.md`).
 
 # %%
 print("report:", summary["report"])

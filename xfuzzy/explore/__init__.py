@@ -51,7 +51,9 @@ def serve(bundle: str | Path, world: str | Path | None = None, port: int = 0, *,
     loaded = load(bundle)
     w = load_world(world if world is not None else trained_world(bundle))
     torch.set_num_threads(threads)
-    server = ExploreServer(Explorer(loaded, w), port)
+    explorer = Explorer(loaded, w)
+    server = ExploreServer(explorer, port)  # binds now: a taken port fails before the warm-up
+    explorer.warm()
     print(f"xfuzzy explore: {loaded.label} in '{w.name}' at {server.url}  (Ctrl-C to stop)", flush=True)
 
     def stop(signum: int, frame: Any) -> None:

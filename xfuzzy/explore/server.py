@@ -126,6 +126,7 @@ class ExploreHandler(BaseHTTPRequestHandler):
     server_version = "xfuzzy-explore"
     sys_version = ""
     protocol_version = "HTTP/1.0"  # one request per connection: nothing lingers when the server stops
+    disable_nagle_algorithm = True  # headers and body go out at once (Nagle + delayed ACK added 40 ms a request)
 
     def do_GET(self) -> None:
         if self.headers.get("Host", "") not in self.server.hosts:

@@ -107,6 +107,18 @@ class Explorer:
             self._sky = sky_rows_from_camera(self.camera)
         self._info = self._make_info()
 
+    def warm(self) -> None:
+        """Compute once at a start pose (the compiled ray caster and the first torch passes take a second)."""
+        start = self.world.start_poses[0] if self.world.start_poses else None
+        pose = np.array([start.x, start.y, start.theta]) if start else None
+        if pose is None:
+            x0, y0, x1, y1 = self.world.bounds
+            pose = np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.0])
+        self.state(pose)
+        if self.is_hybrid:
+            for stride in OCCLUSION_STRIDES:
+                self.occlusion(pose, stride)
+
     @property
     def is_hybrid(self) -> bool:
         return self.loaded.hybrid is not None
