@@ -25,8 +25,8 @@ MAX_VALUE_LENGTH = 32
 MAX_FIELDS = 8
 #: Largest |heading| accepted, rad (the page keeps it in (-pi, pi]).
 MAX_HEADING = 100.0
-_NUMBER = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d{1,3})?")
-_INTEGER = re.compile(r"\d{1,9}")
+_NUMBER = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d{1,3})?", re.ASCII)  # ASCII digits only
+_INTEGER = re.compile(r"\d{1,9}", re.ASCII)
 
 
 class BadRequest(ValueError):

@@ -56,7 +56,7 @@ POSE = ("x", "y", "theta")
 
 def port_number(text: str) -> int:
     """An argparse type for ``--port``: 0 (any free port) to 65535."""
-    if not text.isdigit() or int(text) > 65535:
+    if not (text.isascii() and text.isdigit()) or int(text) > 65535:
         raise argparse.ArgumentTypeError(f"--port: expected a port number 0..65535 (0: any free port), got {text!r}")
     return int(text)
 
