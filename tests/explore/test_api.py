@@ -67,10 +67,12 @@ def test_lidar_state_is_the_library_s(servers, explorers):
     assert s["steer"] == pytest.approx(float(inf.output[0]), abs=1e-12)
     assert s["normalised"] == pytest.approx(inf.normalised_firing_strengths[0].tolist(), abs=1e-12)
     assert np.allclose(s["membership"], inf.membership_degrees[0], atol=1e-12, rtol=0)
-    assert s["gradient"] == pytest.approx(tsk.input_gradient(lidar)[0].tolist(), abs=1e-12)
+    read = tsk.clamp_inputs(lidar)
+    assert s["read_as"] == read[0].tolist()
+    assert s["gradient"] == pytest.approx(tsk.input_gradient(read)[0].tolist(), abs=1e-12)
     for k, delta in enumerate(s["flip_delta"]):  # a flip lands on the other side of steer = 0
         if delta is not None:
-            probe = np.array(s["inputs"])
+            probe = np.array(s["read_as"])
             probe[k] += delta
             assert np.sign(float(tsk.output(probe))) == -np.sign(s["steer"])
 

@@ -13,8 +13,9 @@ it does (:meth:`Explorer.state`), the chain occlusion map of the steering for a 
   head and in-range probability: :func:`xfuzzy.explain.chain.chain_trace`;
 - the rules: :func:`xfuzzy.explain.rules.firing_trace` (memberships, raw and normalised firing) and
   :func:`xfuzzy.explain.chain.decision_sensitivity` (d steer / d S, the smallest one-input change
-  that flips the turn, searched over the controller's input universe), what
-  :func:`xfuzzy.explain.timeline.rule_timeline` runs for the report's timeline;
+  that flips the turn, searched over the controller's input universe), at the inputs as the rules
+  read them (clamped into that universe), as :func:`xfuzzy.explain.timeline.rule_timeline` runs them
+  for the report's timeline;
 - the occlusion map: :func:`xfuzzy.explain.chain_incremental.chain_occlusion_maps`;
 - the trajectory: :func:`xfuzzy.control.evaluate.evaluate` from a world whose only start pose is the
   requested one, with the configuration ``xfuzzy evaluate`` uses.
@@ -196,9 +197,10 @@ class Explorer:
             inputs, out["cnn"], out["frame"] = self._camera_part(p)
         else:
             inputs = truth  # LidarInput: S1..S4 as the lidar reads them
-        fuzzy = firing_trace(tsk, inputs)
+        read_as = tsk.clamp_inputs(inputs)  # as the rules read them (the report's timeline explains these too)
+        fuzzy = firing_trace(tsk, read_as)
         sens = decision_sensitivity(
-            tsk, inputs, search_range=input_universe(tsk), resolution=FLIP_RESOLUTION, tol=FLIP_TOLERANCE
+            tsk, read_as, search_range=input_universe(tsk), resolution=FLIP_RESOLUTION, tol=FLIP_TOLERANCE
         )
         out.update(
             {
@@ -208,7 +210,7 @@ class Explorer:
                 "lidar": truth[0],
                 "lidar_in_range": reading.in_range[0, : tsk.n_inputs],
                 "inputs": inputs[0],
-                "read_as": tsk.clamp_inputs(inputs)[0],
+                "read_as": read_as[0],
                 "membership": fuzzy.membership_degrees[0],
                 "raw": fuzzy.firing_strengths[0],
                 "log10_raw": fuzzy.log_firing_strengths[0] / math.log(10.0),
