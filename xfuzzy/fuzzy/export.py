@@ -32,6 +32,7 @@ The comparison against pyfuzzylite's own engine lives in ``tests/xfuzzy/fuzzy/te
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -106,16 +107,21 @@ def _shoulder(tsk: TSK) -> np.ndarray:
     return out
 
 
-def _product_centres(m: float, shoulder: str) -> tuple[float, float]:
-    """The two centres of a shoulder's two-sided Gaussian (FuzzyLite ``GaussianProduct``, MATLAB
-    ``gauss2mf``): infinite on the flat side(s), ``m`` on the other (``""``: a plain Gaussian, (m, m)).
-
-    >>> _product_centres(2.0, "above"), _product_centres(2.0, "both")
-    ((2.0, inf), (-inf, inf))
-    """
-    left = -math.inf if shoulder in ("below", "both") else m
-    right = math.inf if shoulder in ("above", "both") else m
-    return left, right
+def _input_variables(
+    tsk: TSK, header: Callable[[int, str], list[str]], term: Callable[[int, float, float, float, float], str]
+) -> list[str]:
+    """The input variables in either syntax: per input j its ``header(j, name)`` lines, then per rule i the line
+    ``term(i, m, s, left, right)``: its centre, width and the two centres of its two-sided Gaussian (FuzzyLite
+    ``GaussianProduct``, MATLAB ``gauss2mf``), infinite on a shoulder's flat side (left == right: plain)."""
+    flat = np.zeros(tsk.centres.shape, dtype=bool)
+    above, below = shoulder_masks(tsk.centres) if tsk.shoulders else (flat, flat)
+    lines: list[str] = []
+    for j, var in enumerate(tsk.input_names):
+        lines += header(j, var)
+        for i in range(tsk.n_rules):
+            m, s = float(tsk.centres[i, j]), float(tsk.widths[i, j])
+            lines.append(term(i, m, s, -math.inf if below[i, j] else m, math.inf if above[i, j] else m))
+    return lines
 
 
 def to_fll(tsk: TSK, *, name: str = "xfuzzy_tsk", input_range: tuple[float, float] | None = None) -> str:
@@ -134,7 +140,6 @@ def to_fll(tsk: TSK, *, name: str = "xfuzzy_tsk", input_range: tuple[float, floa
     """
     _check_exportable(tsk)
     (in_lo, in_hi), (out_lo, out_hi) = _ranges(tsk, input_range)
-    shoulder = _shoulder(tsk)
     lines = [
         f"Engine: {name}",
         "  description: zero-order Takagi-Sugeno controller written by xfuzzy; "
@@ -148,19 +153,17 @@ def to_fll(tsk: TSK, *, name: str = "xfuzzy_tsk", input_range: tuple[float, floa
         "xfuzzy evaluates eq. 3 exactly in log space",
     ]
     lock = "true" if tsk.input_range is not None else "false"
-    for j, var in enumerate(tsk.input_names):
-        lines += [f"InputVariable: {var}", "  enabled: true", f"  range: {_num(in_lo)} {_num(in_hi)}"]
-        lines.append(f"  lock-range: {lock}")
-        for i in range(tsk.n_rules):
-            m, s = float(tsk.centres[i, j]), float(tsk.widths[i, j])
-            sigma = _num(gaussian_sigma(s))
-            left, right = _product_centres(m, shoulder[i, j])
-            params = (
-                f"Gaussian {_num(m)} {sigma}"
-                if shoulder[i, j] == ""
-                else f"GaussianProduct {_num(left)} {sigma} {_num(right)} {sigma}"
-            )
-            lines.append(f"  term: {_term_name(i)} {params}  # m={_num(m)} s={_num(s)}")
+
+    def term(i: int, m: float, s: float, left: float, right: float) -> str:
+        sigma = _num(gaussian_sigma(s))
+        plain = f"Gaussian {_num(m)} {sigma}"
+        params = plain if left == right else f"GaussianProduct {_num(left)} {sigma} {_num(right)} {sigma}"
+        return f"  term: {_term_name(i)} {params}  # m={_num(m)} s={_num(s)}"
+
+    range_text = f"  range: {_num(in_lo)} {_num(in_hi)}"
+    lines += _input_variables(
+        tsk, lambda j, var: [f"InputVariable: {var}", "  enabled: true", range_text, f"  lock-range: {lock}"], term
+    )
     lines += [
         f"OutputVariable: {tsk.output_name}",
         "  enabled: true",
@@ -206,7 +209,6 @@ def to_fis(tsk: TSK, *, name: str = "xfuzzy_tsk", input_range: tuple[float, floa
     """
     _check_exportable(tsk)
     (in_lo, in_hi), (out_lo, out_hi) = _ranges(tsk, input_range)
-    shoulder = _shoulder(tsk)
 
     def fis_num(x: float) -> str:
         return {math.inf: "Inf", -math.inf: "-Inf"}.get(float(x), _num(x))
@@ -225,18 +227,18 @@ def to_fis(tsk: TSK, *, name: str = "xfuzzy_tsk", input_range: tuple[float, floa
         "AggMethod='sum'",
         "DefuzzMethod='wtaver'",
     ]
-    for j, var in enumerate(tsk.input_names):
-        lines += ["", f"[Input{j + 1}]", f"Name='{var}'", f"Range=[{fis_num(in_lo)} {fis_num(in_hi)}]"]
-        lines.append(f"NumMFs={tsk.n_rules}")
-        for i in range(tsk.n_rules):
-            m, sigma = float(tsk.centres[i, j]), fis_num(gaussian_sigma(tsk.widths[i, j]))
-            left, right = _product_centres(m, shoulder[i, j])
-            mf = (
-                f"'gaussmf',[{sigma} {fis_num(m)}]"
-                if shoulder[i, j] == ""
-                else f"'gauss2mf',[{sigma} {fis_num(left)} {sigma} {fis_num(right)}]"
-            )
-            lines.append(f"MF{i + 1}='{_term_name(i)}':{mf}")
+
+    def mf(i: int, m: float, s: float, left: float, right: float) -> str:
+        sigma = fis_num(gaussian_sigma(s))
+        shape = f"'gaussmf',[{sigma} {fis_num(m)}]"
+        if left != right:
+            shape = f"'gauss2mf',[{sigma} {fis_num(left)} {sigma} {fis_num(right)}]"
+        return f"MF{i + 1}='{_term_name(i)}':{shape}"
+
+    range_text = f"Range=[{fis_num(in_lo)} {fis_num(in_hi)}]"
+    lines += _input_variables(
+        tsk, lambda j, var: ["", f"[Input{j + 1}]", f"Name='{var}'", range_text, f"NumMFs={tsk.n_rules}"], mf
+    )
     lines += ["", "[Output1]", f"Name='{tsk.output_name}'", f"Range=[{fis_num(out_lo)} {fis_num(out_hi)}]"]
     lines.append(f"NumMFs={tsk.n_rules}")
     lines += [f"MF{i + 1}='{_term_name(i)}':'constant',[{fis_num(a)}]" for i, a in enumerate(tsk.consequents)]
@@ -372,9 +374,8 @@ class _Parsed:
 
 #: Keys read and ignored (or checked elsewhere) in any section.
 _IGNORED_KEYS = frozenset(
-    {"description", "enabled", "range", "lock-range", "default", "lock-previous", "aggregation", "disjunction",
-     "implication"}
-)  # fmt: skip
+    "description enabled range lock-range default lock-previous aggregation disjunction implication".split()
+)
 
 #: What eq. 3-4 allows for each engine setting.
 _EXPECTED_SETTINGS = {
