@@ -17,7 +17,7 @@ Files in the data set folder (written atomically; ``manifest.json`` last, it mar
   S1..S4 in metres, the sentinel (10) where out of range; ``in_range`` (N, 4) bool; ``poses`` (N, 3)
   float64 x, y (m), heading (rad); ``episode`` (N,) int64; ``step`` (N,) int32 control step in the
   episode; ``mode`` (N,) uint8 index into ``MODES``; ``split`` (N,) uint8 index into ``SPLITS``;
-  ``look`` (N, 15) float32, the look of the frame (``sim2d.appearance.LOOK_FIELDS``); ``world``
+  ``look`` (N, 15) float32, the look of the frame (``sim2d.appearance.LOOK_FIELDS``); ``world_index``
   (N,) uint8 index into the manifest's ``worlds``; ``driver`` (N,) int16 index into the manifest's
   ``drivers`` (-1: a scripted policy). Data sets of format 1 have none of the last three.
 - ``manifest.json``: counts, label balance per sector and split, world, seed, camera, settings.
