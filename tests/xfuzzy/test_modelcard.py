@@ -263,3 +263,28 @@ def test_cli_evaluate_refreshes_the_card_and_explain_writes_its_report_next_to_t
     assert "](report/index.html)" in text and "](report/assets/" in text
     assert "unseen\\_hex" in text  # the evaluation is kept
     assert load_bundle(bundle, kind="tsk") is not None  # the bundle still loads with its card and report
+
+
+def test_card_says_which_worlds_looks_drivers_and_augmentation_the_cnn_saw(run):
+    from xfuzzy.modelcard.sections import _training, _training_data
+
+    card = write_model_card(run / "cnn_multitask").read_text(encoding="utf-8")
+    assert "world train (sha256" in card and "no appearance randomisation" in card
+    assert "Colour augmentation** of the CNN's batches: off" in card
+    manifest = json.loads((run / "dataset" / "manifest.json").read_text(encoding="utf-8"))
+    two = {
+        **manifest,
+        "worlds": [{"name": "train", "sha256": "a" * 64}, {"name": "train_cross", "sha256": "b" * 64}],
+        "looks": {"share_drawn": 0.5},
+        "drivers": [{"name": "lidar FNN (baseline/bundle)", "identity": "x"}],
+    }
+    text = "\n".join(_training_data({"kind": "cnn"}, None, two))
+    assert "worlds train (sha256 aaaaaaaaaaaa), train\\_cross (sha256 bbbbbbbbbbbb)" in text
+    assert "50% of the episodes in a look drawn" in text and "no appearance randomisation" not in text
+    assert r"lidar FNN \(baseline/bundle\)" in text
+    metrics = json.loads((run / "cnn_multitask" / "metrics.json").read_text(encoding="utf-8"))
+    aug = {"probability": 0.8, "gain": [0.75, 1.25], "saturation": [0, 2], "brightness": [0.75, 1.15]}
+    metrics["settings"] = {**metrics["settings"], "color_augment": aug, "initialised_from": "c" * 64}
+    text = "\n".join(_training(None, None, metrics))
+    assert "Colour augmentation** of the CNN's batches: on (share 0.8, channel order" in text
+    assert "fine-tuned** from a network with weights sha256 cccccccccccc" in text

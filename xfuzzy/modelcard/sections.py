@@ -116,13 +116,21 @@ def _training_data(model: Mapping[str, Any], training: Mapping[str, Any] | None,
         modes = counts.get("by_mode", {})
         settings = dataset.get("settings", {})
         cam = dataset.get("camera", {})
-        world = dataset.get("world", {})
+        worlds = dataset.get("worlds") or [dataset.get("world", {})]
         lines.append(
             f"- **CNN data set**: {md(counts.get('frames', dataset.get('n')))} frames in "
-            f"{md(counts.get('episodes', '-'))} episodes in world {md(world.get('name'))} (sha256 "
-            f"{md(str(world.get('sha256', ''))[:12])}), seed {md(dataset.get('seed'))}, content sha256 "
-            f"{md(str(dataset.get('content_sha256', ''))[:12])}."
+            f"{md(counts.get('episodes', '-'))} episodes in "
+            + ("world " if len(worlds) == 1 else "worlds ")
+            + ", ".join(f"{md(w.get('name'))} (sha256 {md(str(w.get('sha256', ''))[:12])})" for w in worlds)
+            + f", seed {md(dataset.get('seed'))}, content sha256 {md(str(dataset.get('content_sha256', ''))[:12])}."
         )
+        drivers = dataset.get("drivers") or []
+        if drivers:
+            lines.append(
+                "- **Controllers that drove** (data aggregation): "
+                + ", ".join(md(d.get("name", d) if isinstance(d, dict) else d) for d in drivers)
+                + "."
+            )
         if modes:
             lines.append(
                 "- **Driving policies**: "
@@ -135,8 +143,8 @@ def _training_data(model: Mapping[str, Any], training: Mapping[str, Any] | None,
             lines.append(
                 f"- **Appearance**: camera {md(cam.get('width'))}x{md(cam.get('height'))}, field of view "
                 f"{md(cam.get('fov_deg'))} deg, yawed {md(cam.get('yaw_deg'))} deg left, light azimuth "
-                f"{md(cam.get('light_azimuth_deg'))} deg, ambient {md(cam.get('ambient'))}; the floor tiles, wall "
-                "and sky colours of the training world (one world, no appearance randomisation)."
+                f"{md(cam.get('light_azimuth_deg'))} deg, ambient {md(cam.get('ambient'))}; "
+                + _looks_line(dataset.get("looks"))
             )
         split = counts.get("by_split", {})
         if split:
@@ -157,6 +165,17 @@ def _training_data(model: Mapping[str, Any], training: Mapping[str, Any] | None,
     if len(lines) == 2:
         lines.append("- Not recorded next to this bundle.")
     return [*lines, ""]
+
+
+def _looks_line(looks: Any) -> str:
+    """What the data set's looks were: the worlds' own colours, or a share drawn from ranges."""
+    share = looks.get("share_drawn") if isinstance(looks, dict) else None
+    if not share:
+        return "the floor tiles, wall and sky colours of the training world files (no appearance randomisation)."
+    return (
+        f"{_num(100 * float(share), '.0f')}% of the episodes in a look drawn from the documented ranges of "
+        "sim2d.appearance (floor, walls, sky, light), the rest in the world files' own colours."
+    )
 
 
 def _training(training: Mapping[str, Any] | None, history: Any, cnn: Mapping[str, Any] | None) -> list[str]:
@@ -197,6 +216,20 @@ def _training(training: Mapping[str, Any] | None, history: Any, cnn: Mapping[str
             f"{_num(cnn.get('train_seconds'), '.1f')} s on {_num(cnn.get('threads'), 'd')} threads, seed "
             f"{md(s.get('seed'))}."
         )
+        aug = s.get("color_augment")
+        lines.append(
+            "- **Colour augmentation** of the CNN's batches: "
+            + (
+                f"on (share {md(aug.get('probability'))}, channel order, gains {md(aug.get('gain'))}, saturation "
+                f"{md(aug.get('saturation'))}, brightness {md(aug.get('brightness'))}; xfuzzy.vision.augment)."
+                if isinstance(aug, dict)
+                else "off (the rendered frames as they are)."
+            )
+        )
+        if s.get("initialised_from"):
+            lines.append(
+                f"- **CNN fine-tuned** from a network with weights sha256 {md(str(s['initialised_from'])[:12])}."
+            )
     if len(lines) == 2:
         lines.append("- Not recorded next to this bundle (no training.json or metrics.json).")
     return [*lines, ""]
