@@ -194,6 +194,78 @@ def curves_figure(
     return _save(fig, path, 100)
 
 
+def _outline(ax: plt.Axes, mask: np.ndarray, colour: str, style: str) -> None:
+    if np.asarray(mask).any():
+        ax.contour(np.asarray(mask, dtype=float), levels=[0.5], colors=colour, linewidths=0.9, linestyles=style)
+
+
+@plain_text()
+def evidence_figure(
+    images: np.ndarray,
+    face: np.ndarray,
+    foot: np.ndarray,
+    columns: Sequence[tuple[str, np.ndarray]],
+    path: str | Path,
+    excluded_rows: int = 0,
+    row_titles: Sequence[str] | None = None,
+    title: str = "",
+) -> Path:
+    """Frames (F, H, W, 3) with the outlines of their evidence masks (``face`` solid, ``foot`` dashed,
+    (F, H, W) bool) over each method's relevance map: ``columns`` (title, (F, H, W), NaN where excluded)."""
+    f = len(images)
+    fig, axes = plt.subplots(f, len(columns) + 1, figsize=(1.45 * (len(columns) + 1), 1.5 * f + 0.6), squeeze=False)
+    for r in range(f):
+        ax = axes[r][0]
+        ax.imshow(images[r], interpolation="nearest")
+        _outline(ax, face[r], "red", "solid")
+        _outline(ax, foot[r], "yellow", "dashed")
+        if row_titles is not None:
+            ax.set_ylabel(row_titles[r], fontsize=6)
+        for c, (_, values) in enumerate(columns, start=1):
+            m = np.asarray(values[r], dtype=float)
+            finite = m[np.isfinite(m)]
+            top = float(finite.max()) if finite.size and finite.max() > 0 else 1.0
+            ax = axes[r][c]
+            ax.imshow(np.ma.masked_invalid(m), cmap="magma", vmin=0, vmax=top, interpolation="nearest")
+            _outline(ax, face[r], "cyan", "solid")
+            _outline(ax, foot[r], "lime", "dashed")
+            if excluded_rows:
+                ax.axhspan(-0.5, excluded_rows - 0.5, facecolor="0.75", edgecolor="0.45", hatch="///", lw=0)
+    for c, name in enumerate(["image", *(t for t, _ in columns)]):
+        axes[0][c].set_title(name, fontsize=6)
+    for ax in np.ravel(axes):
+        ax.set_xticks([])
+        ax.set_yticks([])
+    if title:
+        fig.suptitle(title, fontsize=8)
+    return _save(fig, path, 100)
+
+
+@plain_text()
+def randomisation_figure(
+    steps: Sequence[str],
+    panels: Mapping[str, Mapping[str, tuple[Sequence[float], Sequence[float]]]],
+    threshold: float,
+    path: str | Path,
+) -> Path:
+    """The randomisation test's curves: per panel (a CNN's head), per method, the mean and spread of the
+    rank correlation with the trained network's maps after each cumulative re-initialisation step."""
+    n = max(len(panels), 1)
+    fig, axes = plt.subplots(1, n, figsize=(4.4 * n, 3.3), squeeze=False)
+    for ax, (name, curves) in zip(axes[0], panels.items(), strict=False):
+        for label, (mean, std) in curves.items():
+            ax.errorbar(range(len(steps)), mean, yerr=std, label=legend_label(label), capsize=2, marker="o", ms=3)
+        ax.axhline(threshold, color="grey", ls="--", lw=0.8)
+        ax.set_xticks(range(len(steps)), list(steps), rotation=30, fontsize=7)
+        ax.set_ylim(-0.3, 1.05)
+        ax.set_title(name, fontsize=9)
+        ax.set_ylabel("Spearman rho with the trained maps", fontsize=8)
+        ax.set_xlabel("layers re-initialised (cumulative, top down)", fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    return _save(fig, path, 100)
+
+
 def frame_png(image: np.ndarray, overlay: np.ndarray | None = None, scale: int = 4) -> bytes:
     """A camera frame (H, W, 3) uint8 as PNG bytes, upscaled, optionally blended with a heat map (H, W)."""
     import io

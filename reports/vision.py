@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from reports.figures import curves_figure, saliency_grid
+from reports.figures import curves_figure, evidence_figure, randomisation_figure, saliency_grid
 
 CNN_NOTE = (
     "Measured on the held-out test split of the data set (split by episode). The paper reports "
@@ -109,7 +109,29 @@ _GRIDS: Mapping[tuple[str, str], tuple[str, str, str, str]] = {
         "{name} CNN, SmoothGrad (10 samples, noise variance 0.125): gradient of the out-of-range probability",
         "{name}: SmoothGrad of the classification head (Fig. 9)",
     ),
+    ("smoothgrad", "regression"): (
+        "sg_reg",
+        "inferno",
+        "{name} CNN, SmoothGrad (10 samples, noise variance 0.125): gradient of each distance",
+        "{name}: SmoothGrad of the regression head",
+    ),
 }
+
+
+def _grid_style(e: Mapping[str, Any]) -> tuple[str, str, str, str, bool]:
+    """File prefix, colour map, title, caption and whether the scale is symmetric, of one explained map."""
+    method, head = e["method"], e["head"]
+    if (method, head) in _GRIDS:
+        return (*_GRIDS[(method, head)], False)
+    title = e.get("title", method)
+    signed = bool(e.get("signed", False))
+    return (
+        f"{method}_{head[:3]}",
+        "coolwarm" if signed else "inferno",
+        "{name} CNN, " + f"{title}: {e.get('quantity', '')}" + (" (red +, blue -)" if signed else ""),
+        "{name}: " + f"{title}, {head} head",
+        signed,
+    )
 
 
 def saliency_sections(
@@ -123,19 +145,25 @@ def saliency_sections(
     """The saliency grids of every explained map and the faithfulness table and deletion curves.
 
     ``explained``: in order, one dict per map: cnn (name), method, head, maps (K, O, H, W), outputs (O
-    names), summary (the faithfulness report's means: deletion_auc_saliency, deletion_auc_random,
-    deletion_faster_share, infidelity_vs_uniform) and deletion (output, fractions, saliency, random: the
-    mean curves of the first output).
+    names), optionally title, quantity and signed (the method's name, what a value measures, whether
+    the map has both signs: a symmetric colour scale), summary (the faithfulness report's means:
+    deletion_auc_saliency, deletion_auc_random, deletion_faster_share, infidelity_vs_uniform) and
+    deletion (output, fractions, saliency, random: the mean curves of the first output). The saliency
+    section holds one entry per method (``methods``: name, title, figures), in the order first seen,
+    and ``figures`` for the caller to extend.
     """
-    figures, rows, curves = [], [], {}
+    rows: list[list[str]] = []
+    curves: dict[str, tuple[list[float], list[float]]] = {}
+    methods: dict[str, dict[str, Any]] = {}
     for e in explained:
-        name, method, head = e["cnn"], e["method"], e["head"]
-        prefix, cmap, title, caption = _GRIDS[(method, head)]
+        name, method = e["cnn"], e["method"]
+        prefix, cmap, title, caption, symmetric = _grid_style(e)
         grid = tmp / f"{prefix}_{name}.png"
         title = title.format(name=name, stride=stride)
-        saliency_grid(images, e["maps"], list(e["outputs"]), grid, n_sky, cmap=cmap, title=title)
+        saliency_grid(images, e["maps"], list(e["outputs"]), grid, n_sky, cmap=cmap, title=title, symmetric=symmetric)
         assets[grid.name] = grid
-        figures.append({"file": grid.name, "caption": caption.format(name=name)})
+        section = methods.setdefault(method, {"name": method, "title": e.get("title", method), "figures": []})
+        section["figures"].append({"file": grid.name, "caption": caption.format(name=name)})
     for e in explained:
         summ, d = e["summary"], e["deletion"]
         rows.append(
@@ -164,7 +192,9 @@ def saliency_sections(
         "note": f"{len(images)} camera frames along the evaluation run. The top {n_sky} rows only ever show sky "
         "(camera geometry: no wall can reach them while the robot runs) and are excluded from every map "
         "(hatched), as in the paper.",
-        "figures": figures,
+        "methods": list(methods.values()),
+        "figures": [],
+        "truth": None,  # the ground-truth check (truth_section), when the caller has one
     }
     faith = {
         "note": FAITHFULNESS_NOTE,
@@ -205,3 +235,193 @@ def chain_figures(
     )
     assets[path.name] = path
     return [{"file": path.name, "caption": CHAIN_CAPTION}]
+
+
+TRUTH_HEADER = [
+    "CNN",
+    "method",
+    "head",
+    "mass (face)",
+    "rank (face)",
+    "pointing (face)",
+    "mass (foot band)",
+    "mass / random",
+    "rho, random net",
+    "pairs",
+]
+TRUTH_NOTE = (
+    "{frames} frames along the same run in '{world}'; the renderer's ground truth (computed from each frame's "
+    "pose, sim2d.evidence) marks the pixels that show the wall points each in-range sector's beams hit: the wall "
+    "face and the foot band where it meets the floor. {masked} of the {in_view} in-range sectors in view have "
+    "a mask (a sector out of range or out of view has none). Relevance = |attribution|, sky rows left out. "
+    "Mass: share of the relevance inside the mask; rank: share of the |mask| most relevant pixels inside it; "
+    "pointing: whether the most relevant pixel is inside (ties counted in expectation, so the uniform map "
+    "scores the mask's share of the pixels on all three). Mean ± standard deviation over the (frame, masked "
+    "sector) pairs ('pairs': how many; a map with no relevance at all on a frame is left out there). rho: Spearman rank correlation of the maps with those of the same network with every "
+    "layer re-initialised ({rand_frames} frames; flagged above {threshold}). A few frames only: the table on "
+    "200 + 200 frames is benchmarks/saliency_groundtruth.py's."
+)
+
+
+def _cell(summary: Mapping[str, Any], pct: bool = False) -> str:
+    if not summary.get("n"):
+        return "n/a"
+    if pct:
+        return f"{summary['mean']:.0%} ± {summary['std']:.0%}"
+    return f"{summary['mean']:.3f} ± {summary['std']:.3f}"
+
+
+def _rho(row: Mapping[str, Any], threshold: float) -> str:
+    r = row.get("randomisation")
+    if not r or r.get("final") is None or not np.isfinite(r["final"]):
+        return "-"
+    return f"{r['final']:.2f}" + (f" (> {threshold}: flagged)" if r["flagged"] else "")
+
+
+def trust_sentence(rows: Sequence[Mapping[str, Any]], random_mass: float, chance: float, threshold: float) -> str:
+    """One sentence on what the numbers of one method (its rows: one per head, same CNN) mean for trusting it.
+
+    A head *finds the evidence* when its relevance mass is at least 3 times the random map's and its maps
+    do not survive the randomisation of the network (rank correlation at most ``threshold``).
+    """
+    first = rows[0]
+    parts, found, partly, copies = [], [], [], []
+    for r in rows:
+        face = r["scores"]["face"]
+        if not face["mass"]["n"]:
+            parts.append(f"on the {r['head']} head no frame had a masked sector")
+            continue
+        ratio = r["mass_ratio"]
+        parts.append(
+            f"on the {r['head']} head {face['mass']['mean']:.0%} of its relevance lies on the measured wall "
+            f"({ratio:.1f}x a random map's {random_mass:.0%}) and its top pixel hits it in "
+            f"{face['pointing']['mean']:.0%} of the sectors (chance {chance:.0%})"
+        )
+        rand = r.get("randomisation") or {}
+        if rand.get("flagged"):
+            copies.append(f"{r['head']} maps keep rho = {rand['final']:.2f} with a fully randomised network")
+        elif ratio >= 3:
+            found.append(r["head"])
+        elif ratio >= 1.5:
+            partly.append(r["head"])
+    text = f"{first['title']}, {first['cnn']} CNN: " + "; ".join(parts)
+    if copies:
+        text += "; but its " + " and ".join(copies) + " (they show the image more than the network)"
+    if found:
+        verdict = f"trust it here to point at the evidence the {' and '.join(found)} head uses"
+    elif partly:
+        verdict = f"trust it with care: its {' and '.join(partly)} maps lean towards the wall but spread well beyond it"
+    elif copies:
+        verdict = "do not trust it here as an explanation of this network"
+    else:
+        verdict = "it does not find the measured wall here (the network may read other cues, such as the top edge)"
+    return f"{text}: {verdict}."
+
+
+def truth_section(data: Mapping[str, Any], n_sky: int, assets: dict[str, Any], tmp: Path) -> dict[str, Any]:
+    """The ground-truth check of the saliency methods: table (method x metric beside the random and
+    uniform maps), one sentence per method, the figure of maps under mask outlines and the
+    randomisation curves, from :func:`xfuzzy.explain.trust.truth_data`'s dict."""
+    threshold = data["flag_threshold"]
+    base = data["baselines"]
+    random_mass = base["random"]["face"]["mass"]["mean"]
+    chance = data["mask_share"]
+    rows: list[list[str]] = []
+    for r in data["rows"]:
+        sc = r["scores"]
+        rows.append(
+            [
+                r["cnn"],
+                r["method"],
+                r["head"],
+                *(_cell(sc["face"][m]) for m in ("mass", "rank", "pointing")),
+                _cell(sc["foot"]["mass"]),
+                "n/a" if not np.isfinite(r["mass_ratio"]) else f"{r['mass_ratio']:.1f}x",
+                _rho(r, threshold),
+                str(sc["face"]["mass"]["n"]),
+            ]
+        )
+    for b in ("random", "uniform"):
+        sc = base[b]
+        rows.append(
+            [
+                "-",
+                f"{b} map",
+                "-",
+                *(_cell(sc["face"][m]) for m in ("mass", "rank", "pointing")),
+                _cell(sc["foot"]["mass"]),
+                "1.0x" if b == "random" else "",
+                "",
+                str(sc["face"]["mass"]["n"]),
+            ]
+        )
+    groups: dict[tuple[str, str], list[Mapping[str, Any]]] = {}
+    for r in data["rows"]:
+        groups.setdefault((r["cnn"], r["method"]), []).append(r)
+    sentences = [
+        {"method": m, "cnn": c, "text": trust_sentence(g, random_mass, chance, threshold)}
+        for (c, m), g in groups.items()
+    ]
+    warnings = [
+        f"{r['title']} ({r['cnn']} CNN, {r['head']} head): its maps keep a rank correlation of "
+        f"{r['randomisation']['final']:.2f} (above {threshold}) with a fully randomised network: they do not "
+        "depend on what the network learnt."
+        for r in data["rows"]
+        if r.get("randomisation") and r["randomisation"]["flagged"]
+    ]
+    figures = []
+    for fig in data["figures"]:
+        path = tmp / f"truth_{fig['cnn']}.png"
+        columns = [(f"{m} ({h[:3]}.)", v) for m, h, v in fig["columns"]]
+        evidence_figure(
+            fig["images"],
+            fig["face"],
+            fig["foot"],
+            columns,
+            path,
+            n_sky,
+            row_titles=[f"frame {i}, {k}" for i, k in fig["picks"]],
+            title=f"{fig['cnn']} CNN: |attribution| of the named sector; wall face solid, foot band dashed",
+        )
+        assets[path.name] = path
+        figures.append(
+            {
+                "file": path.name,
+                "caption": f"{fig['cnn']} CNN: each method's map of one in-range sector per frame, under the "
+                "outlines of that sector's ground-truth evidence (wall face solid, foot band dashed)",
+            }
+        )
+    panels: dict[str, dict[str, tuple[list[float], list[float]]]] = {}
+    for r in data["rows"]:
+        rand = r.get("randomisation")
+        if rand:
+            panels.setdefault(f"{r['cnn']} CNN, {r['head']} head", {})[r["method"]] = (rand["mean"], rand["std"])
+    if panels:
+        path = tmp / "randomisation.png"
+        randomisation_figure(data["steps"], panels, threshold, path)
+        assets[path.name] = path
+        figures.append(
+            {
+                "file": path.name,
+                "caption": "model-parameter randomisation test (Adebayo et al. 2018): rank correlation of each "
+                "method's maps with the trained network's as the layers are re-initialised from the top; a "
+                f"method whose maps stay above {threshold} (dashed) with every layer random shows the image, "
+                "not the network",
+            }
+        )
+    note = TRUTH_NOTE.format(
+        frames=data["frames"],
+        world=data["world"],
+        masked=data["sectors_with_mask"],
+        in_view=data["in_view"],
+        rand_frames=data["randomisation_frames"],
+        threshold=threshold,
+    )
+    return {
+        "note": note,
+        "header": TRUTH_HEADER,
+        "rows": rows,
+        "sentences": sentences,
+        "warnings": warnings,
+        "figures": figures,
+    }

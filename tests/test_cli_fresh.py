@@ -266,3 +266,53 @@ def test_world_names_reach_the_figure_as_plain_text(bundles: Path, tmp_path: Pat
     assert json.loads((out / "metrics.json").read_text())["world"] == name
     assert (out / "trajectory.png").read_bytes().startswith(b"\x89PNG")
     assert f"in '{name}'" in res.stdout
+
+
+def test_explain_methods_pick_the_reports_saliency_sections(bundles: Path, tmp_path: Path) -> None:
+    """``explain --methods`` on a cnn-bearing (hybrid) bundle: a section per chosen method and none for the
+    others, and the ground-truth table of those methods beside the random and uniform maps."""
+    out = tmp_path / "out"
+    world = bundles / "short.json"
+    res = xfuzzy(
+        "explain", bundles / "hybrid", "--world", world, *EXPLAIN, "--methods", "ig, gradcam,occlusion",
+        "--truth-frames", "3", "--out", out, cwd=tmp_path,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    html = (out / "index.html").read_text()
+    for method in ("ig", "gradcam", "occlusion"):
+        assert f'id="saliency-{method}"' in html
+        assert f'<li data-method="{method}">' in html  # its sentence on trusting it here
+    assert 'id="saliency-smoothgrad"' not in html and 'data-method="smoothgrad"' not in html
+    table = html[html.index('id="truth-table"') : html.index("</table>", html.index('id="truth-table"'))]
+    assert table.count("<tr>") == 1 + 3 * 2 + 2  # header, 3 methods x 2 heads, random and uniform maps
+    assert "random map" in table and "uniform map" in table
+    assert (out / "assets" / "randomisation.png").stat().st_size > 0
+    assert (out / "assets" / "truth_multitask.png").stat().st_size > 0
+
+
+def test_explain_refuses_an_unknown_method_in_one_line(bundles: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    res = xfuzzy("explain", bundles / "hybrid", "--methods", "ig,lime", "--out", out, cwd=tmp_path)
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1, res.stderr
+    assert lines[0].startswith("xfuzzy explain: error: --methods: unknown method 'lime'"), lines[0]
+    for name in ("occlusion", "smoothgrad", "saliency", "ig", "gradientshap", "gradcam"):
+        assert name in lines[0]
+    assert not out.exists()
+
+
+def test_explain_default_methods_are_the_papers_two(bundles: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    res = xfuzzy(
+        "explain", bundles / "hybrid", "--world", bundles / "short.json", *EXPLAIN, "--truth-frames", "0",
+        "--out", out, cwd=tmp_path,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    html = (out / "index.html").read_text()
+    ids = [
+        m
+        for m in ("occlusion", "smoothgrad", "saliency", "ig", "gradientshap", "gradcam")
+        if f'id="saliency-{m}"' in html
+    ]
+    assert ids == ["occlusion", "smoothgrad"]
+    assert 'id="groundtruth"' not in html  # --truth-frames 0 leaves the check out

@@ -254,6 +254,18 @@ def _explain_parser(sub: Any) -> None:
     p.add_argument("--images", type=positive("--images"), default=5, help="frames in the saliency grids")
     p.add_argument("--stride", type=positive("--stride"), default=4, help="occlusion stride in pixels (1..4)")
     p.add_argument("--timeline-steps", type=positive("--timeline-steps"), default=50)
+    p.add_argument(
+        "--methods",
+        default="occlusion,smoothgrad",
+        help="saliency methods, comma-separated: occlusion, smoothgrad, saliency, ig, gradientshap, gradcam or "
+        "'all' (default: the paper's occlusion,smoothgrad)",
+    )
+    p.add_argument(
+        "--truth-frames",
+        type=count("--truth-frames"),
+        default=20,
+        help="frames of the check of the maps against the renderer's ground truth (0: leave it out; default 20)",
+    )
     p.set_defaults(func=cmd_explain)
 
 

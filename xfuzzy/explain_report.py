@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import tempfile
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,16 +22,25 @@ from typing import Any
 import numpy as np
 import torch
 
-from reports.vision import chain_figures, cnn_section, saliency_sections
+from reports.vision import chain_figures, cnn_section, saliency_sections, truth_section
 from sim2d import Camera, CameraConfig, World, load_world
 from xfuzzy.bundle import load_bundle, read_model_json
 from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.hybrid import HybridController
 from xfuzzy.control.rollout import InputSource, LidarInput
+from xfuzzy.explain.attribution import (
+    DEFAULT_METHODS,
+    METHODS,
+    CNNAttribution,
+    channels_last_copy,
+    model_heads,
+    parse_methods,
+)
 from xfuzzy.explain.chain import ChainGradient, ChainOcclusion
 from xfuzzy.explain.faithfulness import evaluate_faithfulness
 from xfuzzy.explain.saliency import CNNOcclusion, CNNSmoothGrad, sky_rows_from_camera
 from xfuzzy.explain.timeline import chain_saliency
+from xfuzzy.explain.trust import TRUTH_FRAMES, truth_data
 from xfuzzy.fuzzy.tsk import LEFT_SECTORS, TSK
 from xfuzzy.report import ReportInputs, build_report
 from xfuzzy.runlayout import CONTROLLER_STAGES, RunLayout
@@ -130,29 +140,52 @@ def cnn_metrics(cnn_folders: dict[str, Path]) -> dict[str, tuple[dict[str, Any],
     return out
 
 
-def _explained_maps(name: str, net: DistanceCNN, images: np.ndarray, sky: np.ndarray, stride: int, seed: int) -> list:
-    """(method, head, maps, explainer) of every map the report shows for one CNN, in the paper's order."""
-    occ = CNNOcclusion(net, sky_rows=sky)
-    if not net.cfg.multitask:
-        reg = occ.attribute(images, head="regression", stride=stride, perturbations_per_eval=64)
-        return [("occlusion", "regression", reg, occ)]
-    heads = occ.attribute_all(images, stride=stride)
-    sg = CNNSmoothGrad(net, sky_rows=sky)
-    smooth = sg.attribute(images, head="classification", seed=seed)
-    return [
-        ("occlusion", "regression", heads["regression"], occ),
-        ("occlusion", "classification", heads["classification"], occ),
-        ("smoothgrad", "classification", smooth, sg),
-    ]
+def _explained_maps(
+    name: str,
+    net: DistanceCNN,
+    images: np.ndarray,
+    sky: np.ndarray,
+    stride: int,
+    seed: int,
+    methods: Sequence[str] = DEFAULT_METHODS,
+) -> list:
+    """(method, head, maps, explainer) of every map the report shows for one CNN, in the order of ``methods``.
+
+    The paper's two keep the paper's figures: occlusion of every head (Figs. 7-8) and SmoothGrad of the
+    classification head (Fig. 9; the regression head for a regression-only network). Every other method
+    explains every head the network has. Every explainer (and the faithfulness checks after it) runs on
+    a channels-last copy of the network: the same maps to float rounding, faster convolutions on a CPU.
+    """
+    net = channels_last_copy(net)
+    out: list = []
+    for method in methods:
+        if method == "occlusion":  # every head from one pass over the patches (the incremental engine)
+            occ = CNNOcclusion(net, sky_rows=sky)
+            heads = occ.attribute_all(images, stride=stride)
+            out += [("occlusion", h, heads[h], occ) for h in model_heads(net)]
+        elif method == "smoothgrad":
+            sg = CNNSmoothGrad(net, sky_rows=sky)
+            head = "classification" if net.cfg.multitask else "regression"
+            out.append(("smoothgrad", head, sg.attribute(images, head=head, seed=seed), sg))
+        else:
+            attr = CNNAttribution(net, sky_rows=sky)
+            out += [(method, h, attr.attribute(images, method, head=h, seed=seed), attr) for h in model_heads(net)]
+    return out
 
 
 def saliency_data(
-    nets: dict[str, DistanceCNN], images: np.ndarray, sky: np.ndarray, stride: int, seed: int
+    nets: dict[str, DistanceCNN],
+    images: np.ndarray,
+    sky: np.ndarray,
+    stride: int,
+    seed: int,
+    methods: Sequence[str] = DEFAULT_METHODS,
 ) -> list[dict[str, Any]]:
-    """Saliency maps (the paper's Figs. 7-9) of every CNN and their measured faithfulness, as data."""
+    """Saliency maps (the paper's Figs. 7-9, and those of the other chosen methods) of every CNN and
+    their measured faithfulness, as data."""
     explained = []
     for name, net in nets.items():
-        for method, head, maps, explainer in _explained_maps(name, net, images, sky, stride, seed):
+        for method, head, maps, explainer in _explained_maps(name, net, images, sky, stride, seed, methods):
             outputs = [o for o in maps.outputs if o != "mean"]
             # sensitivity_max re-runs the explanation per noisy sample: cheap for SmoothGrad, a whole
             # occlusion sweep per sample otherwise (left out there to keep explain under a minute)
@@ -171,6 +204,9 @@ def saliency_data(
                 {
                     "cnn": name,
                     "method": method,
+                    "title": METHODS[method].title,
+                    "signed": METHODS[method].signed,
+                    "quantity": maps.quantity,
                     "head": head,
                     "maps": maps.maps,
                     "outputs": list(maps.outputs),
@@ -198,9 +234,21 @@ def chain_data(net: DistanceCNN, tsk: TSK, images: np.ndarray, sky: np.ndarray, 
 
 
 def _cnn_sections(
-    loaded: ExplainTarget, res: Any, camera: Camera, n_images: int, stride: int, seed: int, tmp: Path
+    loaded: ExplainTarget,
+    res: Any,
+    camera: Camera,
+    n_images: int,
+    stride: int,
+    seed: int,
+    tmp: Path,
+    methods: Sequence[str] = DEFAULT_METHODS,
+    truth_frames: int = TRUTH_FRAMES,
 ) -> tuple[dict[str, Any] | None, dict[str, Any] | None, dict[str, Any]]:
-    """The saliency and faithfulness sections (None without a CNN) and their assets."""
+    """The saliency and faithfulness sections (None without a CNN) and their assets.
+
+    With ``truth_frames`` > 0 the saliency section carries the ground-truth check of the chosen methods
+    (:func:`xfuzzy.explain.trust.truth_data`) on that many frames spread along the same run.
+    """
     assets: dict[str, Any] = {}
     if not loaded.nets:
         return None, None, assets
@@ -208,8 +256,13 @@ def _cnn_sections(
     picks = np.linspace(0, max(steps - 1, 0), n_images).astype(int)
     images = camera.render(res.poses[picks, 0])
     sky = sky_rows_from_camera(camera)
-    explained = saliency_data(loaded.nets, images, sky, stride, seed)
+    explained = saliency_data(loaded.nets, images, sky, stride, seed, methods)
     saliency, faith = saliency_sections(explained, images, int(sky.sum()), stride, assets, tmp)
+    if truth_frames > 0:
+        at = np.unique(np.linspace(0, max(steps - 1, 0), truth_frames).astype(int))
+        poses = res.poses[at, 0]
+        truth = truth_data(loaded.nets, camera.render(poses), poses, camera.world, camera.cfg, sky, methods, seed=seed)
+        saliency["truth"] = truth_section(truth, int(sky.sum()), assets, tmp)
     if loaded.hybrid is not None:
         chain = chain_data(loaded.hybrid.cnn, loaded.controller, images, sky, stride)
         saliency["figures"] += chain_figures(
@@ -239,12 +292,21 @@ def explain(
     extra_history: dict[str, list[float]] | None = None,
     extra_budgets: dict[str, str] | None = None,
     comparison_figures: list[tuple[str, str]] | None = None,
+    methods: str | Iterable[str] = DEFAULT_METHODS,
+    truth_frames: int = TRUTH_FRAMES,
 ) -> Path:
     """Build the report for a controller bundle or a run folder; return the path of index.html.
+
+    ``methods``: the saliency methods (names of :data:`xfuzzy.explain.attribution.METHODS`, default the
+    paper's occlusion and SmoothGrad); ``truth_frames``: frames of the ground-truth check of those
+    methods (0 leaves it out).
 
     Torch's global generator is seeded with ``seed`` inside :func:`torch.random.fork_rng` (for captum's
     internal draws, if any; SmoothGrad forks its own), so the caller's random state is left as it was.
     """
+    chosen = parse_methods(methods)
+    if truth_frames < 0:
+        raise ValueError(f"truth_frames: expected 0 or more frames, got {truth_frames}")
     with torch.random.fork_rng(devices=[]), tempfile.TemporaryDirectory() as tmpdir:
         torch.manual_seed(seed)
         loaded = load_target(target)
@@ -255,7 +317,9 @@ def explain(
         camera = Camera(w, loaded.camera)
         run_metrics, res = evaluate(loaded.controller, w, loaded.source, EvalConfig())
         assert res.poses is not None
-        saliency, faith, assets = _cnn_sections(loaded, res, camera, n_images, stride, seed, Path(tmpdir))
+        saliency, faith, assets = _cnn_sections(
+            loaded, res, camera, n_images, stride, seed, Path(tmpdir), chosen, truth_frames
+        )
         cnn = cnn_section(cnn_metrics(loaded.cnn_folders), LEFT_SECTORS, assets)
         hybrid = loaded.hybrid
         inp = ReportInputs(

@@ -8,10 +8,13 @@ excluded (NaN).
 - ``saliency``: ``captum.attr.Saliency``, ``|d g_k / d x|`` (Simonyan et al.), channels by maximum.
 - ``ig``: ``captum.attr.IntegratedGradients`` from the black image, ``n_steps`` points of the
   Gauss-Legendre rule (Captum's default); signed, channels summed (completeness holds per pixel
-  sum).
+  sum). The path points go through the network :data:`IG_BATCH` images at a time (Captum's
+  ``internal_batch_size``: the same points, the same sum, a batch that stays in the CPU's cache).
 - ``gradientshap``: ``captum.attr.GradientShap`` against a black and a white baseline plus
   ``n_baselines - 2`` uniform-noise images, ``n_samples`` random points per image with
-  ``stdevs`` Gaussian noise; signed, channels summed. Seeded through ``torch.random.fork_rng``.
+  ``stdevs`` Gaussian noise; signed, channels summed. Seeded: torch's generator through
+  ``torch.random.fork_rng`` and numpy's global one (Captum draws the points on the path with
+  ``np.random.uniform``), both restored afterwards.
 - ``gradcam``: ``captum.attr.LayerGradCam`` on the output of the last convolution's ReLU (the
   4 x 4 feature maps of the Table I network for 64 x 64 frames), ReLU applied to the map as in
   Grad-CAM, upsampled bilinearly to the image (``LayerAttribution.interpolate``). Being
@@ -21,7 +24,9 @@ excluded (NaN).
   outputs of both heads in one pass) and :class:`CNNSmoothGrad` (10 samples).
 
 :func:`explain_methods` is what ``xfuzzy explain --methods`` calls; :func:`parse_methods` checks the
-flag's value.
+flag's value. It runs every method on a channels-last copy of the network and of the images
+(:func:`channels_last_copy`): oneDNN's CPU convolutions run 2-3 times faster on that layout (forward
+and backward), and the numbers are the same to float rounding.
 
 >>> parse_methods("occlusion, ig,gradcam")
 ('occlusion', 'ig', 'gradcam')
@@ -29,10 +34,12 @@ flag's value.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import torch
 from captum.attr import GradientShap, IntegratedGradients, LayerAttribution, LayerGradCam, Saliency
 from numpy.typing import ArrayLike
@@ -56,6 +63,9 @@ from xfuzzy.vision.models import DistanceCNN
 
 #: Integrated Gradients: points of the path integral.
 IG_STEPS: int = 32
+#: Integrated Gradients: images per forward-backward pass along the path (Captum's internal_batch_size;
+#: at least the number of frames explained at once).
+IG_BATCH: int = 128
 #: GradientShap: random points per image and baselines (black, white, then uniform noise).
 SHAP_SAMPLES: int = 16
 SHAP_BASELINES: int = 8
@@ -163,7 +173,11 @@ class CNNAttribution(CNNExplainer):
         shap_baselines: int = SHAP_BASELINES,
         internal_batch_size: int | None = None,
     ) -> SaliencyMaps:
-        """Return the maps of one method (``saliency``, ``ig``, ``gradientshap``, ``gradcam``) and head."""
+        """Return the maps of one method (``saliency``, ``ig``, ``gradientshap``, ``gradcam``) and head.
+
+        ``internal_batch_size``: images per pass of Integrated Gradients (default :data:`IG_BATCH`, at
+        least the number of images).
+        """
         _check_head(self.model, head)
         if method not in ("saliency", "ig", "gradientshap", "gradcam"):
             raise ValueError(f"method: expected saliency, ig, gradientshap or gradcam, got {method!r}")
@@ -183,9 +197,10 @@ class CNNAttribution(CNNExplainer):
             params["channels"] = "max"
         elif method == "ig":
             ig = IntegratedGradients(forward)
+            batch = max(internal_batch_size or IG_BATCH, len(x))
 
             def compute(k: int) -> torch.Tensor:
-                a = ig.attribute(x, baselines=0.0, target=k, n_steps=ig_steps, internal_batch_size=internal_batch_size)
+                a = ig.attribute(x, baselines=0.0, target=k, n_steps=ig_steps, internal_batch_size=batch)
                 return a.sum(dim=1)
 
             params.update(n_steps=ig_steps, baseline="black", channels="sum")
@@ -198,9 +213,16 @@ class CNNAttribution(CNNExplainer):
             devices = [x.device.index or 0] if x.device.type == "cuda" else []
 
             def compute(k: int) -> torch.Tensor:
-                with torch.random.fork_rng(devices=devices):
-                    torch.manual_seed(seed)
-                    a = shap.attribute(x, baselines=base, n_samples=shap_samples, stdevs=SHAP_STDEV, target=k)
+                # Captum draws the baselines with torch and the points between baseline and input with
+                # numpy's global generator: both seeded here, both left as they were
+                state = np.random.get_state()  # noqa: NPY002 (the global generator Captum draws from)
+                try:
+                    with torch.random.fork_rng(devices=devices):
+                        torch.manual_seed(seed)
+                        np.random.seed(seed)  # noqa: NPY002
+                        a = shap.attribute(x, baselines=base, n_samples=shap_samples, stdevs=SHAP_STDEV, target=k)
+                finally:
+                    np.random.set_state(state)  # noqa: NPY002
                 return a.sum(dim=1)
 
             params.update(n_samples=shap_samples, baselines=len(base), stdevs=SHAP_STDEV, seed=seed, channels="sum")
@@ -229,6 +251,18 @@ class CNNAttribution(CNNExplainer):
         )
 
 
+def channels_last_copy(model: DistanceCNN) -> DistanceCNN:
+    """A copy of ``model`` with its convolution weights stored channels-last (the model is left as it is)."""
+    net = copy.deepcopy(model)
+    net.channels_last(True)
+    return net
+
+
+def channels_last_images(images: Any, model: DistanceCNN) -> torch.Tensor:
+    """The network's input (:func:`as_image_batch`), stored channels-last (the same values)."""
+    return as_image_batch(images, model).contiguous(memory_format=torch.channels_last)
+
+
 def model_heads(model: DistanceCNN) -> tuple[str, ...]:
     """The heads a network has: both for a multi-task network, else regression only."""
     return HEADS if model.classifier is not None else ("regression",)
@@ -243,6 +277,7 @@ def explain_methods(
     sky_rows: ArrayLike | int | None = None,
     stride: int = OCCLUSION_WINDOW,
     seed: int = 0,
+    channels_last: bool = True,
 ) -> dict[str, dict[str, SaliencyMaps]]:
     """Maps of every chosen method and head: ``{method: {head: SaliencyMaps}}`` (what ``--methods`` runs).
 
@@ -254,6 +289,8 @@ def explain_methods(
         sky_rows: rows excluded from every map (mask, number of top rows, or None).
         stride: occlusion stride (the paper's 4 by default).
         seed: seed of SmoothGrad's and GradientShap's noise.
+        channels_last: run on channels-last copies of the network and the images (default; the same
+            maps to float rounding, 2-3 times faster on a CPU); False runs on ``model`` as it is.
 
     The occlusion maps of the regression head carry a fifth ``mean`` map (see :class:`CNNOcclusion`).
     """
@@ -262,6 +299,9 @@ def explain_methods(
     use = tuple(have if heads is None else heads)
     for h in use:
         _check_head(model, h)
+    if channels_last:
+        model = channels_last_copy(model)
+        images = channels_last_images(images, model)
     out: dict[str, dict[str, SaliencyMaps]] = {}
     attr = CNNAttribution(model, sky_rows)
     for name in chosen:

@@ -41,6 +41,7 @@ import torch
 from captum.metrics import infidelity, sensitivity_max
 from numpy.typing import NDArray
 
+from xfuzzy.explain.attribution import CNNAttribution
 from xfuzzy.explain.jsonable import jsonable
 from xfuzzy.explain.saliency import (
     OCCLUSION_WINDOW,
@@ -54,6 +55,9 @@ from xfuzzy.explain.saliency import (
 from xfuzzy.vision.models import DistanceCNN
 
 FloatArray = NDArray[np.float64]
+#: Methods of :mod:`xfuzzy.explain.attribution` whose maps the deletion and infidelity checks accept
+#: (sensitivity_max is for the paper's two).
+_GRADIENT_METHODS = ("saliency", "ig", "gradientshap", "gradcam")
 #: g(images, reference) -> (B,): the function a map explains; reference is (B, 4) regression outputs.
 ExplainedFunction = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
@@ -71,8 +75,9 @@ def explained_function(model: DistanceCNN, maps: SaliencyMaps, output: int) -> E
         maps: occlusion or SmoothGrad maps of the CNN.
         output: index into ``maps.outputs``.
     """
-    if maps.head not in ("regression", "classification") or maps.method not in ("occlusion", "smoothgrad"):
-        raise ValueError(f"maps: expected CNN occlusion or SmoothGrad maps, got {maps.method}/{maps.head}")
+    known = ("occlusion", "smoothgrad", *_GRADIENT_METHODS)
+    if maps.head not in ("regression", "classification") or maps.method not in known:
+        raise ValueError(f"maps: expected CNN maps of {', '.join(known)}, got {maps.method}/{maps.head}")
     name = maps.outputs[output]
     targets = list(maps.params["targets"])
     if maps.method == "occlusion":
@@ -81,7 +86,8 @@ def explained_function(model: DistanceCNN, maps: SaliencyMaps, output: int) -> E
             return lambda x, ref: occluded(x, ref)[:, targets].mean(dim=1)
         k = targets[output]
         return lambda x, ref: occluded(x, ref)[:, k]
-    smooth = smoothgrad_forward(model, maps.head)
+    # SmoothGrad and the gradient methods explain the same function; Grad-CAM the in-range probability
+    smooth = smoothgrad_forward(model, maps.head, in_range=maps.method == "gradcam" and maps.head == "classification")
     k = targets[output]
     return lambda x, ref: smooth(x)[:, k]
 
@@ -398,7 +404,7 @@ class FaithfulnessReport:
 
 
 def evaluate_faithfulness(
-    explainer: CNNOcclusion | CNNSmoothGrad,
+    explainer: CNNOcclusion | CNNSmoothGrad | CNNAttribution,
     images: Any,
     maps: SaliencyMaps,
     *,
@@ -416,7 +422,7 @@ def evaluate_faithfulness(
 
     Arguments:
         explainer: the explainer that made ``maps`` (sensitivity recomputes maps with it, with the
-            same settings, on perturbed images).
+            same settings, on perturbed images; the paper's two methods only).
         images: the images the maps explain (uint8 (N, H, W, 3) or float (N, 3, H, W)).
         maps: the maps (one head, one method).
         outputs: names of the outputs to evaluate (default all in ``maps.outputs``).
@@ -428,6 +434,8 @@ def evaluate_faithfulness(
         seed: seed of every random draw.
     """
     model = explainer.model
+    if sensitivity and isinstance(explainer, CNNAttribution):
+        raise ValueError(f"sensitivity: computed for occlusion and SmoothGrad maps only, not {maps.method}")
     x = as_image_batch(images, model)
     ref = _reference(model, x)
     names = tuple(maps.outputs if outputs is None else outputs)
@@ -458,7 +466,7 @@ def evaluate_faithfulness(
             n_perturb_samples=n_perturb_samples,
             seed=seed,
         )
-        if sensitivity:
+        if sensitivity and not isinstance(explainer, CNNAttribution):
             sens[name] = sensitivity_scores(
                 _re_explainer(explainer, maps, j),
                 x,

@@ -22,13 +22,22 @@ SIZE = 16
 
 
 @pytest.fixture(scope="module")
-def net() -> DistanceCNN:
-    return DistanceCNN(CNNConfig(image_size=SIZE, filters=4, hidden=8), generator=torch.Generator().manual_seed(1))
+def images() -> torch.Tensor:
+    return torch.rand(3, 3, SIZE, SIZE, generator=torch.Generator().manual_seed(2))
 
 
 @pytest.fixture(scope="module")
-def images() -> torch.Tensor:
-    return torch.rand(3, 3, SIZE, SIZE, generator=torch.Generator().manual_seed(2))
+def net(images: torch.Tensor) -> DistanceCNN:
+    """A small network whose outputs depend on the pixels (a too small one has every ReLU dead on these
+    images: every gradient map is 0 and every check of one passes vacuously)."""
+    model = DistanceCNN(CNNConfig(image_size=SIZE, filters=8, hidden=32), generator=torch.Generator().manual_seed(0))
+    x = images.clone().requires_grad_(True)
+    reg, logits = model(x)
+    assert logits is not None
+    for out in (reg, logits):
+        (grad,) = torch.autograd.grad(out[:, 0].sum(), x, retain_graph=True)
+        assert grad.abs().amax(dim=(1, 2, 3)).min() > 0
+    return model
 
 
 def test_parse_methods() -> None:
@@ -87,6 +96,46 @@ def test_explain_methods_gives_every_method_and_head(net: DistanceCNN, images: t
     a = explain_methods(net, images[:2], ["gradientshap"], seed=3)["gradientshap"]["regression"].maps
     b = explain_methods(net, images[:2], ["gradientshap"], seed=3)["gradientshap"]["regression"].maps
     np.testing.assert_array_equal(a, b)  # seeded
+
+
+def test_gradientshap_is_seeded_whatever_numpys_global_state(net: DistanceCNN, images: torch.Tensor) -> None:
+    """Captum draws GradientShap's points on the path from numpy's global generator: seeded, and restored."""
+    np.random.seed(1)  # noqa: NPY002
+    a = explain_methods(net, images[:2], ["gradientshap"], seed=3)["gradientshap"]["regression"].maps
+    after = np.random.get_state()[1].copy()  # noqa: NPY002
+    np.random.seed(2)  # noqa: NPY002
+    expected_next = np.random.random()  # noqa: NPY002
+    np.random.seed(2)  # noqa: NPY002
+    b = explain_methods(net, images[:2], ["gradientshap"], seed=3)["gradientshap"]["regression"].maps
+    assert np.abs(a).max() > 0
+    np.testing.assert_array_equal(a, b)
+    assert np.random.random() == expected_next  # noqa: NPY002 - the caller's numpy state is left as it was
+    np.random.seed(1)  # noqa: NPY002
+    assert np.array_equal(np.random.get_state()[1], after)  # noqa: NPY002
+    c = explain_methods(net, images[:2], ["gradientshap"], seed=4)["gradientshap"]["regression"].maps
+    assert not np.array_equal(a, c)  # the seed matters
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_channels_last_gives_the_same_maps(net: DistanceCNN, images: torch.Tensor, method: str) -> None:
+    """The fast path (channels-last copies of the network and images) computes the same maps, and leaves
+    the caller's network as it was."""
+    weights = [p.detach().clone() for p in net.parameters()]
+    fast = explain_methods(net, images, [method], sky_rows=2, seed=5)[method]
+    plain = explain_methods(net, images, [method], sky_rows=2, seed=5, channels_last=False)[method]
+    for head in fast:
+        scale = np.nanmax(np.abs(plain[head].maps))
+        np.testing.assert_allclose(fast[head].maps, plain[head].maps, rtol=0, atol=1e-5 * scale)
+    for p, q in zip(weights, net.parameters(), strict=True):
+        assert torch.equal(p, q) and q.is_contiguous()
+
+
+def test_integrated_gradients_in_internal_batches_are_the_same(net: DistanceCNN, images: torch.Tensor) -> None:
+    """internal_batch_size changes how many path points go through the network at once, not the sum."""
+    attr = CNNAttribution(net)
+    one = attr.attribute(images, "ig", head="regression", internal_batch_size=len(images))  # one step a pass
+    many = attr.attribute(images, "ig", head="regression", internal_batch_size=10_000)  # every step at once
+    np.testing.assert_allclose(one.maps, many.maps, rtol=1e-5, atol=1e-7)
 
 
 def test_spearman_rows_matches_scipy() -> None:
