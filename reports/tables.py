@@ -3,12 +3,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 
-def evaluation_markdown(evaluations: list[dict[str, Any]]) -> str:
+def evaluation_markdown(evaluations: Sequence[Mapping[str, Any]]) -> str:
     """The evaluation table as Markdown (survival of the held-out starts in brackets; notes say which
     controllers were seeded from another one and which share identical rule bases)."""
     lines = [
@@ -41,7 +42,7 @@ def evaluation_markdown(evaluations: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def on_policy_markdown(evaluations: list[dict[str, Any]]) -> str:
+def on_policy_markdown(evaluations: Sequence[Mapping[str, Any]]) -> str:
     """The CNN on the frames its own controller produced, per world and sector, beside its test split and,
     after data aggregation, beside the CNN before it measured on the same frames (every 4th step)."""
     lines = [

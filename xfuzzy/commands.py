@@ -218,21 +218,17 @@ def cmd_train_cnn(args: argparse.Namespace) -> int:
 
 
 def cmd_explain(args: argparse.Namespace) -> int:
-    from xfuzzy.explain.attribution import parse_methods
     from xfuzzy.explain_report import explain
+    from xfuzzy.runlayout import RunLayout
     from xfuzzy.vision.inference import configure_allocator
 
-    try:
-        methods = parse_methods(args.methods)
-    except ValueError as e:
-        raise UsageError(f"--{e}") from None
     configure_allocator()
     target = Path(args.target)
     refuse_pickle(target)
     if not target.exists():
         raise UsageError(f"{target}: no such bundle or run folder")
     # default: next to the model: RUN/report for a run folder, BUNDLE/report for a bundle (travels with it)
-    run = (target / "config.json").exists() and not (target / "model.json").exists()
+    run = RunLayout(target).is_run()
     out = Path(args.out) if args.out else (target if run else bundle_folder(target)) / "report"
     if out.exists() and any(out.iterdir()) and not (out / "index.html").exists() and not args.force:
         raise UsageError(f"--out {out}: a non-empty folder that is not a report; pass --force to replace it")
@@ -245,8 +241,6 @@ def cmd_explain(args: argparse.Namespace) -> int:
             stride=args.stride,
             timeline_steps=args.timeline_steps,
             seed=args.seed,
-            methods=methods,
-            truth_frames=args.truth_frames,
         )
     except ValueError as e:
         raise UsageError(str(e)) from None

@@ -31,6 +31,7 @@ from xfuzzy.bundle import load_bundle, write_json_atomic
 from xfuzzy.control.evaluate import (
     HELD_OUT_SEED_OFFSET,
     EvalConfig,
+    EvaluationSummary,
     evaluate,
     replay_on_policy,
     write_evaluation,
@@ -39,6 +40,8 @@ from xfuzzy.control.hybrid import HybridController
 from xfuzzy.control.rollout import LidarInput, RolloutConfig
 from xfuzzy.control.train import OBJECTIVE_NAMES, FNNTrainConfig, train_fnn
 from xfuzzy.optim.movbpso import PSOConfig
+from xfuzzy.progress import Progress
+from xfuzzy.runlayout import RunLayout
 
 UNSEEN = ("unseen_l", "unseen_hex", "unseen_hex_green")
 #: The default training worlds: the paper's (convex corners only) and one with concave corners.
@@ -166,9 +169,13 @@ class _Run:
     preset: Preset
     seed: int
     worlds: tuple[World, ...]
-    progress: bool
+    progress: Progress[Any]
     log: Callable[[str], None]
     timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def layout(self) -> RunLayout:
+        return RunLayout(self.out)
 
     def stage(self, name: str) -> Callable[[], None]:
         return _stage(self.log, self.timings, name)
@@ -180,7 +187,7 @@ def run_demo(
     *,
     seed: int = 0,
     world: str | None = None,
-    progress: bool = False,
+    progress: Progress[Any] = False,
     log: Callable[[str], None] = print,
 ) -> dict[str, Any]:
     """Run every stage into ``out``; return the summary (also written to ``out/summary.json``).
@@ -191,12 +198,12 @@ def run_demo(
     out.mkdir(parents=True, exist_ok=True)
     names = (world,) if world else preset.train_worlds
     run = _Run(out, preset, seed, tuple(load_world(w) for w in names), progress, log)
-    write_json_atomic(out / "config.json", {"preset": asdict(preset), "seed": seed, "worlds": list(names)})
+    write_json_atomic(run.layout.config, {"preset": asdict(preset), "seed": seed, "worlds": list(names)})
     cnns0 = _collect_and_train_cnns(run)
     done = run.stage("train-fnn lidar")
-    train_fnn(run.worlds, out / "baseline", config=preset.baseline.config(seed), seed=seed)
-    training_figures(out / "baseline", OBJECTIVE_NAMES)
-    baseline = load_bundle(out / "baseline" / "bundle", kind="tsk")
+    train_fnn(run.worlds, run.layout.baseline.folder, config=preset.baseline.config(seed), seed=seed)
+    training_figures(run.layout.baseline.folder, OBJECTIVE_NAMES)
+    baseline = load_bundle(run.layout.baseline.bundle, kind="tsk")
     done()
     cnns = _aggregate(run, baseline, cnns0)
     controllers = _train_hybrids(run, baseline, cnns)
@@ -208,7 +215,7 @@ def run_demo(
 
     report = explain_run(
         out,
-        out / "report",
+        run.layout.report,
         world=names[0],
         n_images=preset.explain_images,
         stride=preset.occlusion_stride,
@@ -232,7 +239,7 @@ def run_demo(
         "report": str(report),
         "evaluation": evaluations,
     }
-    write_json_atomic(out / "summary.json", summary)
+    write_json_atomic(run.layout.summary, summary)
     return summary
 
 
@@ -245,14 +252,14 @@ def _collect_and_train_cnns(run: _Run) -> dict[str, Any]:
     p = run.preset
     done = run.stage("collect")
     settings = CollectSettings(appearance=p.appearance)
-    collect_dataset(run.worlds, p.images, run.out / "dataset", seed=run.seed, settings=settings, overwrite=True)
+    collect_dataset(run.worlds, p.images, run.layout.dataset, seed=run.seed, settings=settings, overwrite=True)
     done()
     cnns: dict[str, Any] = {}
     for kind in KINDS:
         done = run.stage(f"train-cnn {kind}")
-        folder = run.out / (f"cnn_{kind}_before_aggregation" if p.aggregate_images else f"cnn_{kind}")
+        folder = run.layout.cnn_before_aggregation(kind) if p.aggregate_images else run.layout.cnn(kind)
         cnns[kind] = train_cnn(
-            run.out / "dataset",
+            run.layout.dataset,
             kind,
             folder,
             seed=run.seed,
@@ -284,7 +291,7 @@ def _aggregate(run: _Run, baseline: Any, cnns0: dict[str, Any]) -> dict[str, Any
     collect_dataset(
         run.worlds,
         p.aggregate_images,
-        run.out / "dataset_aggregated",
+        run.layout.dataset_aggregated,
         seed=run.seed + AGGREGATE_SEED_OFFSET,
         settings=settings,
         drivers=[driver],
@@ -294,13 +301,13 @@ def _aggregate(run: _Run, baseline: Any, cnns0: dict[str, Any]) -> dict[str, Any
     cnns: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="xfuzzy-aggregated-") as tmp:
         merged = Path(tmp) / "dataset_all"
-        merge_datasets([run.out / "dataset", run.out / "dataset_aggregated"], merged)
+        merge_datasets([run.layout.dataset, run.layout.dataset_aggregated], merged)
         for kind, before in cnns0.items():
             done = run.stage(f"fine-tune cnn {kind}")
             cnns[kind] = train_cnn(
                 merged,
                 kind,
-                run.out / f"cnn_{kind}",
+                run.layout.cnn(kind),
                 seed=run.seed,
                 epochs=p.aggregate_epochs,
                 lr=p.cnn_lr,
@@ -328,7 +335,7 @@ def _train_hybrids(run: _Run, baseline: Any, cnns: dict[str, Any]) -> dict[str, 
 
         train_fnn(
             run.worlds,
-            run.out / f"hybrid_{kind}",
+            run.layout.hybrid(kind).folder,
             config=p.hybrid.config(run.seed),
             source=probe.source(DistanceEstimator(net)),
             seed=run.seed,
@@ -336,20 +343,16 @@ def _train_hybrids(run: _Run, baseline: Any, cnns: dict[str, Any]) -> dict[str, 
             metadata={"initialised_from": "baseline/bundle (the lidar FNN)"} if p.hybrid_from_baseline else None,
             package=package,
         )
-        training_figures(run.out / f"hybrid_{kind}", OBJECTIVE_NAMES)
-        hybrid = load_bundle(run.out / f"hybrid_{kind}" / "bundle", kind="hybrid")
+        training_figures(run.layout.hybrid(kind).folder, OBJECTIVE_NAMES)
+        hybrid = load_bundle(run.layout.hybrid(kind).bundle, kind="hybrid")
         controllers[f"hybrid FNN ({kind})"] = (hybrid.fnn, hybrid.source(DistanceEstimator(hybrid.cnn)))
         done()
     return controllers
 
 
-def _slug(label: str) -> str:
-    return label.replace(" ", "_").replace("(", "").replace(")", "")
-
-
 def _evaluate_all(
     run: _Run, controllers: dict[str, tuple[Any, Any]], cnns: dict[str, Any], cnns0: dict[str, Any]
-) -> tuple[list[dict[str, Any]], list[tuple[str, str]]]:
+) -> tuple[list[EvaluationSummary], list[tuple[str, str]]]:
     """Every controller in every training and unseen world, from the file's and held-out starts; the
     hybrids' CNNs also measured on their own frames, beside the CNN before data aggregation."""
     from xfuzzy.vision.inference import DistanceEstimator
@@ -362,7 +365,7 @@ def _evaluate_all(
     before = {f"hybrid FNN ({k})": DistanceEstimator(t.model) for k, t in cnns0.items() if aggregated}
     cameras = {f"hybrid FNN ({k})": t.model.camera for k, t in cnns.items()}
     seeded = "the lidar FNN" if p.hybrid_from_baseline else None
-    evaluations: list[dict[str, Any]] = []
+    evaluations: list[EvaluationSummary] = []
     figures: list[tuple[str, str]] = []
     trained_in = [w.name for w in run.worlds]
     for wname in (*trained_in, *(u for u in UNSEEN if u not in trained_in)):
@@ -383,17 +386,15 @@ def _evaluate_all(
                 summary["offline_before_aggregation"] = offline_before[label]
                 replay = replay_on_policy({"before_aggregation": before[label]}, w, cameras[label], roll)
                 summary["on_policy_replay"] = replay
-            write_evaluation(summary, roll, w, run.out / "eval" / _slug(label) / wname, label)
+            write_evaluation(summary, roll, w, run.layout.eval_run(label, wname), label)
             evaluations.append(summary)
             assert roll.poses is not None
             first_runs[label] = roll.poses[: int(roll.steps[0, 0]) + 1, 0]
-        png = run.out / "eval" / f"compare_{wname}.png"
+        png = run.layout.comparison_figure(wname)
         trajectory_figure(w, first_runs, png, title=f"three controllers in '{wname}' (first start pose)")
         figures.append((str(png), f"lidar baseline vs hybrid controllers in '{wname}' (the paper's Figs. 4 and 6)"))
-    write_json_atomic(run.out / "eval" / "table.json", evaluations)
-    (run.out / "eval" / "table.md").write_text(
-        evaluation_markdown(evaluations) + "\n" + on_policy_markdown(evaluations)
-    )
+    write_json_atomic(run.layout.eval_table, evaluations)
+    run.layout.eval_markdown.write_text(evaluation_markdown(evaluations) + "\n" + on_policy_markdown(evaluations))
     done()
     return evaluations, figures
 
@@ -411,7 +412,8 @@ def _generalisation(
     for label in ("lidar FNN", "hybrid FNN (multitask)"):
         tsk, source = controllers[label]
         for i in range(run.preset.fig5_seeds):
-            folder = run.out / "generalisation" / _slug(label) / f"seed{run.seed + i}"
+            trained = run.layout.generalisation_run(label, run.seed + i)
+            folder = trained.folder
             train_fnn(
                 unseen_world,
                 folder,
@@ -422,14 +424,14 @@ def _generalisation(
                 metadata={"initialised_from": f"{label} trained in {'+'.join(w.name for w in run.worlds)}"},
             )
             training_figures(folder, OBJECTIVE_NAMES)
-            history = json.loads((folder / "history.json").read_text())
+            history = json.loads(trained.history.read_text())
             key = f"{label} in '{unseen_world.name}' (optimiser seed {run.seed + i})"
             curves[key] = history["s_metric"]
             budgets[key] = history["budget"]
             finals.setdefault(label, []).append(float(history["s_metric"][-1]))
-    write_json_atomic(run.out / "generalisation" / "s_metric.json", curves)
-    write_json_atomic(run.out / "generalisation" / "final_s_metric.json", finals)
-    (run.out / "generalisation" / "table.md").write_text(generalisation_markdown(finals, unseen_world.name))
+    write_json_atomic(run.layout.generalisation_curves, curves)
+    write_json_atomic(run.layout.generalisation_finals, finals)
+    run.layout.generalisation_markdown.write_text(generalisation_markdown(finals, unseen_world.name))
     done()
     return curves, budgets
 

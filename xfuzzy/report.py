@@ -22,7 +22,7 @@ from reports import evaluation as eval_section
 from reports import sections
 from reports.render import write_report
 from sim2d import Camera, SimConfig, World
-from xfuzzy.control.evaluate import EvalConfig, evaluate
+from xfuzzy.control.evaluate import EvalConfig, EvaluationSummary, evaluate
 from xfuzzy.control.rollout import InputSource, RolloutConfig
 from xfuzzy.explain.rules import check_weighted_sum, firing_trace, membership_curves, rule_usage
 from xfuzzy.explain.timeline import rule_timeline
@@ -57,7 +57,7 @@ class ReportInputs:
     timeline_every: int = 4
     summary_lines: list[str] = field(default_factory=list)
     sim: SimConfig = field(default_factory=SimConfig)
-    run: tuple[dict[str, Any], Any] | None = None  # (metrics, RolloutResult) of the controller, if already run
+    run: tuple[EvaluationSummary, Any] | None = None  # (metrics, RolloutResult) of the controller, if already run
 
 
 def rules_data(tsk: TSK) -> dict[str, Any]:
@@ -160,7 +160,7 @@ def _timeline(
     return sections.timeline_section(tl.__dict__, frames, overlays, inp.source.name, clamped, assets)
 
 
-def _sections(inp: ReportInputs, res: Any, summary: dict[str, Any], assets: dict[str, Any], tmp: Path) -> dict:
+def _sections(inp: ReportInputs, res: Any, summary: EvaluationSummary, assets: dict[str, Any], tmp: Path) -> dict:
     """Every section of the controller's part of the page (the CNN's come ready in ``inp``)."""
     longest = LongestRun.of(res)
     n = len(longest.steer)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NotRequired, TypedDict
 
 import numpy as np
 
@@ -81,22 +81,46 @@ def trajectory_metrics(world: World, poses: np.ndarray, steps: int) -> dict[str,
     }
 
 
-def evaluate(
-    controller: TSK,
-    world: World,
-    source: InputSource,
-    config: EvalConfig | None = None,
-) -> tuple[dict[str, Any], RolloutResult]:
-    """Drive one controller from the world's start poses; return metrics and the recorded rollout."""
-    cfg = config or EvalConfig()
-    n_file = cfg.n_starts or len(world.start_poses)
-    starts = start_set(world, n_file, cfg.held_out, cfg.held_out_seed, cfg.rollout.sim)
-    n = len(starts)
-    rc = replace(cfg.rollout, max_steps=cfg.max_steps, n_starts=n, random_starts=0)
-    res = rollout(controller, world, source, rc, starts=starts, record=True)
+class EvaluationSummary(TypedDict):
+    """What :func:`evaluate` returns and an evaluation's ``metrics.json`` holds: one controller in one world.
+
+    ``mean`` averages ``runs`` (one record per start pose) over steps, wall distance (mean, std), distance
+    along the wall and laps. A CNN-fed controller adds ``input_mae_vs_lidar`` and ``on_policy``; the demo
+    adds how the controller was made (``label`` .. ``on_policy_replay``).
+    """
+
+    world: str
+    inputs: str
+    input_range: list[float] | None
+    max_steps: int
+    starts: int
+    file_starts: int
+    held_out_starts: int
+    held_out_seed: int | None
+    survived_held_out: int
+    survived: int
+    collisions: int
+    lost_wall: int
+    mean: dict[str, float]
+    f_normalised_mean: list[float]
+    runs: list[dict[str, Any]]
+    interpretability: dict[str, Any]
+    input_mae_vs_lidar: NotRequired[list[float] | None]
+    on_policy: NotRequired[dict[str, Any]]
+    label: NotRequired[str]
+    trained_in: NotRequired[list[str]]
+    initialised_from: NotRequired[str | None]
+    identical_rules_to: NotRequired[list[str]]
+    offline: NotRequired[dict[str, list[float | None]]]
+    offline_before_aggregation: NotRequired[dict[str, list[float | None]]]
+    on_policy_replay: NotRequired[dict[str, Any]]
+
+
+def _runs(world: World, starts: np.ndarray, n_file: int, cfg: EvalConfig, res: RolloutResult) -> list[dict[str, Any]]:
+    """One record per start pose: where and how it ended, f1..f3, wall distance and progress, chattering."""
     assert res.poses is not None
     runs = []
-    for k in range(n):
+    for k in range(len(starts)):
         steps = int(res.steps[0, k])
         runs.append(
             {
@@ -109,10 +133,37 @@ def evaluate(
                 "f": res.raw[0, k].tolist(),
                 "f_normalised": res.normalised[0, k].tolist(),
                 **trajectory_metrics(world, res.poses[:, k], steps),
+                "coverage_0.1": float(res.coverage[0, k]),
+                "swing_rate": float(res.swing_rate[0, k]),
+                "mean_abs_change": float(res.mean_abs_change[0, k]),
             }
         )
+    return runs
+
+
+def evaluate(
+    controller: TSK,
+    world: World,
+    source: InputSource,
+    config: EvalConfig | None = None,
+) -> tuple[EvaluationSummary, RolloutResult]:
+    """Drive one controller from the world's start poses; return metrics and the recorded rollout."""
+    cfg = config or EvalConfig()
+    n_file = cfg.n_starts or len(world.start_poses)
+    starts = start_set(world, n_file, cfg.held_out, cfg.held_out_seed, cfg.rollout.sim)
+    n = len(starts)
+    rc = replace(cfg.rollout, max_steps=cfg.max_steps, n_starts=n, random_starts=0)
+    res = rollout(controller, world, source, rc, starts=starts, record=True)
+    runs = _runs(world, starts, n_file, cfg, res)
+    assert res.inputs is not None and res.steer is not None
+    lengths = [int(res.steps[0, k]) for k in range(n)]
+    interpretability = measure(
+        controller,
+        [res.inputs[: lengths[k], k] for k in range(n)],
+        [res.steer[: lengths[k], k] for k in range(n)],
+    ).to_dict()
     keys = ["steps", "wall_distance_mean", "wall_distance_std", "distance_along_wall", "laps"]
-    summary = {
+    summary: EvaluationSummary = {
         "world": world.name,
         "inputs": source.name,
         "input_range": None if controller.input_range is None else list(controller.input_range),
@@ -128,18 +179,8 @@ def evaluate(
         "mean": {k: float(np.mean([r[k] for r in runs])) for k in keys},
         "f_normalised_mean": np.mean([r["f_normalised"] for r in runs], axis=0).tolist(),
         "runs": runs,
+        "interpretability": interpretability,
     }
-    assert res.inputs is not None and res.steer is not None
-    lengths = [int(res.steps[0, k]) for k in range(n)]
-    summary["interpretability"] = measure(
-        controller,
-        [res.inputs[: lengths[k], k] for k in range(n)],
-        [res.steer[: lengths[k], k] for k in range(n)],
-    ).to_dict()
-    for r, k in zip(runs, range(n), strict=True):
-        r["coverage_0.1"] = float(res.coverage[0, k])
-        r["swing_rate"] = float(res.swing_rate[0, k])
-        r["mean_abs_change"] = float(res.mean_abs_change[0, k])
     if res.sensor is not None and res.truth is not None and source.name != "lidar":
         mask = np.arange(len(res.sensor))[:, None] < res.steps[0][None, :]
         err = np.abs(res.sensor - res.truth)[mask]
@@ -214,7 +255,7 @@ def replay_on_policy(
     return out
 
 
-def write_evaluation(summary: dict[str, Any], res: RolloutResult, world: World, out: str | Path, label: str) -> Path:
+def write_evaluation(summary: EvaluationSummary, res: RolloutResult, world: World, out: str | Path, label: str) -> Path:
     """Write metrics.json, trajectory.json and a top-view PNG for one controller in one world."""
     from sim2d.plots import trajectory_figure  # matplotlib: only when a figure is drawn
 

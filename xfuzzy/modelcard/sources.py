@@ -11,6 +11,7 @@ import numpy as np
 
 from xfuzzy.bundle import read_model_json
 from xfuzzy.modelcard.text import _meta, _read_json
+from xfuzzy.runlayout import RunLayout
 
 CARD: Final = "README.md"
 
@@ -33,7 +34,7 @@ def bundle_label(folder: Path, model: Mapping[str, Any] | None = None) -> str:
 def _run_root(folder: Path) -> Path | None:
     """The demo run folder (config.json + eval/) that holds this bundle, if any."""
     for p in (folder.parent, folder.parent.parent):
-        if (p / "config.json").is_file() and (p / "eval").is_dir():
+        if RunLayout(p).config.is_file() and RunLayout(p).eval.is_dir():
             return p
     return None
 
@@ -59,7 +60,7 @@ def run_evaluations(folder: str | Path) -> list[Path]:
         return []
     inputs = _inputs_of(read_model_json(folder))
     found = []
-    for m in sorted((run / "eval").glob("*/*/metrics.json")):
+    for m in sorted(RunLayout(run).eval.glob("*/*/metrics.json")):
         data = _read_json(m)
         if isinstance(data, dict) and data.get("inputs") == inputs:
             found.append(m.parent)
