@@ -218,10 +218,15 @@ def cmd_train_cnn(args: argparse.Namespace) -> int:
 
 
 def cmd_explain(args: argparse.Namespace) -> int:
+    from xfuzzy.explain.attribution import parse_methods
     from xfuzzy.explain_report import explain
     from xfuzzy.runlayout import RunLayout
     from xfuzzy.vision.inference import configure_allocator
 
+    try:
+        methods = parse_methods(args.methods)
+    except ValueError as e:
+        raise UsageError(f"--{e}") from None
     configure_allocator()
     target = Path(args.target)
     refuse_pickle(target)
@@ -241,6 +246,8 @@ def cmd_explain(args: argparse.Namespace) -> int:
             stride=args.stride,
             timeline_steps=args.timeline_steps,
             seed=args.seed,
+            methods=methods,
+            truth_frames=args.truth_frames,
         )
     except ValueError as e:
         raise UsageError(str(e)) from None
