@@ -26,6 +26,7 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import sys
 import tempfile
 import time
@@ -114,21 +115,101 @@ def concat(parts: Sequence[SaliencyMaps]) -> SaliencyMaps:
 
 
 def all_maps(
-    net: DistanceCNN, frames: Frames, methods: Sequence[str], sky: np.ndarray, batch: int, seed: int
+    net: DistanceCNN,
+    frames: Frames,
+    methods: Sequence[str],
+    sky: np.ndarray,
+    batch: int,
+    seed: int,
+    *,
+    fast: bool = True,
+    quiet: bool = False,
 ) -> tuple[dict[str, dict[str, SaliencyMaps]], dict[str, float]]:
-    """Every method's maps of the frames, in batches of ``batch`` frames; seconds per method."""
+    """Every method's maps of the frames, in batches of ``batch`` frames; seconds per method.
+
+    ``fast=False`` is the path before the speed-up: the network as stored (not channels-last) and every
+    Integrated Gradients step of a batch in one pass.
+    """
     out: dict[str, dict[str, SaliencyMaps]] = {}
     seconds: dict[str, float] = {}
+    options: dict[str, Any] = {} if fast else {"channels_last": False, "ig_batch": 10**9}
     for m in methods:
         t0 = time.perf_counter()
         parts = [
-            explain_methods(net, frames.images[s : s + batch], [m], sky_rows=sky, seed=seed)[m]
+            explain_methods(net, frames.images[s : s + batch], [m], sky_rows=sky, seed=seed, **options)[m]
             for s in range(0, len(frames.images), batch)
         ]
         seconds[m] = time.perf_counter() - t0
         out[m] = {h: concat([p[h] for p in parts]) for h in parts[0]}
-        print(f"  {m:13s} {seconds[m]:7.1f} s for {len(frames.images)} frames", flush=True)
+        if not quiet:
+            print(f"  {m:13s} {seconds[m]:7.1f} s for {len(frames.images)} frames", flush=True)
     return out, seconds
+
+
+def speed_check(
+    net: DistanceCNN, frames: Frames, methods: Sequence[str], batch: int, seed: int, n: int
+) -> dict[str, Any]:
+    """Before/after timing in this process on ``n`` frames: the old path (as stored, IG steps in one pass,
+    25 frames a call) against the current one, per method, and the largest map difference between them
+    (relative to the map's largest magnitude)."""
+    sub = dataclasses.replace(frames, images=frames.images[:n], poses=frames.poses[:n])
+    sky = sky_rows_from_camera(Camera(load_world(frames.world), frames.camera))
+    before, t_before = all_maps(net, sub, methods, sky, 25, seed, fast=False, quiet=True)
+    after, t_after = all_maps(net, sub, methods, sky, batch, seed, quiet=True)
+    rows = {}
+    for m in methods:
+        diff = 0.0
+        for h in after[m]:
+            a, b = np.nan_to_num(after[m][h].maps), np.nan_to_num(before[m][h].maps)
+            scale = float(np.abs(b).max()) or 1.0
+            diff = max(diff, float(np.abs(a - b).max()) / scale)
+        rows[m] = {"before_s": t_before[m], "after_s": t_after[m], "ratio": t_before[m] / t_after[m], "diff": diff}
+        print(
+            f"  {m:13s} before {t_before[m]:6.1f} s  after {t_after[m]:6.1f} s  "
+            f"x{rows[m]['ratio']:.2f}  max map difference {diff:.1e}",
+            flush=True,
+        )
+    total_b, total_a = sum(t_before.values()), sum(t_after.values())
+    print(f"  all          before {total_b:6.1f} s  after {total_a:6.1f} s  x{total_b / total_a:.2f}", flush=True)
+    return {"frames": len(sub.images), "methods": rows, "before_s": total_b, "after_s": total_a}
+
+
+def ig_convergence(net: DistanceCNN, frames: Frames, n: int, steps: Sequence[int] = (16, 32, 64)) -> dict[str, Any]:
+    """Integrated Gradients' completeness gap |sum of attributions - (f(x) - f(black))| relative to
+    |f(x) - f(black)|, per head over ``n`` frames and the four sectors (Captum's convergence delta)."""
+    from captum.attr import IntegratedGradients
+
+    from xfuzzy.explain.attribution import IG_BATCH, channels_last_copy, channels_last_images, model_heads
+    from xfuzzy.explain.maps import smoothgrad_forward
+
+    fast = channels_last_copy(net)
+    x = channels_last_images(frames.images[:n], fast).requires_grad_(True)
+    out: dict[str, Any] = {}
+    for head in model_heads(net):
+        forward = smoothgrad_forward(fast, head)
+        with torch.no_grad():
+            change = (forward(x) - forward(torch.zeros_like(x))).abs()  # (n, 4)
+        ig = IntegratedGradients(forward)
+        for k in steps:
+            gaps = []
+            for t in range(change.shape[1]):
+                _, delta = ig.attribute(
+                    x, baselines=0.0, target=t, n_steps=k, internal_batch_size=max(IG_BATCH, n),
+                    return_convergence_delta=True,
+                )  # fmt: skip
+                gaps.append((delta.abs() / change[:, t].clamp_min(1e-12)).detach().numpy())
+            rel = np.concatenate(gaps)
+            out.setdefault(head, {})[str(k)] = {
+                "median": float(np.median(rel)),
+                "p95": float(np.quantile(rel, 0.95)),
+                "max": float(rel.max()),
+            }
+            print(
+                f"  IG {head:14s} n_steps {k:3d}: relative completeness gap median {np.median(rel):.2e}, "
+                f"95th percentile {np.quantile(rel, 0.95):.2e}",
+                flush=True,
+            )
+    return {"frames": n, "heads": out}
 
 
 def summary_of(scores: Scores) -> dict[str, Any]:
@@ -199,7 +280,8 @@ def markdown(report: Mapping[str, Any]) -> str:
     rand = report.get("randomisation", {}).get("methods", {})
     for w in report["worlds"]:
         lines += [
-            f"## {w['world']} ({w['frames']} frames, {w['sectors_with_mask']} sector masks; {w['source']})",
+            f"## {w['world']} ({w['frames']} frames, {w['sectors_with_mask']} sector masks; {w['source']}; "
+            f"all methods {sum(w['seconds'].values()):.0f} s, load average {w.get('load_average', [math.nan])[0]:.1f})",
             "",
             "| method | head | face mass | face rank | face pointing | foot mass | foot rank | foot pointing "
             "| mass / random | ρ random net | s |",
@@ -232,6 +314,40 @@ def markdown(report: Mapping[str, Any]) -> str:
                 lines.append(f"| {m} | {h} | " + " | ".join(cell(kinds[k]["all"]["mass"]) for k in regions) + " |")
         uni = " | ".join(cell(w["baselines"]["uniform"][k]["all"]["mass"]) for k in regions)
         lines += [f"| *uniform map* | – | {uni} |", ""]
+    speed = report.get("speed_check")
+    if speed:
+        lines += [
+            f"## Speed: before and after, this process ({speed['frames']} frames, "
+            f"{report['torch_threads']} torch thread(s), load average at start "
+            f"{report['load_average_at_start'][0]:.1f} on {report['cpus']} CPUs)",
+            "",
+            "Before: the network as stored, every IG step of a call in one pass, 25 frames a call. After: "
+            "channels-last copies of the network and the frames, IG in passes of 64 images, "
+            f"{report.get('batch', '?')} frames a call. Same maps (largest difference relative to the map's "
+            "largest magnitude).",
+            "",
+            "| method | before (s) | after (s) | speed-up | largest map difference |",
+            "|---|---|---|---|---|",
+        ]
+        for m, v in speed["methods"].items():
+            lines.append(f"| {m} | {v['before_s']:.1f} | {v['after_s']:.1f} | {v['ratio']:.2f}x | {v['diff']:.1e} |")
+        ratio = speed["before_s"] / speed["after_s"]
+        lines += [f"| all | {speed['before_s']:.1f} | {speed['after_s']:.1f} | {ratio:.2f}x | |", ""]
+    conv = report.get("ig_convergence")
+    if conv:
+        lines += [
+            f"## Integrated Gradients' convergence ({conv['frames']} frames x 4 sectors)",
+            "",
+            "|sum of attributions - (f(x) - f(black))| / |f(x) - f(black)| (Captum's convergence delta, "
+            "Gauss-Legendre points):",
+            "",
+            "| head | n_steps | median | 95th percentile | max |",
+            "|---|---|---|---|---|",
+        ]
+        for h, by_steps in conv["heads"].items():
+            for k, v in by_steps.items():
+                lines.append(f"| {h} | {k} | {v['median']:.2e} | {v['p95']:.2e} | {v['max']:.2e} |")
+        lines.append("")
     if rand:
         r = report["randomisation"]
         lines += [
@@ -353,7 +469,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=None,
         help="take the randomisation test from an earlier saliency_groundtruth.json (same model, frames, seed)",
     )
-    p.add_argument("--batch", type=int, default=25, help="frames per explanation call")
+    p.add_argument("--batch", type=int, default=4, help="frames per explanation call (4: passes of 40-64 images)")
+    p.add_argument(
+        "--speed-frames",
+        type=int,
+        default=20,
+        help="frames of the before/after timing of the speed-up, in this process (0: skip)",
+    )
+    p.add_argument("--delta-frames", type=int, default=8, help="frames of IG's convergence check (0: skip)")
     p.add_argument("--figure-frames", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True)
@@ -377,12 +500,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         "methods": {m: dataclasses.asdict(METHODS[m]) for m in methods},
         "relevance": "absolute attribution",
         "torch_threads": torch.get_num_threads(),
+        "load_average_at_start": list(os.getloadavg()),
+        "cpus": os.cpu_count(),
+        "batch": args.batch,
         "worlds": [],
     }
+    if args.speed_frames > 0:
+        print(f"speed check on {min(args.speed_frames, len(worlds[0].images))} frames of {worlds[0].world}:")
+        report["speed_check"] = speed_check(net, worlds[0], methods, args.batch, args.seed, args.speed_frames)
+    if args.delta_frames > 0 and "ig" in methods:
+        print(f"Integrated Gradients' convergence on {min(args.delta_frames, len(worlds[0].images))} frames:")
+        report["ig_convergence"] = ig_convergence(net, worlds[0], args.delta_frames)
     first: tuple[dict[str, dict[str, SaliencyMaps]], dict[str, np.ndarray], np.ndarray] | None = None
     for fr in worlds:
         print(f"{fr.world}: {len(fr.images)} frames ({fr.source})", flush=True)
         res, maps, masks, sky = evaluate_world(net, fr, methods, args.batch, args.seed)
+        res["load_average"] = list(os.getloadavg())
+        print(f"  all methods  {sum(res['seconds'].values()):7.1f} s (load average {os.getloadavg()[0]:.1f})")
         report["worlds"].append(res)
         head_list = sorted({h for v in maps.values() for h in v}, key=["regression", "classification"].index)
         picks = pick_frames(masks, args.figure_frames, args.seed)
