@@ -109,12 +109,15 @@ def test_collect_along_controllers_then_fine_tune_on_both(tmp_path: Path) -> Non
         "--quiet",
         "--init",
         out,
+        "--color-augment",
         "--out",
         tmp_path / "tuned2",
         cwd=tmp_path,
     )
     assert r.returncode == 0, r.stderr
     again = json.loads((tmp_path / "tuned2" / "metrics.json").read_text())
+    assert first["settings"]["color_augment"] is None
+    assert again["settings"]["color_augment"]["probability"] == 0.8  # --color-augment: xfuzzy.vision.augment
     assert again["settings"]["initialised_from"] and again["settings"]["initialised_from"] != first["settings"].get(
         "initialised_from"
     )

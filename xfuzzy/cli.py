@@ -242,6 +242,12 @@ def _train_cnn_parser(sub: Any) -> None:
         "--batch-size", type=positive("--batch-size"), **config_default(CNNTrainConfig, "batch_size", "frames per step")
     )
     p.add_argument("--lr", type=float, **config_default(CNNTrainConfig, "lr", "Adam learning rate"))
+    p.add_argument(
+        "--color-augment",
+        action="store_true",
+        help="photometric colour augmentation of every batch (channel order, gains, saturation, brightness: "
+        "xfuzzy.vision.augment)",
+    )
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in OUT")
     p.set_defaults(func=cmd_train_cnn)
 
@@ -281,6 +287,19 @@ def _export_parser(sub: Any) -> None:
     p.set_defaults(func=cmd_export)
 
 
+def _explore_parser(sub: Any) -> None:
+    from xfuzzy.explore.server import port_number
+
+    p = sub.add_parser(
+        "explore",
+        help="a live web app on 127.0.0.1: move the robot, watch the camera, the CNN, the rules and the steering",
+    )
+    p.add_argument("bundle", help="a tsk or hybrid bundle (or a training folder with bundle/)")
+    p.add_argument("--world", default=None, help="world name or file (default: the world the bundle was trained in)")
+    p.add_argument("--port", type=port_number, default=8765, help="port on 127.0.0.1 (default 8765; 0: any free port)")
+    p.set_defaults(func=cmd_explore)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -298,19 +317,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"xfuzzy {args.command}: interrupted", file=sys.stderr)
         return 130
-
-
-def _explore_parser(sub: Any) -> None:
-    from xfuzzy.explore.server import port_number
-
-    p = sub.add_parser(
-        "explore",
-        help="a live web app on 127.0.0.1: move the robot, watch the camera, the CNN, the rules and the steering",
-    )
-    p.add_argument("bundle", help="a tsk or hybrid bundle (or a training folder with bundle/)")
-    p.add_argument("--world", default=None, help="world name or file (default: the world the bundle was trained in)")
-    p.add_argument("--port", type=port_number, default=8765, help="port on 127.0.0.1 (default 8765; 0: any free port)")
-    p.set_defaults(func=cmd_explore)
 
 
 if __name__ == "__main__":

@@ -204,6 +204,7 @@ def cmd_train_cnn(args: argparse.Namespace) -> int:
                 epochs=args.epochs,
                 batch_size=args.batch_size,
                 lr=args.lr,
+                color_augment=args.color_augment,
                 resume=args.resume,
                 progress=bars(args),
                 init=init,
