@@ -60,6 +60,8 @@ from xfuzzy.explain.sanity import FLAG_CORRELATION, randomisation_test
 from xfuzzy.vision.models import DistanceCNN
 
 Scores = dict[str, dict[str, np.ndarray]]  # sector -> metric -> (N,)
+#: Methods that draw noise per call (seeded): their maps depend on which frames share a call.
+NOISY = ("smoothgrad", "gradientshap")
 
 
 @dataclasses.dataclass
@@ -134,15 +136,19 @@ def all_maps(
     seconds: dict[str, float] = {}
     options: dict[str, Any] = {} if fast else {"channels_last": False, "ig_batch": 10**9}
     for m in methods:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         parts = [
             explain_methods(net, frames.images[s : s + batch], [m], sky_rows=sky, seed=seed, **options)[m]
             for s in range(0, len(frames.images), batch)
         ]
         seconds[m] = time.perf_counter() - t0
+        seconds[f"{m} (cpu)"] = time.process_time() - c0  # this process's CPU time: the load's share left out
         out[m] = {h: concat([p[h] for p in parts]) for h in parts[0]}
         if not quiet:
-            print(f"  {m:13s} {seconds[m]:7.1f} s for {len(frames.images)} frames", flush=True)
+            print(
+                f"  {m:13s} {seconds[m]:7.1f} s (cpu {seconds[f'{m} (cpu)']:6.1f} s) for {len(frames.images)} frames",
+                flush=True,
+            )
     return out, seconds
 
 
@@ -156,22 +162,39 @@ def speed_check(
     sky = sky_rows_from_camera(Camera(load_world(frames.world), frames.camera))
     before, t_before = all_maps(net, sub, methods, sky, 25, seed, fast=False, quiet=True)
     after, t_after = all_maps(net, sub, methods, sky, batch, seed, quiet=True)
-    rows = {}
+    rows: dict[str, dict[str, Any]] = {}
     for m in methods:
-        diff = 0.0
-        for h in after[m]:
-            a, b = np.nan_to_num(after[m][h].maps), np.nan_to_num(before[m][h].maps)
-            scale = float(np.abs(b).max()) or 1.0
-            diff = max(diff, float(np.abs(a - b).max()) / scale)
-        rows[m] = {"before_s": t_before[m], "after_s": t_after[m], "ratio": t_before[m] / t_after[m], "diff": diff}
+        diff: float | None = None  # SmoothGrad and GradientShap: other frames per call draw other noise
+        if m not in NOISY:
+            diff = 0.0
+            for h in after[m]:
+                a, b = np.nan_to_num(after[m][h].maps), np.nan_to_num(before[m][h].maps)
+                scale = float(np.abs(b).max()) or 1.0
+                diff = max(diff, float(np.abs(a - b).max()) / scale)
+        cb, ca = t_before[f"{m} (cpu)"], t_after[f"{m} (cpu)"]
+        rows[m] = {"before_s": t_before[m], "after_s": t_after[m], "before_cpu_s": cb, "after_cpu_s": ca}
+        rows[m] |= {"ratio": t_before[m] / t_after[m], "cpu_ratio": cb / ca, "diff": diff}
         print(
-            f"  {m:13s} before {t_before[m]:6.1f} s  after {t_after[m]:6.1f} s  "
-            f"x{rows[m]['ratio']:.2f}  max map difference {diff:.1e}",
+            f"  {m:13s} before {t_before[m]:6.1f} s (cpu {cb:6.1f})  after {t_after[m]:6.1f} s (cpu {ca:6.1f})  "
+            f"x{rows[m]['ratio']:.2f} (cpu x{cb / ca:.2f})  max map difference "
+            + ("- (other noise draws)" if diff is None else f"{diff:.1e}"),
             flush=True,
         )
-    total_b, total_a = sum(t_before.values()), sum(t_after.values())
-    print(f"  all          before {total_b:6.1f} s  after {total_a:6.1f} s  x{total_b / total_a:.2f}", flush=True)
-    return {"frames": len(sub.images), "methods": rows, "before_s": total_b, "after_s": total_a}
+    total_b, total_a = (sum(v for k, v in t.items() if "(cpu)" not in k) for t in (t_before, t_after))
+    cpu_b, cpu_a = (sum(v for k, v in t.items() if "(cpu)" in k) for t in (t_before, t_after))
+    print(
+        f"  all          before {total_b:6.1f} s (cpu {cpu_b:6.1f})  after {total_a:6.1f} s (cpu {cpu_a:6.1f})  "
+        f"x{total_b / total_a:.2f} (cpu x{cpu_b / cpu_a:.2f})",
+        flush=True,
+    )
+    return {
+        "frames": len(sub.images),
+        "methods": rows,
+        "before_s": total_b,
+        "after_s": total_a,
+        "before_cpu_s": cpu_b,
+        "after_cpu_s": cpu_a,
+    }
 
 
 def ig_convergence(net: DistanceCNN, frames: Frames, n: int, steps: Sequence[int] = (16, 32, 64)) -> dict[str, Any]:
@@ -281,7 +304,9 @@ def markdown(report: Mapping[str, Any]) -> str:
     for w in report["worlds"]:
         lines += [
             f"## {w['world']} ({w['frames']} frames, {w['sectors_with_mask']} sector masks; {w['source']}; "
-            f"all methods {sum(w['seconds'].values()):.0f} s, load average {w.get('load_average', [math.nan])[0]:.1f})",
+            f"all methods {sum(v for k, v in w['seconds'].items() if '(cpu)' not in k):.0f} s, CPU "
+            f"{sum(v for k, v in w['seconds'].items() if '(cpu)' in k):.0f} s, load average "
+            f"{w.get('load_average', [math.nan])[0]:.1f})",
             "",
             "| method | head | face mass | face rank | face pointing | foot mass | foot rank | foot pointing "
             "| mass / random | ρ random net | s |",
@@ -323,16 +348,30 @@ def markdown(report: Mapping[str, Any]) -> str:
             "",
             "Before: the network as stored, every IG step of a call in one pass, 25 frames a call. After: "
             "channels-last copies of the network and the frames, IG in passes of 64 images, "
-            f"{report.get('batch', '?')} frames a call. Same maps (largest difference relative to the map's "
-            "largest magnitude).",
+            f"{report.get('batch', '?')} frames a call. The same maps (largest difference relative to the map's "
+            "largest magnitude), but for SmoothGrad and GradientShap, which draw their (seeded) noise per call: "
+            "other frames per call, other draws. CPU: this process's CPU time (what an idle core would take).",
             "",
-            "| method | before (s) | after (s) | speed-up | largest map difference |",
-            "|---|---|---|---|---|",
+            "| method | before (s) | after (s) | speed-up | CPU before (s) | CPU after (s) | CPU speed-up "
+            "| largest map difference |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for m, v in speed["methods"].items():
-            lines.append(f"| {m} | {v['before_s']:.1f} | {v['after_s']:.1f} | {v['ratio']:.2f}x | {v['diff']:.1e} |")
+            diff = "other noise draws" if v["diff"] is None else f"{v['diff']:.1e}"
+            cpu = (
+                f"{v['before_cpu_s']:.1f} | {v['after_cpu_s']:.1f} | {v['cpu_ratio']:.2f}x"
+                if "before_cpu_s" in v
+                else "| |"
+            )
+            lines.append(f"| {m} | {v['before_s']:.1f} | {v['after_s']:.1f} | {v['ratio']:.2f}x | {cpu} | {diff} |")
         ratio = speed["before_s"] / speed["after_s"]
-        lines += [f"| all | {speed['before_s']:.1f} | {speed['after_s']:.1f} | {ratio:.2f}x | |", ""]
+        cpu_all = (
+            f"{speed['before_cpu_s']:.1f} | {speed['after_cpu_s']:.1f} | "
+            f"{speed['before_cpu_s'] / speed['after_cpu_s']:.2f}x"
+            if "before_cpu_s" in speed
+            else "| |"
+        )
+        lines += [f"| all | {speed['before_s']:.1f} | {speed['after_s']:.1f} | {ratio:.2f}x | {cpu_all} | |", ""]
     conv = report.get("ig_convergence")
     if conv:
         lines += [
@@ -516,7 +555,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{fr.world}: {len(fr.images)} frames ({fr.source})", flush=True)
         res, maps, masks, sky = evaluate_world(net, fr, methods, args.batch, args.seed)
         res["load_average"] = list(os.getloadavg())
-        print(f"  all methods  {sum(res['seconds'].values()):7.1f} s (load average {os.getloadavg()[0]:.1f})")
+        wall = sum(v for k, v in res["seconds"].items() if "(cpu)" not in k)
+        cpu = sum(v for k, v in res["seconds"].items() if "(cpu)" in k)
+        print(f"  all methods  {wall:7.1f} s (cpu {cpu:6.1f} s; load average {os.getloadavg()[0]:.1f})")
         report["worlds"].append(res)
         head_list = sorted({h for v in maps.values() for h in v}, key=["regression", "classification"].index)
         picks = pick_frames(masks, args.figure_frames, args.seed)
