@@ -71,7 +71,11 @@ def _train_fnn_parser(sub: Any) -> None:
     p = sub.add_parser("train-fnn", help="train the fuzzy controller with MO-VBPSO")
     _common(p, None)
     p.add_argument("--inputs", choices=["lidar", "cnn"], default="lidar", help="where S1..S4 come from")
-    p.add_argument("--world", default="train", help="world name or file (default train)")
+    p.add_argument(
+        "--world",
+        action="append",
+        help="world name or file to train in (repeat for several: the objectives average over all; default train)",
+    )
     p.add_argument(
         "--particles", type=positive("--particles"), **config_default(PSOConfig, "n_particles", "swarm size")
     )

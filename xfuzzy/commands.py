@@ -34,7 +34,9 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
     from xfuzzy.control.train import FNNTrainConfig, train_fnn
     from xfuzzy.optim.movbpso import PSOConfig
 
-    world = world_arg(args.world)
+    worlds = [world_arg(w) for w in (args.world or ["train"])]
+    if len(worlds) > 1 and (args.scheduler or args.workers):
+        raise UsageError("--world: training on a Dask cluster takes one world; give --world once")
     source, package, camera = input_source(args)
     initial = load_init(args.init) if args.init else None
     out = prepare_out(args.out, args.force)
@@ -57,9 +59,9 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
         from xfuzzy.control.distributed import DistributedProblem, SourceSpec
 
         spec = SourceSpec("lidar") if args.inputs == "lidar" else SourceSpec("cnn", str(bundle_folder(args.cnn)))
-        problem = DistributedProblem(world, client, spec, cfg.rollout, input_range=cfg.input_range)
+        problem = DistributedProblem(worlds[0], client, spec, cfg.rollout, input_range=cfg.input_range)
     summary = train_fnn(
-        world,
+        worlds,
         out,
         config=cfg,
         source=source,
@@ -75,7 +77,7 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
     chosen = summary["chosen"]["archive_index"]
     steps = next(c["steps"] for c in summary["verification"] if c["archive_index"] == chosen)
     print(
-        f"trained {source.name} FNN in '{world.name}' in {summary['train_seconds']:.1f} s: "
+        f"trained {source.name} FNN in '{'+'.join(w.name for w in worlds)}' in {summary['train_seconds']:.1f} s: "
         f"s-metric {summary['final_s_metric']:.4f}, {ok}/{len(summary['verification'])} verified candidates "
         f"survive every start; chosen survives {min(steps)}..{max(steps)} of {cfg.verify_steps} steps"
     )

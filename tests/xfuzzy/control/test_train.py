@@ -116,3 +116,17 @@ def test_several_training_worlds_average_their_starts_and_are_recorded(tmp_path)
     assert meta["trained_in_worlds"] == ["train", "train_cross"] and summary["worlds"] == meta["trained_in_worlds"]
     # the verification drove every file start of both worlds (4 + 4)
     assert all(len(c["steps"]) == 8 for c in summary["verification"])
+
+
+def test_cli_train_fnn_in_several_worlds(tmp_path, capsys):
+    out = tmp_path / "two"
+    args = ["train-fnn", "--world", "train", "--world", "train_cross", "--particles", "3", "--generations", "1"]
+    small = ["--steps", "20", "--verify-steps", "20", "--quiet", "--out", str(out)]
+    assert main([*args, *small]) == 0
+    assert "FNN in 'train+train_cross'" in capsys.readouterr().out
+    meta = json.loads((out / "bundle" / "model.json").read_text())["metadata"]
+    assert [w["name"] if isinstance(w, dict) else w for w in meta["trained_in_worlds"]] == ["train", "train_cross"]
+    assert main([*args, "--workers", "2", "--steps", "20", "--out", str(tmp_path / "dask")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "--world" in err and "one world" in err
+    assert not (tmp_path / "dask" / "bundle").exists()
