@@ -257,8 +257,9 @@ TRUTH_NOTE = (
     "Mass: share of the relevance inside the mask; rank: share of the |mask| most relevant pixels inside it; "
     "pointing: whether the most relevant pixel is inside (ties counted in expectation, so the uniform map "
     "scores the mask's share of the pixels on all three). Mean ± standard deviation over the (frame, masked "
-    "sector) pairs ('pairs': how many; a map with no relevance at all on a frame is left out there). rho: Spearman rank correlation of the maps with those of the same network with every "
-    "layer re-initialised ({rand_frames} frames; flagged above {threshold}). A few frames only: the table on "
+    "sector) pairs ('pairs': how many; a map with no relevance at all on a frame is left out there). rho: "
+    "Spearman rank correlation of the maps with those of the same network with every layer re-initialised "
+    "({rand_frames} frames; flagged above {threshold}). A few frames only: the table on "
     "200 + 200 frames is benchmarks/saliency_groundtruth.py's."
 )
 
@@ -318,57 +319,28 @@ def trust_sentence(rows: Sequence[Mapping[str, Any]], random_mass: float, chance
     return f"{text}: {verdict}."
 
 
-def truth_section(data: Mapping[str, Any], n_sky: int, assets: dict[str, Any], tmp: Path) -> dict[str, Any]:
-    """The ground-truth check of the saliency methods: table (method x metric beside the random and
-    uniform maps), one sentence per method, the figure of maps under mask outlines and the
-    randomisation curves, from :func:`xfuzzy.explain.trust.truth_data`'s dict."""
-    threshold = data["flag_threshold"]
-    base = data["baselines"]
-    random_mass = base["random"]["face"]["mass"]["mean"]
-    chance = data["mask_share"]
+def _truth_rows(data: Mapping[str, Any]) -> list[list[str]]:
+    """The table's rows: one per CNN, method and head, then the random and the uniform map."""
+    threshold, base = data["flag_threshold"], data["baselines"]
     rows: list[list[str]] = []
     for r in data["rows"]:
         sc = r["scores"]
+        ratio = "n/a" if not np.isfinite(r["mass_ratio"]) else f"{r['mass_ratio']:.1f}x"
+        metrics = [_cell(sc["face"][m]) for m in ("mass", "rank", "pointing")] + [_cell(sc["foot"]["mass"])]
         rows.append(
-            [
-                r["cnn"],
-                r["method"],
-                r["head"],
-                *(_cell(sc["face"][m]) for m in ("mass", "rank", "pointing")),
-                _cell(sc["foot"]["mass"]),
-                "n/a" if not np.isfinite(r["mass_ratio"]) else f"{r['mass_ratio']:.1f}x",
-                _rho(r, threshold),
-                str(sc["face"]["mass"]["n"]),
-            ]
+            [r["cnn"], r["method"], r["head"], *metrics, ratio, _rho(r, threshold), str(sc["face"]["mass"]["n"])]
         )
     for b in ("random", "uniform"):
         sc = base[b]
-        rows.append(
-            [
-                "-",
-                f"{b} map",
-                "-",
-                *(_cell(sc["face"][m]) for m in ("mass", "rank", "pointing")),
-                _cell(sc["foot"]["mass"]),
-                "1.0x" if b == "random" else "",
-                "",
-                str(sc["face"]["mass"]["n"]),
-            ]
-        )
-    groups: dict[tuple[str, str], list[Mapping[str, Any]]] = {}
-    for r in data["rows"]:
-        groups.setdefault((r["cnn"], r["method"]), []).append(r)
-    sentences = [
-        {"method": m, "cnn": c, "text": trust_sentence(g, random_mass, chance, threshold)}
-        for (c, m), g in groups.items()
-    ]
-    warnings = [
-        f"{r['title']} ({r['cnn']} CNN, {r['head']} head): its maps keep a rank correlation of "
-        f"{r['randomisation']['final']:.2f} (above {threshold}) with a fully randomised network: they do not "
-        "depend on what the network learnt."
-        for r in data["rows"]
-        if r.get("randomisation") and r["randomisation"]["flagged"]
-    ]
+        metrics = [_cell(sc["face"][m]) for m in ("mass", "rank", "pointing")] + [_cell(sc["foot"]["mass"])]
+        ratio = "1.0x" if b == "random" else ""
+        rows.append(["-", f"{b} map", "-", *metrics, ratio, "", str(sc["face"]["mass"]["n"])])
+    return rows
+
+
+def _truth_figures(data: Mapping[str, Any], n_sky: int, assets: dict[str, Any], tmp: Path) -> list[dict[str, str]]:
+    """The maps under the masks' outlines (one figure per CNN) and the randomisation curves."""
+    threshold = data["flag_threshold"]
     figures = []
     for fig in data["figures"]:
         path = tmp / f"truth_{fig['cnn']}.png"
@@ -384,31 +356,49 @@ def truth_section(data: Mapping[str, Any], n_sky: int, assets: dict[str, Any], t
             title=f"{fig['cnn']} CNN: |attribution| of the named sector; wall face solid, foot band dashed",
         )
         assets[path.name] = path
-        figures.append(
-            {
-                "file": path.name,
-                "caption": f"{fig['cnn']} CNN: each method's map of one in-range sector per frame, under the "
-                "outlines of that sector's ground-truth evidence (wall face solid, foot band dashed)",
-            }
+        caption = (
+            f"{fig['cnn']} CNN: each method's map of one in-range sector per frame, under the outlines of that "
+            "sector's ground-truth evidence (wall face solid, foot band dashed)"
         )
+        figures.append({"file": path.name, "caption": caption})
     panels: dict[str, dict[str, tuple[list[float], list[float]]]] = {}
     for r in data["rows"]:
-        rand = r.get("randomisation")
-        if rand:
+        if r.get("randomisation"):
+            rand = r["randomisation"]
             panels.setdefault(f"{r['cnn']} CNN, {r['head']} head", {})[r["method"]] = (rand["mean"], rand["std"])
     if panels:
         path = tmp / "randomisation.png"
         randomisation_figure(data["steps"], panels, threshold, path)
         assets[path.name] = path
-        figures.append(
-            {
-                "file": path.name,
-                "caption": "model-parameter randomisation test (Adebayo et al. 2018): rank correlation of each "
-                "method's maps with the trained network's as the layers are re-initialised from the top; a "
-                f"method whose maps stay above {threshold} (dashed) with every layer random shows the image, "
-                "not the network",
-            }
+        caption = (
+            "model-parameter randomisation test (Adebayo et al. 2018): rank correlation of each method's maps "
+            "with the trained network's as the layers are re-initialised from the top; a method whose maps stay "
+            f"above {threshold} (dashed) with every layer random shows the image, not the network"
         )
+        figures.append({"file": path.name, "caption": caption})
+    return figures
+
+
+def truth_section(data: Mapping[str, Any], n_sky: int, assets: dict[str, Any], tmp: Path) -> dict[str, Any]:
+    """The ground-truth check of the saliency methods: table (method x metric beside the random and
+    uniform maps), one sentence per method, the figure of maps under mask outlines and the
+    randomisation curves, from :func:`xfuzzy.explain.trust.truth_data`'s dict."""
+    threshold = data["flag_threshold"]
+    random_mass = data["baselines"]["random"]["face"]["mass"]["mean"]
+    groups: dict[tuple[str, str], list[Mapping[str, Any]]] = {}
+    for r in data["rows"]:
+        groups.setdefault((r["cnn"], r["method"]), []).append(r)
+    sentences = [
+        {"method": m, "cnn": c, "text": trust_sentence(g, random_mass, data["mask_share"], threshold)}
+        for (c, m), g in groups.items()
+    ]
+    warnings = [
+        f"{r['title']} ({r['cnn']} CNN, {r['head']} head): its maps keep a rank correlation of "
+        f"{r['randomisation']['final']:.2f} (above {threshold}) with a fully randomised network: they do not "
+        "depend on what the network learnt."
+        for r in data["rows"]
+        if r.get("randomisation") and r["randomisation"]["flagged"]
+    ]
     note = TRUTH_NOTE.format(
         frames=data["frames"],
         world=data["world"],
@@ -420,8 +410,8 @@ def truth_section(data: Mapping[str, Any], n_sky: int, assets: dict[str, Any], t
     return {
         "note": note,
         "header": TRUTH_HEADER,
-        "rows": rows,
+        "rows": _truth_rows(data),
         "sentences": sentences,
         "warnings": warnings,
-        "figures": figures,
+        "figures": _truth_figures(data, n_sky, assets, tmp),
     }

@@ -206,29 +206,9 @@ class CNNAttribution(CNNExplainer):
 
             params.update(n_steps=ig_steps, baseline="black", channels="sum")
         elif method == "gradientshap":
-            shap = GradientShap(forward)
-            gen = torch.Generator().manual_seed(seed)
-            noise = torch.rand(max(shap_baselines - 2, 0), *x.shape[1:], generator=gen)
-            base = torch.cat([torch.zeros(1, *x.shape[1:]), torch.ones(1, *x.shape[1:]), noise])
-            base = base.to(dtype=x.dtype, device=x.device)
-            if x.is_contiguous(memory_format=torch.channels_last):  # the points between keep x's layout
-                base = base.contiguous(memory_format=torch.channels_last)
-            devices = [x.device.index or 0] if x.device.type == "cuda" else []
-
-            def compute(k: int) -> torch.Tensor:
-                # Captum draws the baselines with torch and the points between baseline and input with
-                # numpy's global generator: both seeded here, both left as they were
-                state = np.random.get_state()  # noqa: NPY002 (the global generator Captum draws from)
-                try:
-                    with torch.random.fork_rng(devices=devices):
-                        torch.manual_seed(seed)
-                        np.random.seed(seed)  # noqa: NPY002
-                        a = shap.attribute(x, baselines=base, n_samples=shap_samples, stdevs=SHAP_STDEV, target=k)
-                finally:
-                    np.random.set_state(state)  # noqa: NPY002
-                return a.sum(dim=1)
-
-            params.update(n_samples=shap_samples, baselines=len(base), stdevs=SHAP_STDEV, seed=seed, channels="sum")
+            compute = _gradientshap(forward, x, seed, shap_samples, shap_baselines)
+            params.update(n_samples=shap_samples, baselines=shap_baselines, stdevs=SHAP_STDEV, seed=seed)
+            params["channels"] = "sum"
         else:
             cam = LayerGradCam(smoothgrad_forward(self.model, head, in_range=True), last_conv_layer(self.model))
             size = (x.shape[2], x.shape[3])
@@ -252,6 +232,35 @@ class CNNAttribution(CNNExplainer):
             params=params,
             quantity=QUANTITIES[(method, head)],
         )
+
+
+def _gradientshap(
+    forward: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, seed: int, samples: int, n_baselines: int
+) -> Callable[[int], torch.Tensor]:
+    """GradientShap of one target (channels summed), against black, white and ``n_baselines - 2`` noise images."""
+    shap = GradientShap(forward)
+    gen = torch.Generator().manual_seed(seed)
+    noise = torch.rand(max(n_baselines - 2, 0), *x.shape[1:], generator=gen)
+    base = torch.cat([torch.zeros(1, *x.shape[1:]), torch.ones(1, *x.shape[1:]), noise])
+    base = base.to(dtype=x.dtype, device=x.device)
+    if x.is_contiguous(memory_format=torch.channels_last):  # the points between keep x's layout
+        base = base.contiguous(memory_format=torch.channels_last)
+    devices = [x.device.index or 0] if x.device.type == "cuda" else []
+
+    def compute(k: int) -> torch.Tensor:
+        # Captum draws the baselines with torch and the points between baseline and input with numpy's
+        # global generator: both seeded here, both left as they were
+        state = np.random.get_state()  # noqa: NPY002 (the global generator Captum draws from)
+        try:
+            with torch.random.fork_rng(devices=devices):
+                torch.manual_seed(seed)
+                np.random.seed(seed)  # noqa: NPY002
+                a = shap.attribute(x, baselines=base, n_samples=samples, stdevs=SHAP_STDEV, target=k)
+        finally:
+            np.random.set_state(state)  # noqa: NPY002
+        return a.sum(dim=1)
+
+    return compute
 
 
 def channels_last_copy(model: DistanceCNN) -> DistanceCNN:

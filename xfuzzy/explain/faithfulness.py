@@ -55,9 +55,8 @@ from xfuzzy.explain.saliency import (
 from xfuzzy.vision.models import DistanceCNN
 
 FloatArray = NDArray[np.float64]
-#: Methods of :mod:`xfuzzy.explain.attribution` whose maps the deletion and infidelity checks accept
-#: (sensitivity_max is for the paper's two).
-_GRADIENT_METHODS = ("saliency", "ig", "gradientshap", "gradcam")
+#: Methods whose maps deletion and infidelity accept (sensitivity_max: the paper's two only).
+_METHODS = ("occlusion", "smoothgrad", "saliency", "ig", "gradientshap", "gradcam")
 #: g(images, reference) -> (B,): the function a map explains; reference is (B, 4) regression outputs.
 ExplainedFunction = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
@@ -75,9 +74,8 @@ def explained_function(model: DistanceCNN, maps: SaliencyMaps, output: int) -> E
         maps: occlusion or SmoothGrad maps of the CNN.
         output: index into ``maps.outputs``.
     """
-    known = ("occlusion", "smoothgrad", *_GRADIENT_METHODS)
-    if maps.head not in ("regression", "classification") or maps.method not in known:
-        raise ValueError(f"maps: expected CNN maps of {', '.join(known)}, got {maps.method}/{maps.head}")
+    if maps.head not in ("regression", "classification") or maps.method not in _METHODS:
+        raise ValueError(f"maps: expected CNN maps of {', '.join(_METHODS)}, got {maps.method}/{maps.head}")
     name = maps.outputs[output]
     targets = list(maps.params["targets"])
     if maps.method == "occlusion":
@@ -86,8 +84,7 @@ def explained_function(model: DistanceCNN, maps: SaliencyMaps, output: int) -> E
             return lambda x, ref: occluded(x, ref)[:, targets].mean(dim=1)
         k = targets[output]
         return lambda x, ref: occluded(x, ref)[:, k]
-    # SmoothGrad and the gradient methods explain the same function; Grad-CAM the in-range probability
-    smooth = smoothgrad_forward(model, maps.head, in_range=maps.method == "gradcam" and maps.head == "classification")
+    smooth = smoothgrad_forward(model, maps.head, in_range=maps.method == "gradcam")  # Grad-CAM: in-range p
     k = targets[output]
     return lambda x, ref: smooth(x)[:, k]
 

@@ -86,6 +86,57 @@ def figure_picks(has_mask: np.ndarray, count: int) -> list[tuple[int, int]]:
     return picks
 
 
+def _rows(
+    name: str,
+    maps: Mapping[str, Mapping[str, SaliencyMaps]],
+    masks: Mapping[str, np.ndarray],
+    rand: Mapping[str, Any],
+    random_mass: float,
+) -> list[dict[str, Any]]:
+    """One row per method and head of one CNN: its scores against the masks and its randomisation curve."""
+    rows = []
+    for m, heads in maps.items():
+        for head, sm in heads.items():
+            scores = {kind: _summaries(sector_scores(sm, masks[kind], masks["has_mask"])) for kind in KINDS}
+            mass = scores["face"]["mass"]["mean"]
+            rows.append(
+                {
+                    "cnn": name,
+                    "method": m,
+                    "title": METHODS[m].title,
+                    "signed": METHODS[m].signed,
+                    "head": head,
+                    "scores": scores,
+                    "mass_ratio": mass / random_mass if random_mass > 0 else float("nan"),
+                    "randomisation": rand.get(m, {}).get(head),
+                }
+            )
+    return rows
+
+
+def _figure(
+    name: str,
+    maps: Mapping[str, Mapping[str, SaliencyMaps]],
+    masks: Mapping[str, np.ndarray],
+    images: np.ndarray,
+    picks: Sequence[tuple[int, int]],
+) -> dict[str, Any]:
+    """The figure data of one CNN: the picked frames, their sector's masks and every map's relevance."""
+    columns = []
+    for m, heads in maps.items():
+        for head, sm in heads.items():
+            rel = np.stack([np.abs(sm.attributions[i, sm.output_index(SECTORS[k])]) for i, k in picks])
+            columns.append((m, head, rel))
+    return {
+        "cnn": name,
+        "picks": [(i, SECTORS[k]) for i, k in picks],
+        "images": images[[i for i, _ in picks]],
+        "face": np.stack([masks["face"][i, k] for i, k in picks]),
+        "foot": np.stack([masks["foot"][i, k] for i, k in picks]),
+        "columns": columns,
+    }
+
+
 def truth_data(
     nets: Mapping[str, DistanceCNN],
     images: np.ndarray,
@@ -142,36 +193,9 @@ def truth_data(
             rr = randomisation_test(net, images[rand_index], chosen, sky_rows=sky, seed=seed, reference=reference)
             steps = list(rr.steps)
             rand = rr.to_dict()["methods"]
-        columns = []
-        for m in chosen:
-            for head, sm in maps[m].items():
-                scores = {kind: _summaries(sector_scores(sm, masks[kind], has)) for kind in KINDS}
-                mass = scores["face"]["mass"]["mean"]
-                rows.append(
-                    {
-                        "cnn": name,
-                        "method": m,
-                        "title": METHODS[m].title,
-                        "signed": METHODS[m].signed,
-                        "head": head,
-                        "scores": scores,
-                        "mass_ratio": mass / random_mass if random_mass > 0 else float("nan"),
-                        "randomisation": rand.get(m, {}).get(head),
-                    }
-                )
-                rel = np.stack([np.abs(sm.attributions[i, sm.output_index(SECTORS[k])]) for i, k in picks])
-                columns.append((m, head, rel.reshape(len(picks), *sm.maps.shape[-2:])))
+        rows += _rows(name, maps, masks, rand, random_mass)
         if picks:
-            figures.append(
-                {
-                    "cnn": name,
-                    "picks": [(i, SECTORS[k]) for i, k in picks],
-                    "images": images[[i for i, _ in picks]],
-                    "face": np.stack([masks["face"][i, k] for i, k in picks]),
-                    "foot": np.stack([masks["foot"][i, k] for i, k in picks]),
-                    "columns": columns,
-                }
-            )
+            figures.append(_figure(name, maps, masks, images, picks))
     return {
         "frames": len(images),
         "world": world.name,
