@@ -35,6 +35,8 @@ SWEEP = ["--seeds", "0", "--particles", "2", "--generations", "1", "--steps", "5
 TRAIN = ["--particles", "2", "--generations", "1", "--steps", "5", "--verify-steps", "5", "--starts", "1"]
 #: Verbs that read no bundle (they make data sets, CNN bundles or a whole run from scratch).
 NO_BUNDLE_VERBS = {"demo"}
+#: Verbs that serve until stopped: tests/explore/test_cli.py runs them on every kind of bundle in a fresh process.
+SERVING_VERBS = {"explore"}
 #: A tiny collection (60 frames: enough episodes for the three splits).
 COLLECT = ["--n", "60", "--robots", "8", "--episode-steps", "40", "--quiet"]
 
@@ -173,7 +175,7 @@ def test_every_verb_that_reads_a_bundle_is_in_the_matrix() -> None:
     sub = next(a for a in parser._actions if a.dest == "command")
     verbs = set(sub.choices)  # type: ignore[arg-type]
     covered = {name.split()[0] for name in VERBS}
-    assert verbs == covered | NO_BUNDLE_VERBS
+    assert verbs == covered | NO_BUNDLE_VERBS | SERVING_VERBS
     for verb, p in sub.choices.items():  # type: ignore[union-attr]
         options = {o for a in p._actions for o in a.option_strings}
         for option in ("--init", "--cnn", "--controller"):
