@@ -106,6 +106,10 @@ def _torch_settings(threads: int | None) -> Iterator[None]:
         torch.set_num_threads(was_threads)
 
 
+#: The colour augmentation of ``CNNTrainConfig.color_augment`` (recorded in the metrics, applied per batch).
+AUGMENT: Final = ColorAugment()
+
+
 def _epoch_generator(seed: int, epoch: int, stream: int = 3) -> torch.Generator:
     """The generator of one epoch's batch order (stream 3) or colour augmentation (stream 4)."""
     s = int(np.random.SeedSequence(seed, spawn_key=(stream, epoch)).generate_state(1, np.uint64)[0]) >> 1
@@ -236,7 +240,7 @@ def _net_config(data: Dataset, c: CNNTrainConfig, init: DistanceCNN | None) -> t
         "optimizer": "Adam",
         "dataset_sha256": data.manifest.get("content_sha256"),  # the data itself, wherever it lies
         "initialised_from": None if init is None else _weights_sha256(init),
-        "color_augment": ColorAugment().to_dict() if c.color_augment else None,
+        "color_augment": AUGMENT.to_dict() if c.color_augment else None,
     }
     if init is None:
         return cfg, settings
@@ -308,7 +312,7 @@ class _Run:
             idx = np.sort(order[s : s + c.batch_size])  # sorted: faster gathers, same batch
             x = batch_images(data.images[idx], c.channels_last)  # (B, 3, H, W) in [0, 1]
             if colors is not None:
-                x = color_augment(x, colors, ColorAugment())
+                x = color_augment(x, colors, AUGMENT)
                 x = x.contiguous(memory_format=torch.channels_last) if c.channels_last else x.contiguous()
             reg, logits = net(x)
             distances, in_range = torch.from_numpy(data.distances[idx]), torch.from_numpy(data.in_range[idx])
