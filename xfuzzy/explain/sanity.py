@@ -2,7 +2,7 @@
 
 The trained CNN's layers are re-initialised top-down and cumulatively (the heads, then the dense
 layer, then the convolutions from the last to the first), with the network's own initial scheme
-(Kaiming-uniform weights, uniform biases, as :meth:`DistanceCNN.reset_parameters`) from a seeded
+(Glorot-uniform weights, zero biases: :func:`xfuzzy.vision.models.init_layer`) from a seeded
 generator. After each step every method's maps are computed again on the same frames and compared
 with the trained network's by the Spearman rank correlation of the pixel relevances (absolute
 attributions, the excluded sky rows left out), per frame and sector. A method whose maps keep a high
@@ -17,7 +17,6 @@ show the image (edges, the wall), not the model.
 from __future__ import annotations
 
 import copy
-import math
 import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -31,7 +30,7 @@ from scipy.stats import rankdata
 from xfuzzy.explain.attribution import DEFAULT_METHODS, explain_methods, parse_methods
 from xfuzzy.explain.groundtruth import SECTORS, relevance
 from xfuzzy.explain.maps import SaliencyMaps
-from xfuzzy.vision.models import DistanceCNN
+from xfuzzy.vision.models import DistanceCNN, init_layer
 
 #: Correlation with the fully randomised network above which a method is flagged.
 FLAG_CORRELATION: float = 0.5
@@ -54,17 +53,8 @@ def cascade(model: DistanceCNN) -> list[tuple[str, list[torch.nn.Module]]]:
 
 
 def reinitialise(module: torch.nn.Module, generator: torch.Generator) -> None:
-    """Draw fresh weights for a Conv2d or Linear with the scheme of :meth:`DistanceCNN.reset_parameters`."""
-    with torch.no_grad():
-        w = module.weight
-        assert isinstance(w, torch.Tensor)
-        fresh = torch.empty(w.shape, dtype=torch.float32)
-        torch.nn.init.kaiming_uniform_(fresh, a=math.sqrt(5), generator=generator)
-        w.copy_(fresh.to(w))
-        b = getattr(module, "bias", None)
-        if isinstance(b, torch.Tensor):
-            bound = 1 / math.sqrt(w[0].numel())
-            b.copy_(torch.empty(b.shape).uniform_(-bound, bound, generator=generator).to(b))
+    """Draw fresh weights for a Conv2d or Linear with the network's own scheme (:func:`init_layer`)."""
+    init_layer(module, generator)
 
 
 def spearman_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:

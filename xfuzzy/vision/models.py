@@ -13,15 +13,17 @@ The two heads are exposed separately (:meth:`DistanceCNN.forward` returns both, 
 need each on its own); :func:`combine_eq9` and :meth:`DistanceCNN.distances` give the combined
 output of eq. 9 that the fuzzy controller reads.
 
-Parameters are initialised from an explicit ``torch.Generator`` (PyTorch's default scheme for
-``Conv2d`` and ``Linear``), never from torch's global random state: the layers are built on the
-``meta`` device and materialised afterwards, so constructing a network does not even advance the
-global generator.
+Parameters are initialised from an explicit ``torch.Generator`` with Keras' default scheme, the
+framework of the paper's network (Glorot-uniform weights, zero biases: :func:`init_layer`), never
+from torch's global random state: the layers are built on the ``meta`` device and materialised
+afterwards, so constructing a network does not even advance the global generator. PyTorch's own
+default (Kaiming-uniform with a = sqrt 5, a variance of 1 / (3 fan_in)) shrinks the signal through
+the five ReLU layers; with it the network sat at the class prior for the first 2-3 epochs of every
+demo run and for all 6 epochs of a 4k-frame run, where Glorot left the plateau in epoch 3.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
@@ -106,15 +108,10 @@ class DistanceCNN(nn.Module):
         self.reset_parameters(generator if generator is not None else torch.Generator().manual_seed(0))
 
     def reset_parameters(self, generator: torch.Generator) -> None:
-        """Draw fresh weights with PyTorch's default Conv2d/Linear scheme from ``generator``."""
-        with torch.no_grad():
-            for m in self.modules():
-                if isinstance(m, nn.Conv2d | nn.Linear):
-                    nn.init.kaiming_uniform_(m.weight, a=math.sqrt(5), generator=generator)
-                    fan_in = m.weight[0].numel()
-                    bound = 1 / math.sqrt(fan_in)
-                    if m.bias is not None:
-                        nn.init.uniform_(m.bias, -bound, bound, generator=generator)
+        """Draw fresh weights for every layer with :func:`init_layer` from ``generator``."""
+        for m in self.modules():
+            if isinstance(m, nn.Conv2d | nn.Linear):
+                init_layer(m, generator)
 
     def channels_last(self, enabled: bool = True) -> DistanceCNN:
         """Store the convolution weights channels-last (or back to contiguous) in place; return self.
@@ -145,6 +142,26 @@ class DistanceCNN(nn.Module):
         """The combined output of eq. 9, (B, 4) metres, the sentinel where out of range."""
         regression, logits = self(images)
         return combine_eq9(regression, logits, self.cfg)
+
+
+def init_layer(layer: nn.Module, generator: torch.Generator) -> None:
+    """Keras' default initialisation of a Conv2d or Linear, in place: Glorot-uniform weights (the
+    bound sqrt(6 / (fan_in + fan_out))) drawn from ``generator``, zero biases.
+
+    >>> lin = nn.Linear(6, 2)
+    >>> init_layer(lin, torch.Generator().manual_seed(0))
+    >>> bool(lin.weight.abs().max() <= 0.5 * 2 ** 0.5), lin.bias.tolist()
+    (True, [0.0, 0.0])
+    """
+    with torch.no_grad():
+        w = layer.weight
+        assert isinstance(w, torch.Tensor)
+        fresh = torch.empty(w.shape, dtype=torch.float32)
+        nn.init.xavier_uniform_(fresh, generator=generator)
+        w.copy_(fresh.to(w))
+        b = getattr(layer, "bias", None)
+        if isinstance(b, torch.Tensor):
+            b.zero_()
 
 
 def combine_eq9(regression: torch.Tensor, logits: torch.Tensor | None, cfg: CNNConfig) -> torch.Tensor:

@@ -32,6 +32,8 @@ def net() -> DistanceCNN:
     with torch.no_grad():
         for p in net.parameters():
             p.mul_(2.0)
+        net.classifier.weight.mul_(0.1)  # the biases below decide each sector's branch
+        net.regression.weight.mul_(0.2)  # and keep the in-range distances inside (0, 3)
         net.classifier.bias.copy_(torch.tensor([6.0, -6.0, 6.0, -6.0], dtype=torch.float64))
         net.regression.bias.copy_(torch.tensor([1.2, 1.0, 1.5, 1.3], dtype=torch.float64))
     return net

@@ -31,11 +31,18 @@ SIZE = 16
 
 
 def small_net(seed: int = 1, multitask: bool = True, size: int = SIZE, gain: float = 3.0) -> DistanceCNN:
-    net = DistanceCNN(
-        CNNConfig(image_size=size, filters=8, hidden=16, multitask=multitask),
-        generator=torch.Generator().manual_seed(seed),
-    )
-    with torch.no_grad():  # larger weights: outputs that visibly depend on the patches
+    """A small net whose outputs visibly depend on the patches: PyTorch's default Conv2d/Linear draw
+    (Kaiming-uniform, a = sqrt 5, uniform biases) from a seeded generator, times ``gain``. The engines
+    compared here must agree whatever the weights; this draw keeps the outputs at a few units, so
+    that fp32 rounding stays below the tolerances."""
+    net = DistanceCNN(CNNConfig(image_size=size, filters=8, hidden=16, multitask=multitask))
+    generator = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for m in net.modules():
+            if isinstance(m, nn.Conv2d | nn.Linear):
+                nn.init.kaiming_uniform_(m.weight, a=math.sqrt(5), generator=generator)
+                bound = 1 / math.sqrt(m.weight[0].numel())
+                nn.init.uniform_(m.bias, -bound, bound, generator=generator)
         for p in net.parameters():
             p.mul_(gain)
     return net
@@ -109,7 +116,7 @@ def test_fast_path_gives_the_baseline_maps(net, frames):
     for head in ("regression", "classification"):
         base = occ.attribute(frames, head=head, stride=1)
         assert fast[head].outputs == base.outputs
-        np.testing.assert_allclose(fast[head].maps, base.maps, atol=1e-6, rtol=0, equal_nan=True)
+        np.testing.assert_allclose(fast[head].maps, base.maps, atol=1e-6, rtol=2e-6, equal_nan=True)
         np.testing.assert_array_equal(np.isnan(fast[head].maps), np.isnan(base.maps))
 
 

@@ -64,10 +64,16 @@ def test_initialisation_is_seeded_and_leaves_the_global_generator_alone() -> Non
     assert torch.equal(before, torch.random.get_rng_state())
     for (k, va), vb, vc in zip(a.state_dict().items(), b.state_dict().values(), c.state_dict().values(), strict=True):
         assert torch.equal(va, vb), k
-        assert not torch.equal(va, vc), k
-    # PyTorch's default scheme: weights within the kaiming-uniform(a=sqrt 5) bound 1/sqrt(fan_in)
-    w = a.trunk[0].weight
-    assert float(w.detach().abs().max()) <= 1 / (3 * 16) ** 0.5
+        assert k.endswith(".bias") or not torch.equal(va, vc), k  # biases start at zero
+    # Keras' default (the paper's framework): Glorot-uniform weights, bound sqrt(6 / (fan_in + fan_out)), zero biases
+    layers = ((a.trunk[0], 3 * 16, 64 * 16), (a.trunk[2], 64 * 16, 64 * 16), (a.regression, 256, 4))
+    for layer, fan_in, fan_out in layers:
+        w = layer.weight.detach()
+        bound = (6 / (fan_in + fan_out)) ** 0.5
+        assert float(w.abs().max()) <= bound
+        assert float(w.abs().max()) > 0.9 * bound  # uniform over the whole range, not a narrower scheme
+        assert abs(float(w.var()) - bound**2 / 3) < 0.1 * bound**2 / 3
+        assert not layer.bias.detach().any()
 
 
 def test_eq9_combination() -> None:
