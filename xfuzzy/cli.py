@@ -172,9 +172,15 @@ def _evaluate_parser(sub: Any) -> None:
 def _demo_parser(sub: Any) -> None:
     p = sub.add_parser("demo", help="the whole pipeline on small defaults, ending in an HTML report")
     _common(p, "runs/demo")
-    p.add_argument("--preset", default="default", help="quick (about 2 min), default (about 10 min) or paper")
+    p.add_argument(
+        "--preset",
+        default="default",
+        help="quick (about 2 min), default (10-15 min), full (the hybrid's budget equal to the baseline's, "
+        "about 30 min) or paper",
+    )
     p.add_argument("--quick", dest="preset", action="store_const", const="quick", help="same as --preset quick")
     p.add_argument("--paper", dest="preset", action="store_const", const="paper", help="same as --preset paper")
+    p.add_argument("--full", dest="preset", action="store_const", const="full", help="same as --preset full")
     p.add_argument(
         "--hybrid-from-baseline",
         action="store_true",

@@ -131,3 +131,16 @@ def test_explain_refuses_pickles_and_strangers(demo, tmp_path, capsys):
     assert main(["explain", str(evil), "--out", str(tmp_path / "r")]) == 2
     assert "pickle" in capsys.readouterr().err
     assert main(["explain", str(tmp_path), "--out", str(tmp_path / "r2")]) == 2
+
+
+def test_the_full_preset_is_the_default_with_the_baselines_budget_for_the_hybrid() -> None:
+    from dataclasses import asdict
+
+    from xfuzzy.cli import build_parser
+
+    full, default = PRESETS["full"], PRESETS["default"]
+    assert full.hybrid == full.baseline == default.baseline
+    assert full.cnn_epochs > default.cnn_epochs and full.aggregate_epochs > default.aggregate_epochs
+    changed = {k for k, v in asdict(full).items() if asdict(default)[k] != v}
+    assert changed == {"name", "hybrid", "cnn_epochs", "aggregate_epochs"}  # what README's "full" row says
+    assert build_parser().parse_args(["demo", "--full"]).preset == "full"
