@@ -36,7 +36,9 @@ CNN_HEADER = [
     "world",
     "steps",
     "agreement S1..S4",
+    "disagreements at a far wall S1..S4",
     "in-range MAE S1..S4 (m)",
+    "what the rules read: MAE S1..S4 (m)",
     "test split: agreement; MAE",
 ]
 NOTE = (
@@ -47,7 +49,9 @@ NOTE = (
 )
 CNN_NOTE = (
     "The CNN measured on the frames its own controller produced (the distribution that decides), "
-    "beside its offline test split: in/out-of-range agreement with the lidar and in-range MAE per sector."
+    "beside its offline test split: in/out-of-range agreement with the lidar and in-range MAE per sector. "
+    "A far wall is one the lidar reads within 1 m of its range; what the rules read is min(reading, range), "
+    "the input of the default saturate mode, so a wall at 2.6 m called out of range costs 0.4 m there."
 )
 
 
@@ -100,7 +104,9 @@ def cnn_row(m: Mapping[str, Any]) -> list[str] | None:
         m["world"],
         str(p["steps"]),
         _nums(p["agreement"]),
+        _nums(p.get("far_disagreements", [None] * 4), 2),
         _nums(p["in_range_mae"]),
+        _nums(p.get("saturated_mae", [None] * 4)),
         (_nums(off["agreement"]) + "; " + _nums(off["in_range_mae"])) if off else "-",
     ]
 

@@ -46,9 +46,10 @@ def on_policy_markdown(evaluations: Sequence[Mapping[str, Any]]) -> str:
     """The CNN on the frames its own controller produced, per world and sector, beside its test split and,
     after data aggregation, beside the CNN before it measured on the same frames (every 4th step)."""
     lines = [
-        "| controller | world | steps | in/out agreement S1..S4 | in-range MAE S1..S4 (m) | "
-        "test split: agreement; MAE (m) | before aggregation, same frames: agreement; MAE (m) |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "| controller | world | steps | in/out agreement S1..S4 | disagreements at a far wall (2-3 m) S1..S4 | "
+        "in-range MAE S1..S4 (m) | what the rules read: MAE S1..S4 (m) | test split: agreement; MAE (m) | "
+        "before aggregation, same frames: agreement; MAE (m) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
 
     def nums(values: list[float | None], fmt: str) -> str:
@@ -66,7 +67,8 @@ def on_policy_markdown(evaluations: Sequence[Mapping[str, Any]]) -> str:
         versus = f"{pair(before)} (after: {pair(replay.get('recorded'))})" if before else "-"
         lines.append(
             f"| {m.get('label', m['inputs'])} | {m['world']} | {p['steps']} | {nums(p['agreement'], '.3f')} | "
-            f"{nums(p['in_range_mae'], '.3f')} | {pair(m.get('offline'))} | {versus} |"
+            f"{nums(p.get('far_disagreements', [None] * 4), '.2f')} | {nums(p['in_range_mae'], '.3f')} | "
+            f"{nums(p.get('saturated_mae', [None] * 4), '.3f')} | {pair(m.get('offline'))} | {versus} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -197,11 +197,17 @@ def on_policy_accuracy(estimate: np.ndarray, lidar: np.ndarray, max_range: float
 
     - ``agreement``: share of steps on which the CNN's in/out-of-range call equals the lidar's;
     - ``in_range_mae``: mean |CNN - lidar| (m) over the steps where both say in range;
-    - ``in_range_share``: share of steps on which the lidar has the sector in range.
+    - ``in_range_share``: share of steps on which the lidar has the sector in range;
+    - ``far_disagreements``: share of the disagreements on which the lidar reads the wall in range
+      but within 1 m of ``max_range`` (a far wall; None where there is no disagreement);
+    - ``saturated_mae``: mean |min(CNN, max_range) - min(lidar, max_range)| (m) over every step: the
+      error of what the rules read in the default input mode (``saturate``), where an out-of-range
+      call on a wall at 2.6 m costs 0.4 m, not the sentinel's 7.4.
 
     >>> est = np.array([[0.8, 10.0], [1.0, 2.0]]); lid = np.array([[0.9, 10.0], [1.0, 10.0]])
-    >>> on_policy_accuracy(est, lid, 3.0)["agreement"]
-    [1.0, 0.5]
+    >>> acc = on_policy_accuracy(est, lid, 3.0)
+    >>> acc["agreement"], acc["far_disagreements"], [round(v, 3) for v in acc["saturated_mae"]]
+    ([1.0, 0.5], [None, 0.0], [0.05, 0.5])
     """
     e, t = np.asarray(estimate, dtype=float), np.asarray(lidar, dtype=float)
     e_in, t_in = e < max_range, t < max_range
@@ -211,11 +217,20 @@ def on_policy_accuracy(estimate: np.ndarray, lidar: np.ndarray, max_range: float
         float(np.abs(e[both[:, j], j] - t[both[:, j], j]).mean()) if both[:, j].any() else None
         for j in range(e.shape[1])
     ]
+    differ = e_in != t_in
+    far = t_in & (t >= max_range - 1.0)
+    far_share = [
+        float((differ[:, j] & far[:, j]).sum() / differ[:, j].sum()) if differ[:, j].any() else None
+        for j in range(e.shape[1])
+    ]
+    saturated = np.abs(np.minimum(e, max_range) - np.minimum(t, max_range))
     return {
         "steps": len(e),
         "agreement": [float(v) for v in (e_in == t_in).sum(axis=0) / n],
         "in_range_mae": mae,
         "in_range_share": [float(v) for v in t_in.sum(axis=0) / n],
+        "far_disagreements": far_share,
+        "saturated_mae": [float(v) for v in saturated.sum(axis=0) / n],
     }
 
 

@@ -1,0 +1,82 @@
+"""The CNN on its own controller's frames, per world and sector, over whole-pipeline runs.
+
+    python benchmarks/on_policy_table.py runs/full_s0 runs/full_s1 runs/full_s2
+
+Recomputed from each hybrid evaluation's ``trajectory.json`` (the CNN's eq. 9 output and the lidar at
+every step) with :func:`xfuzzy.control.evaluate.on_policy_accuracy`, checked against the agreement its
+``metrics.json`` recorded (to 0.002: the trajectory is rounded), so runs made before the far-wall and
+saturated figures existed get them too. Per controller and world, mean over the runs: in/out
+agreement, the share of disagreements at a far wall (the lidar in range within 1 m of its range),
+in-range MAE over the test split's, and the MAE of what the saturated rules read.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from xfuzzy.control.evaluate import on_policy_accuracy
+
+MAX_RANGE = 3.0
+
+
+def recompute(folder: Path) -> dict[str, object]:
+    t = json.loads((folder / "trajectory.json").read_text())
+    est = np.concatenate([np.asarray(r["sensor"], float)[: int(r["steps"])] for r in t["runs"]])
+    lid = np.concatenate([np.asarray(r["lidar"], float)[: int(r["steps"])] for r in t["runs"]])
+    got = on_policy_accuracy(est, lid, MAX_RANGE)
+    recorded = json.loads((folder / "metrics.json").read_text())
+    # trajectory.json rounds to 1e-5 m, which moves a reading of 2.999996 m onto the range
+    if not np.allclose(got["agreement"], recorded["on_policy"]["agreement"], atol=2e-3):
+        raise SystemExit(f"{folder}: the trajectory does not give the recorded agreement")
+    got["offline_mae"] = recorded.get("offline", {}).get("in_range_mae")
+    return got
+
+
+def main(runs: list[str]) -> str:
+    rows: dict[tuple[str, str], list[dict]] = {}
+    for run in runs:
+        for folder in sorted(Path(run, "eval").glob("hybrid_*/*")):
+            if (folder / "trajectory.json").exists():
+                rows.setdefault((folder.parent.name, folder.name), []).append(recompute(folder))
+
+    def mean(key: str, rs: list[dict]) -> list[float | None]:
+        cols = list(zip(*(r[key] for r in rs), strict=True))
+        kept = [[v for v in c if v is not None] for c in cols]  # a run without a disagreement has no share
+        return [float(np.mean(c)) if c else None for c in kept]
+
+    def fmt(values: list[float | None], f: str) -> str:
+        return " / ".join("-" if v is None else format(v, f) for v in values)
+
+    out = [
+        f"Over {len(runs)} run(s): {', '.join(runs)} (mean over runs)",
+        "",
+        "| controller | world | agreement S1..S4 | far-wall share of disagreements | in-range MAE / test MAE | "
+        "what the rules read: MAE (m) |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for (label, world), rs in rows.items():
+        ratio = [
+            [
+                None if a is None or b is None else a / b
+                for a, b in zip(r["in_range_mae"], r["offline_mae"], strict=True)
+            ]
+            for r in rs
+            if r["offline_mae"]
+        ]
+        ratio_mean = [None if any(v is None for v in c) else float(np.mean(c)) for c in zip(*ratio, strict=True)]
+        out.append(
+            f"| {label} | {world} | {fmt(mean('agreement', rs), '.3f')} | "
+            f"{fmt(mean('far_disagreements', rs), '.2f')} | "
+            f"{fmt(ratio_mean, '.2f')} | {fmt(mean('saturated_mae', rs), '.3f')} |"
+        )
+    return "\n".join(out) + "\n"
+
+
+if __name__ == "__main__":
+    if len(sys.argv) < 2:
+        raise SystemExit("usage: python benchmarks/on_policy_table.py RUN [RUN ...]")
+    print(main(sys.argv[1:]))
