@@ -150,7 +150,7 @@ def init_layer(layer: nn.Module, generator: torch.Generator) -> None:
 
     >>> lin = nn.Linear(6, 2)
     >>> init_layer(lin, torch.Generator().manual_seed(0))
-    >>> bool(lin.weight.abs().max() <= 0.5 * 2 ** 0.5), lin.bias.tolist()
+    >>> bool(lin.weight.abs().max() <= (6 / (6 + 2)) ** 0.5), lin.bias.tolist()
     (True, [0.0, 0.0])
     """
     with torch.no_grad():
