@@ -1,4 +1,4 @@
-"""Mean and spread over seeds of whole-pipeline runs (`xfuzzy demo --seed S --out DIR`), as a Markdown table.
+"""Mean and spread over seeds of whole-pipeline runs (`xfuzzy demo [--full] --seed S --out DIR`), as a Markdown table.
 
     python benchmarks/seeds_table.py runs/demo runs/demo_s1 runs/demo_s2
 
@@ -19,13 +19,16 @@ import numpy as np
 
 def main(folders: list[str]) -> str:
     tables = [json.loads((Path(f) / "eval" / "table.json").read_text()) for f in folders]
-    seeds = [json.loads((Path(f) / "config.json").read_text())["seed"] for f in folders]
+    configs = [json.loads((Path(f) / "config.json").read_text()) for f in folders]
+    seeds = [c["seed"] for c in configs]
+    presets = sorted({c["preset"]["name"] for c in configs})
     rows: dict[tuple[str, str], list[dict]] = {}
     for table in tables:
         for m in table:
             rows.setdefault((m["label"], m["world"]), []).append(m)
     out = [
-        f"Over seeds {', '.join(map(str, seeds))} of the whole default pipeline (mean +- std; worst seed):",
+        f"Over seeds {', '.join(map(str, seeds))} of the whole {' + '.join(presets)} pipeline "
+        "(mean +- std; worst seed):",
         "",
         "| controller | world | survived, all starts | worst seed | survived, held out | along wall (m) | "
         "coverage 0.1 | swings (worst run) | on-policy agreement (worst sector) |",
