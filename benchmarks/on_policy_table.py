@@ -18,9 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
+from sim2d.config import LidarConfig
 from xfuzzy.control.evaluate import on_policy_accuracy
 
-MAX_RANGE = 3.0
+MAX_RANGE = LidarConfig().max_range
 
 
 def recompute(folder: Path) -> dict[str, object]:
@@ -32,7 +33,10 @@ def recompute(folder: Path) -> dict[str, object]:
     # trajectory.json rounds to 1e-5 m, which moves a reading of 2.999996 m onto the range
     if not np.allclose(got["agreement"], recorded["on_policy"]["agreement"], atol=2e-3):
         raise SystemExit(f"{folder}: the trajectory does not give the recorded agreement")
-    got["offline_mae"] = recorded.get("offline", {}).get("in_range_mae")
+    offline = recorded.get("offline", {}).get("in_range_mae") or [None] * len(got["agreement"])
+    got["mae_ratio"] = [
+        None if a is None or b is None else a / b for a, b in zip(got["in_range_mae"], offline, strict=True)
+    ]
     return got
 
 
@@ -59,19 +63,10 @@ def main(runs: list[str]) -> str:
         "| --- | --- | --- | --- | --- | --- |",
     ]
     for (label, world), rs in rows.items():
-        ratio = [
-            [
-                None if a is None or b is None else a / b
-                for a, b in zip(r["in_range_mae"], r["offline_mae"], strict=True)
-            ]
-            for r in rs
-            if r["offline_mae"]
-        ]
-        ratio_mean = [None if any(v is None for v in c) else float(np.mean(c)) for c in zip(*ratio, strict=True)]
         out.append(
             f"| {label} | {world} | {fmt(mean('agreement', rs), '.3f')} | "
             f"{fmt(mean('far_disagreements', rs), '.2f')} | "
-            f"{fmt(ratio_mean, '.2f')} | {fmt(mean('saturated_mae', rs), '.3f')} |"
+            f"{fmt(mean('mae_ratio', rs), '.2f')} | {fmt(mean('saturated_mae', rs), '.3f')} |"
         )
     return "\n".join(out) + "\n"
 

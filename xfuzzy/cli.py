@@ -176,7 +176,7 @@ def _demo_parser(sub: Any) -> None:
         "--preset",
         default="default",
         help="quick (about 2 min), default (10-15 min), full (the hybrid's budget equal to the baseline's, "
-        "about 30 min) or paper",
+        "about 25 min) or paper",
     )
     p.add_argument("--quick", dest="preset", action="store_const", const="quick", help="same as --preset quick")
     p.add_argument("--paper", dest="preset", action="store_const", const="paper", help="same as --preset paper")

@@ -12,7 +12,7 @@ Presets (measured on a 2-core machine; see the README):
 - ``quick``: tiny everything, about 2 minutes (the tests use it);
 - ``default``: small defaults, about 10 minutes on an AVX-512 CPU, 15 on an AVX2 one;
 - ``full``: the default with the hybrid's FNN budget equal to the baseline's (24 x 24 x 1000 steps)
-  and 12 + 4 CNN epochs instead of 8 + 3, about 30 minutes on an AVX2 CPU;
+  and 12 + 4 CNN epochs instead of 8 + 3, about 25 minutes on an AVX2 CPU;
 - ``paper``: the authors' lab scale (20k images, 50 particles x 200 generations x 2000 steps).
 """
 
@@ -150,7 +150,7 @@ PRESETS = {
 
 # The default with the hybrid's FNN budget equal to the baseline's and 50% more CNN epochs: on the
 # default's 16 x 600-step budget, one seed of three trained a hybrid that lost 6 of 10 unseen_l starts,
-# and the same CNN with this budget kept all 10 (README, "Three seeds").
+# and the same CNN with this budget kept all 10 (README, "`xfuzzy demo --full`").
 PRESETS["full"] = replace(
     PRESETS["default"],
     name="full",

@@ -189,6 +189,10 @@ def evaluate(
     return summary, res
 
 
+#: A far wall: the lidar reads it in range, but within this many metres of its range.
+FAR_WALL_BAND: float = 1.0
+
+
 def on_policy_accuracy(estimate: np.ndarray, lidar: np.ndarray, max_range: float) -> dict[str, Any]:
     """The CNN measured on the frames the controller itself produced, per sector (S1..S4).
 
@@ -199,7 +203,7 @@ def on_policy_accuracy(estimate: np.ndarray, lidar: np.ndarray, max_range: float
     - ``in_range_mae``: mean |CNN - lidar| (m) over the steps where both say in range;
     - ``in_range_share``: share of steps on which the lidar has the sector in range;
     - ``far_disagreements``: share of the disagreements on which the lidar reads the wall in range
-      but within 1 m of ``max_range`` (a far wall; None where there is no disagreement);
+      but within :data:`FAR_WALL_BAND` (1 m) of ``max_range`` (a far wall; None where there is no disagreement);
     - ``saturated_mae``: mean |min(CNN, max_range) - min(lidar, max_range)| (m) over every step: the
       error of what the rules read in the default input mode (``saturate``), where an out-of-range
       call on a wall at 2.6 m costs 0.4 m, not the sentinel's 7.4.
@@ -218,7 +222,7 @@ def on_policy_accuracy(estimate: np.ndarray, lidar: np.ndarray, max_range: float
         for j in range(e.shape[1])
     ]
     differ = e_in != t_in
-    far = t_in & (t >= max_range - 1.0)
+    far = t_in & (t >= max_range - FAR_WALL_BAND)
     far_share = [
         float((differ[:, j] & far[:, j]).sum() / differ[:, j].sum()) if differ[:, j].any() else None
         for j in range(e.shape[1])

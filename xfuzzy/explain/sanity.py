@@ -52,11 +52,6 @@ def cascade(model: DistanceCNN) -> list[tuple[str, list[torch.nn.Module]]]:
     return steps
 
 
-def reinitialise(module: torch.nn.Module, generator: torch.Generator) -> None:
-    """Draw fresh weights for a Conv2d or Linear with the network's own scheme (:func:`init_layer`)."""
-    init_layer(module, generator)
-
-
 def spearman_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Spearman rank correlation of each row pair of (M, P) arrays (average ranks for ties; NaN
     where a row is constant).
@@ -162,7 +157,7 @@ def randomisation_test(
     ]
     for name, modules in cascade(net):
         for mod in modules:
-            reinitialise(mod, gen)
+            init_layer(mod, gen)  # the network's own scheme
         maps = explain_methods(net, images, chosen, sky_rows=sky_rows, seed=seed)
         per_step.append({m: {h: map_correlation(reference[m][h], maps[m][h]) for h in reference[m]} for m in chosen})
         steps.append(name)

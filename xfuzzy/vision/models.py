@@ -18,7 +18,7 @@ framework of the paper's network (Glorot-uniform weights, zero biases: :func:`in
 from torch's global random state: the layers are built on the ``meta`` device and materialised
 afterwards, so constructing a network does not even advance the global generator. PyTorch's own
 default (Kaiming-uniform with a = sqrt 5, a variance of 1 / (3 fan_in)) shrinks the signal through
-the five ReLU layers; with it the network sat at the class prior for the first 2-3 epochs of every
+the five ReLU layers; with it the network sat at the class prior for the first 1-3 epochs of every
 demo run and for all 6 epochs of a 4k-frame run, where Glorot left the plateau in epoch 3.
 """
 

@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from xfuzzy.control.evaluate import on_policy_accuracy
+from xfuzzy.control.evaluate import FAR_WALL_BAND, on_policy_accuracy
 
 SENTINEL = 10.0
 READINGS = st.one_of(st.just(SENTINEL), st.floats(0.0, 2.999, allow_nan=False))
@@ -24,7 +24,7 @@ def by_hand(est: list[list[float]], lid: list[list[float]], max_range: float) ->
                 agree += 1
             else:
                 differ += 1
-                if t_in and t >= max_range - 1.0:
+                if t_in and t >= max_range - FAR_WALL_BAND:
                     far += 1
             if e_in and t_in:
                 both.append(abs(e - t))
