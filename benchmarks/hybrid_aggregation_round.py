@@ -1,0 +1,72 @@
+"""A second data-aggregation round driven by a run's multi-task hybrid, its rules kept.
+
+    python benchmarks/hybrid_aggregation_round.py runs/full_s1 --seed 1 --out /tmp/round2
+
+Collects 4k frames in both training worlds with the hybrid driving 60% of the episodes (the rest
+scripted, half in random looks), fine-tunes the run's multi-task CNN 2 epochs on the scripted +
+baseline-aggregated + hybrid-aggregated frames, then evaluates the hybrid's unchanged rules with the
+new CNN from the same starts as the run's own evaluation (file + 4 held-out). Prints, per world,
+survival and the on-policy in/out agreement S1..S4 before (the run's metrics.json) and after.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from pathlib import Path
+
+from sim2d import load_world
+from xfuzzy.bundle import load_bundle
+from xfuzzy.control.evaluate import HELD_OUT_SEED_OFFSET, EvalConfig, evaluate
+from xfuzzy.pipeline import AGGREGATE_SEED_OFFSET, TRAIN_WORLDS, UNSEEN
+from xfuzzy.vision.aggregate import merge_datasets
+from xfuzzy.vision.dataset import collect_dataset
+from xfuzzy.vision.driving import CollectSettings, ControllerDriver
+from xfuzzy.vision.inference import DistanceEstimator
+from xfuzzy.vision.train import train_cnn
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run", type=Path)
+    ap.add_argument("--seed", type=int, required=True, help="the run's seed (its held-out starts)")
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args()
+    run, seed = args.run, args.seed
+    hyb = load_bundle(run / "hybrid_multitask" / "bundle", kind="hybrid")
+    driver = ControllerDriver(
+        hyb.fnn, hyb.source(DistanceEstimator(hyb.cnn)), "multi-task hybrid", camera=hyb.cnn.camera
+    )
+    settings = CollectSettings(appearance=0.5).with_controller_share(0.6)
+    worlds = [load_world(w) for w in TRAIN_WORLDS]
+    agg = args.out / "dataset_hybrid"
+    collect_dataset(
+        worlds, 4000, agg, seed=seed + 2 * AGGREGATE_SEED_OFFSET, settings=settings, drivers=[driver], overwrite=True
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        merged = Path(tmp) / "all"
+        merge_datasets([run / "dataset", run / "dataset_aggregated", agg], merged)
+        tuned = train_cnn(
+            merged,
+            "multitask",
+            args.out / "cnn_round2",
+            seed=seed,
+            epochs=2,
+            lr=1e-3,
+            color_augment=True,
+            progress=False,
+            init=hyb.cnn,
+        )
+    print("test split after:", {k: round(v, 3) for k, v in tuned.metrics["test"]["label_accuracy"].items()})
+    cfg = EvalConfig(max_steps=2000, held_out=4, held_out_seed=seed + HELD_OUT_SEED_OFFSET)
+    for wname in (*TRAIN_WORLDS, *UNSEEN):
+        before = json.loads((run / "eval" / "hybrid_FNN_multitask" / wname / "metrics.json").read_text())
+        after, _ = evaluate(hyb.fnn, load_world(wname), hyb.source(DistanceEstimator(tuned.model)), cfg)
+        for label, m in (("before", before), ("after", after)):
+            agree = " / ".join(f"{a:.3f}" for a in m["on_policy"]["agreement"])
+            print(f"{wname} {label}: survived {m['survived']}/{m['starts']}, agreement {agree}")
+
+
+if __name__ == "__main__":
+    main()
