@@ -148,7 +148,7 @@ class Camera:
             shape = (n, self.cfg.height, self.cfg.width, 3)
             if out.dtype != np.uint8 or out.shape != shape or not out.flags.c_contiguous:
                 raise ValueError(f"out: expected a C-contiguous uint8 array {shape}, got {out.dtype} {out.shape}")
-        if ss == 1 and self.backend == "numba":
+        if self.backend == "numba":
             return self._render_compiled(poses, out)
         if out is not None:
             out[...] = self.render(poses)
@@ -157,15 +157,18 @@ class Camera:
         if ss == 1:
             # One 4-byte word per pixel (RGB + pad) gathers much faster than (N, H, W) rows of 3 bytes.
             return np.take(self._palette_rgba, idx).view(np.uint8).reshape(*idx.shape, 4)[..., :3]
-        img = self.palette[idx].reshape(len(idx), self.cfg.height, ss, self.cfg.width, ss, 3).mean(axis=(2, 4))
-        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        # The integer mean of each ss x ss block's (rounded) palette colours, rounded half up: exact
+        # integer arithmetic, so the compiled path gives the same bytes whatever its summation order.
+        rgb = self._palette_rgb.astype(np.int32)[idx]
+        sums = rgb.reshape(len(idx), self.cfg.height, ss, self.cfg.width, ss, 3).sum(axis=(2, 4))
+        return ((sums + (ss * ss) // 2) // (ss * ss)).astype(np.uint8)
 
     def _render_compiled(self, poses: np.ndarray, out: np.ndarray | None) -> np.ndarray:
         from sim2d.camera_numba import render_frames
 
         xy, aim = self.camera_poses(poses)
         if out is None:
-            out = np.empty((len(xy), self.h, self.w, 3), dtype=np.uint8)
+            out = np.empty((len(xy), self.cfg.height, self.cfg.width, 3), dtype=np.uint8)
         ray = aim[:, None] + self.col_angles[None, :]  # (N, W): the column rays of wall_columns
         render_frames(
             np.ascontiguousarray(xy),
@@ -183,6 +186,7 @@ class Camera:
             self.n_upper,
             self._palette_rgb,
             out,
+            self.cfg.supersample,
         )
         return out
 

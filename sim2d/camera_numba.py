@@ -1,4 +1,5 @@
-"""Compiled (numba) rendering of :class:`sim2d.camera.Camera`: the same images as its numpy path, bit for bit.
+"""Compiled (numba) rendering of :class:`sim2d.camera.Camera`: the same images as its numpy path, bit for bit,
+supersampled or not.
 
 The lens poses and the column rays' sines and cosines stay in numpy (N x W values, and numpy's own
 sine and cosine, so the directions are the reference's). :func:`render_frames` does the rest in one
@@ -37,8 +38,12 @@ def render_frames(
     n_upper: int,
     palette: np.ndarray,
     out: np.ndarray,
+    ss: int = 1,
 ) -> None:
     """Cast, project and draw: RGB images ``out`` (N, H, W, 3) uint8.
+
+    With ``ss`` > 1 every array but ``out`` is at the supersampled size (ss H, ss W), and each output
+    pixel is the integer mean of its ss x ss palette colours, rounded half up (the numpy path's).
 
     Args:
         xy: (N, 2) lens positions, m.
@@ -53,7 +58,9 @@ def render_frames(
         n_upper: rows above the horizon (sky unless a wall covers them).
         palette: (P, 3) uint8 colours: 0 sky, 1-2 floor tiles, 3 + s wall segment s.
     """
-    n, h, w = out.shape[0], out.shape[1], out.shape[2]
+    n, h, w = out.shape[0], rows.shape[0], cos_ray.shape[1]
+    acc = np.zeros((out.shape[2], 3), dtype=np.int64)
+    half = (ss * ss) // 2
     top = np.empty(w)
     foot = np.empty(w)
     code = np.empty(w, dtype=np.int64)
@@ -95,7 +102,12 @@ def render_frames(
                     s = np.floor(gx) + np.floor(gy)
                     floor = (np.int64(np.int32(s)) & 1) + 1
                     row[c] = code[c] if y >= top[c] and y < foot[c] else floor
-            _put_row(out[k, r], row, palette)
+            if ss == 1:
+                _put_row(out[k, r], row, palette)
+            else:
+                _add_row(acc, row, palette, ss)
+                if r % ss == ss - 1:
+                    _put_mean(out[k, r // ss], acc, half, ss * ss)
 
 
 @_jit_inline
@@ -106,3 +118,23 @@ def _put_row(pixels: np.ndarray, codes: np.ndarray, palette: np.ndarray) -> None
         pixels[c, 0] = palette[p, 0]
         pixels[c, 1] = palette[p, 1]
         pixels[c, 2] = palette[p, 2]
+
+
+@_jit_inline
+def _add_row(acc: np.ndarray, codes: np.ndarray, palette: np.ndarray, ss: int) -> None:
+    """Add one supersampled row's colours (ss W codes) into the output row's sums (W, 3)."""
+    for c in range(codes.shape[0]):
+        p = codes[c]
+        o = c // ss
+        acc[o, 0] += palette[p, 0]
+        acc[o, 1] += palette[p, 1]
+        acc[o, 2] += palette[p, 2]
+
+
+@_jit_inline
+def _put_mean(pixels: np.ndarray, acc: np.ndarray, half: int, count: int) -> None:
+    """One output row (W, 3) uint8: the sums' means rounded half up; the sums are reset."""
+    for o in range(acc.shape[0]):
+        for ch in range(3):
+            pixels[o, ch] = (acc[o, ch] + half) // count
+            acc[o, ch] = 0

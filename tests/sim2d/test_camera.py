@@ -112,22 +112,35 @@ def test_supersampling_keeps_size_and_smooths():
     assert len(np.unique(smooth.reshape(-1, 3), axis=0)) > len(np.unique(plain.reshape(-1, 3), axis=0))
 
 
-@pytest.mark.parametrize("name", ["train", "unseen_hex"])
-def test_compiled_render_is_bit_identical_to_numpy(name):
+def test_a_supersampled_pixel_is_the_rounded_mean_of_its_block():
+    # the reference: render at ss times the size (supersample 1, the focal length scaled with it: the
+    # same rays) and average each ss x ss block of bytes by hand
+    world = load_world("train")
+    poses = np.array([[3.0, 2.4, 0.0], [1.2, 1.0, 2.0]])
+    for ss in (2, 3):
+        small = Camera(world, CameraConfig(supersample=ss), backend="numpy").render(poses).astype(int)
+        big = Camera(world, CameraConfig(width=64 * ss, height=64 * ss), backend="numpy").render(poses).astype(int)
+        block = big.reshape(2, 64, ss, 64, ss, 3).sum(axis=(2, 4))
+        np.testing.assert_array_equal(small, (block + ss * ss // 2) // (ss * ss))
+
+
+@pytest.mark.parametrize(("name", "ss"), [("train", 1), ("unseen_hex", 1), ("train", 2), ("unseen_hex", 3)])
+def test_compiled_render_is_bit_identical_to_numpy(name, ss):
     pytest.importorskip("numba")
     world = load_world(name)
     rng = np.random.default_rng(3)
     lo, hi = world.segments[:, :2].min(0) - 1.0, world.segments[:, :2].max(0) + 1.0
     n = 200  # some robots outside the walls and against them, headings well past +-pi
     poses = np.c_[rng.uniform(lo[0], hi[0], n), rng.uniform(lo[1], hi[1], n), rng.uniform(-20, 20, n)]
-    ref = Camera(world, backend="numpy").render(poses)
-    cam = Camera(world, backend="numba")
+    cfg = CameraConfig(supersample=ss)
+    ref = Camera(world, cfg, backend="numpy").render(poses)
+    cam = Camera(world, cfg, backend="numba")
     np.testing.assert_array_equal(cam.render(poses), ref)
     buf = np.full((n, *ref.shape[1:]), 7, dtype=np.uint8)
     assert cam.render(poses, out=buf) is buf
     np.testing.assert_array_equal(buf, ref)
     numpy_buf = np.zeros_like(buf)
-    assert Camera(world, backend="numpy").render(poses, out=numpy_buf) is numpy_buf
+    assert Camera(world, cfg, backend="numpy").render(poses, out=numpy_buf) is numpy_buf
     np.testing.assert_array_equal(numpy_buf, ref)
     with pytest.raises(ValueError, match="out"):
         cam.render(poses, out=buf[:, :, :, :2])
