@@ -5,9 +5,11 @@
 Recomputed from each hybrid evaluation's ``trajectory.json`` (the CNN's eq. 9 output and the lidar at
 every step) with :func:`xfuzzy.control.evaluate.on_policy_accuracy`, checked against the agreement its
 ``metrics.json`` recorded (to 0.002: the trajectory is rounded), so runs made before the far-wall and
-saturated figures existed get them too. Per controller and world, mean over the runs: in/out
-agreement, the share of disagreements at a far wall (the lidar in range within 1 m of its range),
-in-range MAE over the test split's, and the MAE of what the saturated rules read.
+saturated figures existed get them too; the sector-edge figures come from the lidar cast again at the
+recorded poses (:func:`xfuzzy.control.evaluate.edge_calls`). Per controller and world, mean over the
+runs: in/out agreement, the share of disagreements at a far wall (the lidar in range within 1 m of its
+range), the share of steps at a sector edge and of the disagreements there, the agreement off the
+edges, in-range MAE over the test split's, and the MAE of what the saturated rules read.
 """
 
 from __future__ import annotations
@@ -19,16 +21,21 @@ from pathlib import Path
 import numpy as np
 
 from sim2d.config import LidarConfig
-from xfuzzy.control.evaluate import on_policy_accuracy
+from sim2d.sensors import read_lidar
+from sim2d.world import load_world
+from xfuzzy.control.evaluate import edge_calls, on_policy_accuracy
 
-MAX_RANGE = LidarConfig().max_range
+LIDAR = LidarConfig()
+MAX_RANGE = LIDAR.max_range
 
 
 def recompute(folder: Path) -> dict[str, object]:
     t = json.loads((folder / "trajectory.json").read_text())
     est = np.concatenate([np.asarray(r["sensor"], float)[: int(r["steps"])] for r in t["runs"]])
     lid = np.concatenate([np.asarray(r["lidar"], float)[: int(r["steps"])] for r in t["runs"]])
-    got = on_policy_accuracy(est, lid, MAX_RANGE)
+    poses = np.concatenate([np.asarray(r["poses"], float)[: int(r["steps"])] for r in t["runs"]])
+    edge = edge_calls(read_lidar(poses, load_world(t["world"]).segments, LIDAR).ranges, LIDAR)
+    got = on_policy_accuracy(est, lid, MAX_RANGE, edge)
     recorded = json.loads((folder / "metrics.json").read_text())
     # trajectory.json rounds to 1e-5 m, which moves a reading of 2.999996 m onto the range
     if not np.allclose(got["agreement"], recorded["on_policy"]["agreement"], atol=2e-3):
@@ -58,14 +65,16 @@ def main(runs: list[str]) -> str:
     out = [
         f"Over {len(runs)} run(s): {', '.join(runs)} (mean over runs)",
         "",
-        "| controller | world | agreement S1..S4 | far-wall share of disagreements | in-range MAE / test MAE | "
+        "| controller | world | agreement S1..S4 | far-wall share of disagreements | steps at a sector edge | "
+        "sector-edge share of disagreements | agreement off the edges | in-range MAE / test MAE | "
         "what the rules read: MAE (m) |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for (label, world), rs in rows.items():
         out.append(
             f"| {label} | {world} | {fmt(mean('agreement', rs), '.3f')} | "
-            f"{fmt(mean('far_disagreements', rs), '.2f')} | "
+            f"{fmt(mean('far_disagreements', rs), '.2f')} | {fmt(mean('edge_share', rs), '.2f')} | "
+            f"{fmt(mean('edge_disagreements', rs), '.2f')} | {fmt(mean('agreement_off_edge', rs), '.3f')} | "
             f"{fmt(mean('mae_ratio', rs), '.2f')} | {fmt(mean('saturated_mae', rs), '.3f')} |"
         )
     return "\n".join(out) + "\n"

@@ -37,6 +37,8 @@ CNN_HEADER = [
     "steps",
     "agreement S1..S4",
     "disagreements at a far wall S1..S4",
+    "steps at a sector edge; disagreements there S1..S4",
+    "agreement off the edges S1..S4",
     "in-range MAE S1..S4 (m)",
     "what the rules read: MAE S1..S4 (m)",
     "test split: agreement; MAE",
@@ -51,7 +53,9 @@ CNN_NOTE = (
     "The CNN measured on the frames its own controller produced (the distribution that decides), "
     "beside its offline test split: in/out-of-range agreement with the lidar and in-range MAE per sector. "
     "A far wall is one the lidar reads within 1 m of its range; what the rules read is min(reading, range), "
-    "the input of the default saturate mode, so a wall at 2.6 m called out of range costs 0.4 m there."
+    "the input of the default saturate mode, so a wall at 2.6 m called out of range costs 0.4 m there. "
+    "A step is at a sector edge when the lidar's own call changes as the sector's edges move 2 degrees in or out "
+    "(about one camera pixel): the in/out question there turns on one pixel of the image."
 )
 
 
@@ -93,6 +97,13 @@ def _nums(values: Sequence[Any], d: int = 3) -> str:
     return " / ".join("-" if v is None else f"{v:.{d}f}" for v in values)
 
 
+def _edge(p: Mapping[str, Any]) -> str:
+    """Share of steps at a sector edge and share of the disagreements there, per sector ("-" before they existed)."""
+    if "edge_share" not in p:
+        return "-"
+    return _nums(p["edge_share"], 2) + "; " + _nums(p["edge_disagreements"], 2)
+
+
 def cnn_row(m: Mapping[str, Any]) -> list[str] | None:
     """The CNN's on-policy accuracy beside its test split, for a hybrid's evaluation (None otherwise)."""
     p = m.get("on_policy")
@@ -105,6 +116,8 @@ def cnn_row(m: Mapping[str, Any]) -> list[str] | None:
         str(p["steps"]),
         _nums(p["agreement"]),
         _nums(p.get("far_disagreements", [None] * 4), 2),
+        _edge(p),
+        _nums(p.get("agreement_off_edge", [None] * 4)),
         _nums(p["in_range_mae"]),
         _nums(p.get("saturated_mae", [None] * 4)),
         (_nums(off["agreement"]) + "; " + _nums(off["in_range_mae"])) if off else "-",

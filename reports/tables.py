@@ -47,13 +47,19 @@ def on_policy_markdown(evaluations: Sequence[Mapping[str, Any]]) -> str:
     after data aggregation, beside the CNN before it measured on the same frames (every 4th step)."""
     lines = [
         "| controller | world | steps | in/out agreement S1..S4 | disagreements at a far wall (2-3 m) S1..S4 | "
+        "steps at a sector edge (2 degrees); disagreements there S1..S4 | agreement off the edges S1..S4 | "
         "in-range MAE S1..S4 (m) | what the rules read: MAE S1..S4 (m) | test split: agreement; MAE (m) | "
         "before aggregation, same frames: agreement; MAE (m) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
 
     def nums(values: list[float | None], fmt: str) -> str:
         return " / ".join("-" if v is None else format(v, fmt) for v in values)
+
+    def edge(p: Mapping[str, Any]) -> str:
+        if "edge_share" not in p:  # evaluations made before the sector-edge figures existed
+            return "-"
+        return f"{nums(p['edge_share'], '.2f')}; {nums(p['edge_disagreements'], '.2f')}"
 
     def pair(acc: dict[str, Any] | None) -> str:
         return f"{nums(acc['agreement'], '.3f')}; {nums(acc['in_range_mae'], '.3f')}" if acc else "-"
@@ -67,7 +73,8 @@ def on_policy_markdown(evaluations: Sequence[Mapping[str, Any]]) -> str:
         versus = f"{pair(before)} (after: {pair(replay.get('recorded'))})" if before else "-"
         lines.append(
             f"| {m.get('label', m['inputs'])} | {m['world']} | {p['steps']} | {nums(p['agreement'], '.3f')} | "
-            f"{nums(p.get('far_disagreements', [None] * 4), '.2f')} | {nums(p['in_range_mae'], '.3f')} | "
+            f"{nums(p.get('far_disagreements', [None] * 4), '.2f')} | {edge(p)} | "
+            f"{nums(p.get('agreement_off_edge', [None] * 4), '.3f')} | {nums(p['in_range_mae'], '.3f')} | "
             f"{nums(p.get('saturated_mae', [None] * 4), '.3f')} | {pair(m.get('offline'))} | {versus} |"
         )
     return "\n".join(lines) + "\n"

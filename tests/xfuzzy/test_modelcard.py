@@ -147,6 +147,8 @@ def test_every_bundle_of_the_run_gets_a_card_whose_numbers_are_the_files(run):
         p = _metrics(run, "hybrid_FNN_multitask", r["world"])["on_policy"]
         assert r["steps"] == str(p["steps"])
         assert r["in/out agreement"] == " / ".join(f"{v:.4f}" for v in p["agreement"])
+        off_edges = " / ".join("-" if v is None else f"{v:.4f}" for v in p["agreement_off_edge"])
+        assert r["agreement off the edges"] == off_edges
     test = json.loads((run / "cnn_multitask" / "metrics.json").read_text())["test"]
     split = next(t for t in tables if t and "sector" in t[0])
     for r in split:

@@ -39,6 +39,13 @@ def test_demo_writes_every_stage_and_the_report(demo):
             p = m["on_policy"]
             assert p["steps"] == sum(r["steps"] for r in m["runs"])
             assert all(0.0 <= a <= 1.0 for a in p["agreement"]) and len(m["offline"]["agreement"]) == 4
+            # the disagreements split into those at a sector edge and those off the edges
+            for j in range(4):
+                missed = (1 - p["agreement"][j]) * p["steps"]
+                at_edge = missed * (p["edge_disagreements"][j] or 0.0)
+                off = p["agreement_off_edge"][j]
+                off_missed = 0.0 if off is None else (1 - off) * (1 - p["edge_share"][j]) * p["steps"]
+                assert abs(missed - at_edge - off_missed) < 1e-6 * p["steps"], j
             # before and after data aggregation, both CNNs on the same replayed frames (every 4th step)
             replay = m["on_policy_replay"]
             assert replay["recorded"]["steps"] == replay["before_aggregation"]["steps"] > 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, NotRequired, TypedDict
@@ -9,7 +10,8 @@ from typing import Any, NotRequired, TypedDict
 import numpy as np
 
 from sim2d import World
-from sim2d.config import EPISODE_STEPS
+from sim2d.config import EPISODE_STEPS, LidarConfig
+from sim2d.sensors import read_lidar
 from xfuzzy.bundle import write_json_atomic
 from xfuzzy.control.rollout import InputSource, RolloutConfig, RolloutResult, rollout, start_set
 from xfuzzy.fuzzy.interpretability import measure
@@ -185,15 +187,47 @@ def evaluate(
         mask = np.arange(len(res.sensor))[:, None] < res.steps[0][None, :]
         err = np.abs(res.sensor - res.truth)[mask]
         summary["input_mae_vs_lidar"] = err.mean(axis=0).tolist() if len(err) else None
-        summary["on_policy"] = on_policy_accuracy(res.sensor[mask], res.truth[mask], cfg.rollout.sim.lidar.max_range)
+        lidar_cfg = cfg.rollout.sim.lidar
+        assert res.poses is not None
+        at_edge = edge_calls(read_lidar(res.poses[:-1][mask], world.segments, lidar_cfg).ranges, lidar_cfg)
+        summary["on_policy"] = on_policy_accuracy(res.sensor[mask], res.truth[mask], lidar_cfg.max_range, at_edge)
     return summary, res
 
 
 #: A far wall: the lidar reads it in range, but within this many metres of its range.
 FAR_WALL_BAND: float = 1.0
 
+#: The sector-edge band, degrees: about one camera pixel at S3's outer edge (the default camera's 64
+#: columns over 90 degrees are 1.4 degrees wide on average and 1.8 at the image centre, 5 degrees from
+#: that edge). A step is "at a sector edge" when the lidar's own in/out call of the sector changes as
+#: its edges move this far in or out: a wall edge that close to the sector's edge is a question of
+#: one pixel in the image.
+EDGE_BAND_DEG: float = 2.0
 
-def on_policy_accuracy(estimate: np.ndarray, lidar: np.ndarray, max_range: float) -> dict[str, Any]:
+
+def edge_calls(ranges: np.ndarray, lidar: LidarConfig, sectors: int = 4, band_deg: float = EDGE_BAND_DEG) -> np.ndarray:
+    """Beam ranges (N, n_beams) -> (N, sectors) bool: the first ``sectors`` sectors' in/out call differs
+    between the sector widened by ``band_deg`` on each side and the sector narrowed by as much
+    (:data:`EDGE_BAND_DEG`); an edge at the end of the lidar's field of view does not move."""
+    r = np.asarray(ranges, dtype=float)
+    k = round(band_deg / math.degrees(lidar.fov / lidar.n_beams))
+    edges = lidar.sector_edges
+    out = np.zeros((len(r), sectors), dtype=bool)
+    seen = r <= lidar.max_range
+    n = lidar.n_beams
+    for j in range(sectors):
+        a, b = edges[j], edges[j + 1]
+        # the ends of the lidar's field of view stay where they are: no sector lies beyond them
+        lo, hi = (a - k, a + k) if a > 0 else (a, a), (b + k, b - k) if b < n else (b, b)
+        wide = seen[:, lo[0] : hi[0]].any(axis=1)
+        narrow = seen[:, lo[1] : hi[1]].any(axis=1) if hi[1] > lo[1] else np.zeros(len(r), dtype=bool)
+        out[:, j] = wide != narrow
+    return out
+
+
+def on_policy_accuracy(
+    estimate: np.ndarray, lidar: np.ndarray, max_range: float, edge: np.ndarray | None = None
+) -> dict[str, Any]:
     """The CNN measured on the frames the controller itself produced, per sector (S1..S4).
 
     ``estimate`` and ``lidar`` are (T, 4) at the same steps and poses (the CNN's eq. 9 output and the
@@ -206,7 +240,10 @@ def on_policy_accuracy(estimate: np.ndarray, lidar: np.ndarray, max_range: float
       but within :data:`FAR_WALL_BAND` (1 m) of ``max_range`` (a far wall; None where there is no disagreement);
     - ``saturated_mae``: mean |min(CNN, max_range) - min(lidar, max_range)| (m) over every step: the
       error of what the rules read in the default input mode (``saturate``), where an out-of-range
-      call on a wall at 2.6 m costs 0.4 m, not the sentinel's 7.4.
+      call on a wall at 2.6 m costs 0.4 m, not the sentinel's 7.4;
+    - with ``edge`` ((T, 4) bool, :func:`edge_calls` at the same steps): ``edge_share``, the share of
+      steps at a sector edge, ``edge_disagreements``, the share of the disagreements that lie there,
+      and ``agreement_off_edge``, the agreement over the other steps (None where there are none).
 
     >>> est = np.array([[0.8, 10.0], [1.0, 2.0]]); lid = np.array([[0.9, 10.0], [1.0, 10.0]])
     >>> acc = on_policy_accuracy(est, lid, 3.0)
@@ -228,7 +265,7 @@ def on_policy_accuracy(estimate: np.ndarray, lidar: np.ndarray, max_range: float
         for j in range(e.shape[1])
     ]
     saturated = np.abs(np.minimum(e, max_range) - np.minimum(t, max_range))
-    return {
+    out: dict[str, Any] = {
         "steps": len(e),
         "agreement": [float(v) for v in (e_in == t_in).sum(axis=0) / n],
         "in_range_mae": mae,
@@ -236,6 +273,21 @@ def on_policy_accuracy(estimate: np.ndarray, lidar: np.ndarray, max_range: float
         "far_disagreements": far_share,
         "saturated_mae": [float(v) for v in saturated.sum(axis=0) / n],
     }
+    if edge is not None:
+        at = np.asarray(edge, dtype=bool)
+        if at.shape != e.shape:
+            raise ValueError(f"edge: expected the estimate's shape {e.shape}, got {at.shape}")
+        off = ~at
+        out["edge_share"] = [float(v) for v in at.sum(axis=0) / n]
+        out["edge_disagreements"] = [
+            float((differ[:, j] & at[:, j]).sum() / differ[:, j].sum()) if differ[:, j].any() else None
+            for j in range(e.shape[1])
+        ]
+        out["agreement_off_edge"] = [
+            float((e_in[off[:, j], j] == t_in[off[:, j], j]).mean()) if off[:, j].any() else None
+            for j in range(e.shape[1])
+        ]
+    return out
 
 
 def replay_on_policy(
@@ -262,15 +314,17 @@ def replay_on_policy(
     t_idx, k_idx = (np.array(v) for v in zip(*picks, strict=True))
     poses, truth = res.poses[t_idx, k_idx], res.truth[t_idx, k_idx]
     cam = Camera(world, camera)
+    lidar = replace(LidarConfig(), max_range=max_range)
+    at_edge = edge_calls(read_lidar(poses, world.segments, lidar).ranges, lidar)
     out: dict[str, Any] = {
         "every": every,
-        "recorded": on_policy_accuracy(res.sensor[t_idx, k_idx], truth, max_range),
+        "recorded": on_policy_accuracy(res.sensor[t_idx, k_idx], truth, max_range, at_edge),
     }
     for name, estimate in estimators.items():
         est = np.concatenate(
             [np.asarray(estimate(cam.render(poses[i : i + batch])), float) for i in range(0, len(poses), batch)]
         )
-        out[name] = on_policy_accuracy(est, truth, max_range)
+        out[name] = on_policy_accuracy(est, truth, max_range, at_edge)
     return out
 
 

@@ -330,6 +330,8 @@ def _on_policy_row(e: Mapping[str, Any]) -> list[str]:
         *_who(e),
         _num(p.get("steps"), "d"),
         " / ".join(_num(v, ".4f") for v in p.get("agreement", [])),
+        " / ".join(_num(v, ".2f") for v in p.get("edge_share", [])) or "-",
+        " / ".join(_num(v, ".4f") for v in p.get("agreement_off_edge", [])) or "-",
         " / ".join(_num(v, ".4f") for v in p.get("in_range_mae", [])),
     ]
 
@@ -356,9 +358,21 @@ def _evaluation(evals: list[dict[str, Any]], cnn: Any, test_only: Any) -> list[s
     if on_policy:
         lines += [
             "On-policy CNN accuracy: the CNN on the frames its own controller produced, against the lidar "
-            "at the same poses (S1 / S2 / S3 / S4):",
+            "at the same poses (S1 / S2 / S3 / S4). A step is at a sector edge when the lidar's own call changes "
+            "as the sector's edges move 2 degrees (about one camera pixel) in or out.",
             "",
-            *_table(["controller", "world", "steps", "in/out agreement", "in-range MAE (m)"], on_policy),
+            *_table(
+                [
+                    "controller",
+                    "world",
+                    "steps",
+                    "in/out agreement",
+                    "steps at a sector edge",
+                    "agreement off the edges",
+                    "in-range MAE (m)",
+                ],
+                on_policy,
+            ),
             "",
         ]
     return lines + _cnn_test(cnn, test_only)

@@ -6,24 +6,43 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from xfuzzy.control.evaluate import FAR_WALL_BAND, on_policy_accuracy
+from sim2d.config import LidarConfig
+from sim2d.sensors import read_lidar
+from sim2d.starts import wall_poses
+from sim2d.world import load_world
+from xfuzzy.control.evaluate import EDGE_BAND_DEG, FAR_WALL_BAND, edge_calls, on_policy_accuracy
 
 SENTINEL = 10.0
 READINGS = st.one_of(st.just(SENTINEL), st.floats(0.0, 2.999, allow_nan=False))
+# one step: the CNN's four readings then the lidar's, and whether each sector is at an edge
+STEP = st.tuples(st.lists(READINGS, min_size=8, max_size=8), st.lists(st.booleans(), min_size=4, max_size=4))
 
 
-def by_hand(est: list[list[float]], lid: list[list[float]], max_range: float) -> dict[str, list]:
-    out: dict[str, list] = {"agreement": [], "far_disagreements": [], "saturated_mae": [], "in_range_mae": []}
+def by_hand(est: list[list[float]], lid: list[list[float]], edge: list[list[bool]], max_range: float) -> dict:
+    out: dict[str, list] = {
+        "agreement": [],
+        "far_disagreements": [],
+        "saturated_mae": [],
+        "in_range_mae": [],
+        "edge_share": [],
+        "edge_disagreements": [],
+        "agreement_off_edge": [],
+    }
     for j in range(len(est[0])):
-        agree = differ = far = 0
+        agree = differ = far = at_edge = differ_at_edge = off = agree_off = 0
         sat, both = 0.0, []
-        for e_row, t_row in zip(est, lid, strict=True):
+        for e_row, t_row, edge_row in zip(est, lid, edge, strict=True):
             e, t = e_row[j], t_row[j]
             e_in, t_in = e < max_range, t < max_range
+            at_edge += edge_row[j]
+            if not edge_row[j]:
+                off += 1
+                agree_off += e_in == t_in
             if e_in == t_in:
                 agree += 1
             else:
                 differ += 1
+                differ_at_edge += edge_row[j]
                 if t_in and t >= max_range - FAR_WALL_BAND:
                     far += 1
             if e_in and t_in:
@@ -33,16 +52,20 @@ def by_hand(est: list[list[float]], lid: list[list[float]], max_range: float) ->
         out["far_disagreements"].append(far / differ if differ else None)
         out["saturated_mae"].append(sat / len(est))
         out["in_range_mae"].append(sum(both) / len(both) if both else None)
+        out["edge_share"].append(at_edge / len(est))
+        out["edge_disagreements"].append(differ_at_edge / differ if differ else None)
+        out["agreement_off_edge"].append(agree_off / off if off else None)
     return out
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.integers(1, 12).flatmap(lambda n: st.tuples(*(st.lists(READINGS, min_size=8, max_size=8) for _ in range(n)))))
+@given(st.lists(STEP, min_size=1, max_size=12))
 def test_on_policy_accuracy_equals_a_count_by_hand(rows):
-    est = [list(r[:4]) for r in rows]
-    lid = [list(r[4:]) for r in rows]
-    got = on_policy_accuracy(np.array(est), np.array(lid), 3.0)
-    want = by_hand(est, lid, 3.0)
+    est = [list(r[:4]) for r, _ in rows]
+    lid = [list(r[4:]) for r, _ in rows]
+    edge = [list(e) for _, e in rows]
+    got = on_policy_accuracy(np.array(est), np.array(lid), 3.0, np.array(edge))
+    want = by_hand(est, lid, edge, 3.0)
     assert got["steps"] == len(rows)
     for key, values in want.items():
         for g, w in zip(got[key], values, strict=True):
@@ -59,3 +82,35 @@ def test_a_far_miss_costs_what_the_saturated_rules_read():
     assert abs(got["saturated_mae"][0] - (0.4 + 0.2) / 2) < 1e-12
     near = on_policy_accuracy(np.array([[SENTINEL]]), np.array([[1.5]]), 3.0)
     assert near["far_disagreements"] == [0.0] and abs(near["saturated_mae"][0] - 1.5) < 1e-12
+
+
+def test_without_edges_there_are_no_edge_figures_and_a_wrong_shape_is_refused():
+    got = on_policy_accuracy(np.array([[1.0]]), np.array([[1.2]]), 3.0)
+    assert "edge_share" not in got
+    try:
+        on_policy_accuracy(np.array([[1.0]]), np.array([[1.2]]), 3.0, np.zeros((2, 1), bool))
+    except ValueError as e:
+        assert "edge" in str(e)
+    else:
+        raise AssertionError("a mis-shaped edge mask was accepted")
+
+
+def test_edge_calls_equal_the_lidar_with_its_sector_edges_moved():
+    # the reference: the lidar's own sector reduction (read_lidar) with sector j widened, then
+    # narrowed, by the band; a step is at an edge exactly when those two calls differ
+    world = load_world("train")
+    lidar = LidarConfig()
+    poses = wall_poses(world, 400, 5, clearance=(0.6, 2.5), heading_noise_deg=60.0)
+    got = edge_calls(read_lidar(poses, world.segments, lidar).ranges, lidar)
+    k = round(EDGE_BAND_DEG)  # one beam per degree
+    assert got.any(axis=0)[1:].all(), "the poses never put a wall edge at S2..S4's edges: a test that cannot fail"
+    for j in range(4):
+        edges = list(lidar.sector_edges)
+        wide, narrow = edges.copy(), edges.copy()
+        if j > 0:  # S1's outer edge is the end of the field of view: it stays
+            wide[j], narrow[j] = edges[j] - k, edges[j] + k
+        wide[j + 1], narrow[j + 1] = edges[j + 1] + k, edges[j + 1] - k
+        calls = [
+            read_lidar(poses, world.segments, LidarConfig(sector_edges=tuple(e))).in_range[:, j] for e in (wide, narrow)
+        ]
+        assert np.array_equal(got[:, j], calls[0] != calls[1]), j
