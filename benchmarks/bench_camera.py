@@ -66,6 +66,10 @@ def main() -> None:
     # fmt: off
     ss = args.supersample
     print(f"  render (supersample {ss}) : {n / t_render:9.0f} frames/s  ({us_render:6.1f} us/frame)")
+    if cam.backend == "numba":  # the compiled path against the numpy reference, same frames, same run
+        ref = Camera(world, CameraConfig(supersample=ss), backend="numpy")
+        t_ref = per_call(lambda: ref.render(poses), max(args.repeats // 10, 3))
+        print(f"  numpy reference render  : {t_ref / n * 1e6:9.1f} us/frame  (compiled {t_ref / t_render:.1f}x)")
     print(f"  CNN forward fp32 eager  : {n / t_cnn:9.0f} images/s  ({us_cnn:6.1f} us/image, {gflops:.0f} GFLOP/s)")
     # fmt: on
     print(f"  CNN forward, project path ({est.path}): {n / t_fast:9.0f} images/s  ({t_fast / n * 1e6:6.1f} us/image)")
