@@ -13,9 +13,9 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from sim2d import WorldError
+from sim2d import CameraConfig, WorldError
 from xfuzzy.bundle import BundleError
-from xfuzzy.cli_support import UsageError, config_default, count, positive, share
+from xfuzzy.cli_support import UsageError, camera_size, config_default, count, positive, share
 from xfuzzy.commands import (
     cmd_collect,
     cmd_demo,
@@ -186,6 +186,12 @@ def _demo_parser(sub: Any) -> None:
         action="store_true",
         help="seed the hybrid swarms with the lidar baseline's rules (not the paper's method; said in every output)",
     )
+    p.add_argument(
+        "--camera-size",
+        type=camera_size("--camera-size"),
+        help="side of the square camera frame in pixels, a multiple of 16 (default: the preset's, 64); "
+        "96 costs the CNNs 2.25x the arithmetic",
+    )
     p.set_defaults(func=cmd_demo)
 
 
@@ -231,6 +237,12 @@ def _collect_parser(sub: Any) -> None:
         action="store_true",
         help="also write masks.safetensors: per frame and sector the pixels that show the wall the lidar measured "
         "(ground truth for saliency maps; about 6 kB a frame)",
+    )
+    p.add_argument(
+        "--camera-size",
+        type=camera_size("--camera-size"),
+        default=CameraConfig().width,
+        help=f"side of the square camera frame in pixels, a multiple of 16 (default {CameraConfig().width})",
     )
     p.add_argument("--resume", action="store_true", help="reuse the parts a killed collection left")
     p.set_defaults(func=cmd_collect)

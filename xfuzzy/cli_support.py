@@ -83,6 +83,21 @@ def positive(name: str) -> Callable[[str], int]:
     return integer(name, 1, "a positive integer")
 
 
+def camera_size(name: str) -> Callable[[str], int]:
+    """An argparse type for a square camera frame's side: a multiple of 16 pixels (the CNN's input)."""
+    parse_int = integer(name, 16, "a multiple of 16, at least 16")
+
+    def parse(text: str) -> int:
+        v = parse_int(text)
+        if v % 16:
+            raise argparse.ArgumentTypeError(
+                f"{name}: expected a multiple of 16 (the CNN halves the frame four times), got {v}"
+            )
+        return v
+
+    return parse
+
+
 def count(name: str) -> Callable[[str], int]:
     """An argparse type for a count of 0 or more."""
     return integer(name, 0, "0 or more")

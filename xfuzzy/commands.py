@@ -139,6 +139,7 @@ def interpretability_line(i: dict[str, Any]) -> str:
 
 
 def cmd_collect(args: argparse.Namespace) -> int:
+    from sim2d import CameraConfig
     from xfuzzy.vision.dataset import collect_dataset
     from xfuzzy.vision.driving import CollectSettings
 
@@ -157,6 +158,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
             out,
             seed=args.seed,
             settings=settings,
+            camera=CameraConfig(width=args.camera_size, height=args.camera_size),
             drivers=drivers,
             resume=args.resume,
             overwrite=not args.resume,
@@ -276,6 +278,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out = prepare_out(args.out, args.force)
     if args.hybrid_from_baseline:
         preset = replace(preset, hybrid_from_baseline=True)
+    if args.camera_size is not None:
+        preset = replace(preset, camera_size=args.camera_size)
     summary = run_demo(out, preset, seed=args.seed, progress=bars(args), log=lambda m: print(m, flush=True))
     print()
     print(evaluation_markdown(summary["evaluation"]))

@@ -27,7 +27,7 @@ from typing import Any
 
 from reports.tables import evaluation_markdown, generalisation_markdown, on_policy_markdown
 from reports.training import training_figures
-from sim2d import World, load_world
+from sim2d import CameraConfig, World, load_world
 from sim2d.plots import trajectory_figure
 from xfuzzy.bundle import load_bundle, write_json_atomic
 from xfuzzy.control.evaluate import (
@@ -97,6 +97,21 @@ class Preset:
     aggregate_epochs: int = 3  # fine-tuning epochs of each CNN on the scripted + aggregated data
     fig5_seeds: int = 3  # optimiser seeds of the Fig. 5 runs (same starts and budget: comparable curves)
     color_augment: bool = True  # photometric colour augmentation of the CNNs' batches (xfuzzy.vision.augment)
+    camera_size: int = 64  # side of the square camera frame, pixels (a multiple of 16: the CNN's input)
+
+    @property
+    def camera(self) -> CameraConfig:
+        """The camera of every data set, and so of the CNNs and hybrids (the default aim and field of view)."""
+        return CameraConfig(width=self.camera_size, height=self.camera_size)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.camera_size, bool) or not isinstance(self.camera_size, int) or self.camera_size < 16:
+            raise ValueError(f"camera_size: expected a multiple of 16 pixels, at least 16, got {self.camera_size!r}")
+        if self.camera_size % 16:
+            raise ValueError(
+                f"camera_size: expected a multiple of 16 pixels (the CNN halves the frame four times), "
+                f"got {self.camera_size}"
+            )
 
 
 PRESETS = {
@@ -265,7 +280,9 @@ def _collect_and_train_cnns(run: _Run) -> dict[str, Any]:
     p = run.preset
     done = run.stage("collect")
     settings = CollectSettings(appearance=p.appearance)
-    collect_dataset(run.worlds, p.images, run.layout.dataset, seed=run.seed, settings=settings, overwrite=True)
+    collect_dataset(
+        run.worlds, p.images, run.layout.dataset, seed=run.seed, settings=settings, camera=p.camera, overwrite=True
+    )
     done()
     cnns: dict[str, Any] = {}
     for kind in KINDS:
@@ -307,6 +324,7 @@ def _aggregate(run: _Run, baseline: Any, cnns0: dict[str, Any]) -> dict[str, Any
         run.layout.dataset_aggregated,
         seed=run.seed + AGGREGATE_SEED_OFFSET,
         settings=settings,
+        camera=p.camera,
         drivers=[driver],
         overwrite=True,
     )

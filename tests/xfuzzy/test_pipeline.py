@@ -151,3 +151,36 @@ def test_the_full_preset_is_the_default_with_the_baselines_budget_for_the_hybrid
     changed = {k for k, v in asdict(full).items() if asdict(default)[k] != v}
     assert changed == {"name", "hybrid", "cnn_epochs", "aggregate_epochs"}  # what README's "full" row says
     assert build_parser().parse_args(["demo", "--full"]).preset == "full"
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_the_presets_camera_reaches_both_collections(monkeypatch, tmp_path) -> None:
+    """The scripted data set and the aggregated one are recorded with the preset's camera (and so the CNNs
+    and hybrids see frames of that size); a size the CNN cannot take is refused when the preset is made."""
+    from dataclasses import replace
+
+    import xfuzzy.vision.dataset as dataset
+    from sim2d import CameraConfig
+    from xfuzzy.pipeline import FNNStage
+
+    real, cameras = dataset.collect_dataset, []
+
+    def spy(*args, camera=None, **kwargs):
+        cameras.append(camera)
+        if len(cameras) == 2:  # the aggregated collection: enough seen
+            raise _Stop
+        return real(*args, camera=camera, **kwargs)
+
+    monkeypatch.setattr(dataset, "collect_dataset", spy)
+    tiny = replace(
+        PRESETS["quick"], camera_size=32, images=300, aggregate_images=100, baseline=FNNStage(4, 1, 30, 1, 30)
+    )
+    with pytest.raises(_Stop):
+        run_demo(tmp_path / "run", tiny, seed=0, log=lambda m: None)
+    assert cameras == [CameraConfig(width=32, height=32)] * 2
+    assert load_bundle(tmp_path / "run" / "cnn_multitask_before_aggregation", kind="cnn").cfg.image_size == 32
+    with pytest.raises(ValueError, match="camera_size: expected a multiple of 16"):
+        replace(PRESETS["quick"], camera_size=50)
