@@ -218,9 +218,10 @@ def edge_calls(ranges: np.ndarray, lidar: LidarConfig, sectors: int = 4, band_de
     for j in range(sectors):
         a, b = edges[j], edges[j + 1]
         # the ends of the lidar's field of view stay where they are: no sector lies beyond them
-        lo, hi = (a - k, a + k) if a > 0 else (a, a), (b + k, b - k) if b < n else (b, b)
-        wide = seen[:, lo[0] : hi[0]].any(axis=1)
-        narrow = seen[:, lo[1] : hi[1]].any(axis=1) if hi[1] > lo[1] else np.zeros(len(r), dtype=bool)
+        wide_lo, narrow_lo = (a - k, a + k) if a > 0 else (a, a)
+        wide_hi, narrow_hi = (b + k, b - k) if b < n else (b, b)
+        wide = seen[:, wide_lo:wide_hi].any(axis=1)
+        narrow = seen[:, narrow_lo:narrow_hi].any(axis=1) if narrow_hi > narrow_lo else np.zeros(len(r), dtype=bool)
         out[:, j] = wide != narrow
     return out
 
