@@ -60,7 +60,6 @@ def render_frames(
     """
     n, h, w = out.shape[0], rows.shape[0], cos_ray.shape[1]
     acc = np.zeros((out.shape[2], 3), dtype=np.int64)
-    half = (ss * ss) // 2
     top = np.empty(w)
     foot = np.empty(w)
     code = np.empty(w, dtype=np.int64)
@@ -73,16 +72,7 @@ def render_frames(
         for c in range(w):
             dx = cos_ray[k, c]
             dy = sin_ray[k, c]
-            best, kbest = _nearest_wall(walls, x, y0, dx, dy)
-            if kbest >= 0 and best < np.inf:
-                depth = best * col_cos[c]
-                top[c] = cy - f * wall_top[kbest] / depth
-                foot[c] = cy + f * mount / depth
-                code[c] = kbest + 3
-            else:
-                top[c] = cy
-                foot[c] = cy
-                code[c] = 3
+            top[c], foot[c], code[c] = _column(walls, x, y0, dx, dy, col_cos[c], wall_top, f, cy, mount)
             cos32[c] = np.float32(dx)
             sin32[c] = np.float32(dy)
         ok = np.float32(x * inv_tile)
@@ -102,12 +92,42 @@ def render_frames(
                     s = np.floor(gx) + np.floor(gy)
                     floor = (np.int64(np.int32(s)) & 1) + 1
                     row[c] = code[c] if y >= top[c] and y < foot[c] else floor
-            if ss == 1:
-                _put_row(out[k, r], row, palette)
-            else:
-                _add_row(acc, row, palette, ss)
-                if r % ss == ss - 1:
-                    _put_mean(out[k, r // ss], acc, half, ss * ss)
+            _emit_row(out, k, r, row, palette, acc, ss)
+
+
+@_jit_inline
+def _column(
+    walls: np.ndarray,
+    x: float,
+    y: float,
+    dx: float,
+    dy: float,
+    col_cos: float,
+    wall_top: np.ndarray,
+    f: float,
+    cy: float,
+    mount: float,
+) -> tuple[float, float, int]:
+    """The wall a column ray meets: its top and foot rows and palette code (no wall: an empty band, code 3)."""
+    best, kbest = _nearest_wall(walls, x, y, dx, dy)
+    if kbest >= 0 and best < np.inf:
+        depth = best * col_cos
+        return cy - f * wall_top[kbest] / depth, cy + f * mount / depth, kbest + 3
+    return cy, cy, 3
+
+
+@_jit_inline
+def _emit_row(
+    out: np.ndarray, k: int, r: int, codes: np.ndarray, palette: np.ndarray, acc: np.ndarray, ss: int
+) -> None:
+    """Draw row ``r`` of image ``k`` from its palette codes: straight into the image at supersample 1,
+    otherwise into the sums of its output row, written out after the last row of its block."""
+    if ss == 1:
+        _put_row(out[k, r], codes, palette)
+        return
+    _add_row(acc, codes, palette, ss)
+    if r % ss == ss - 1:
+        _put_mean(out[k, r // ss], acc, (ss * ss) // 2, ss * ss)
 
 
 @_jit_inline

@@ -234,8 +234,8 @@ def test_save_bundle_in_a_fresh_interpreter_knows_every_kind(tmp_path: Path) -> 
 
 
 def test_a_hybrid_drives_from_its_own_camera(bundles: Path, tmp_path: Path) -> None:
-    """evaluate and train-fnn --inputs cnn render the images of the bundle's camera (16 x 16 here), not the
-    default 64 x 64 one."""
+    """evaluate, train-fnn --inputs cnn, explain and sweep render the images of the bundle's camera (16 x 16
+    here), not the default 64 x 64 one (a 64-pixel frame given to a 16-pixel CNN is an error)."""
     res = xfuzzy("evaluate", bundles / "hybrid16", "--steps", "5", "--out", tmp_path / "e", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     assert json.loads((tmp_path / "e" / "metrics.json").read_text())["inputs"] == "cnn-multitask"
@@ -244,6 +244,16 @@ def test_a_hybrid_drives_from_its_own_camera(bundles: Path, tmp_path: Path) -> N
     )
     assert res.returncode == 0, res.stderr
     assert load_bundle(tmp_path / "t" / "bundle", kind="hybrid").camera == CameraConfig(width=16, height=16)
+    # explain (its evaluation run and the report's frames) and sweep (training and evaluation) too
+    res = xfuzzy(
+        "explain", bundles / "hybrid16", "--world", bundles / "short.json", *EXPLAIN, "--truth-frames", "0",
+        "--out", tmp_path / "x", cwd=tmp_path,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "x" / "index.html").is_file()
+    res = xfuzzy("sweep", "--inputs", "cnn", "--cnn", bundles / "cnn16", *SWEEP, "--out", tmp_path / "s", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert json.loads((tmp_path / "s" / "sweep.json").read_text())["rows"]
 
 
 NASTY_NAMES = [

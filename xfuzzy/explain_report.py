@@ -23,11 +23,11 @@ import numpy as np
 import torch
 
 from reports.vision import chain_figures, cnn_section, saliency_sections, truth_section
-from sim2d import Camera, CameraConfig, World, load_world
+from sim2d import Camera, CameraConfig, SimConfig, World, load_world
 from xfuzzy.bundle import load_bundle, read_model_json
 from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.hybrid import HybridController
-from xfuzzy.control.rollout import InputSource, LidarInput
+from xfuzzy.control.rollout import InputSource, LidarInput, RolloutConfig
 from xfuzzy.explain.attribution import (
     DEFAULT_METHODS,
     METHODS,
@@ -315,7 +315,8 @@ def explain(
         metadata = json.loads((loaded.bundle / "model.json").read_text()).get("metadata", {})
         w: World = load_world(world) if world else load_world(_trained_in(metadata))
         camera = Camera(w, loaded.camera)
-        run_metrics, res = evaluate(loaded.controller, w, loaded.source, EvalConfig())
+        sim = SimConfig(camera=loaded.camera)  # a hybrid renders its own camera's frames
+        run_metrics, res = evaluate(loaded.controller, w, loaded.source, EvalConfig(rollout=RolloutConfig(sim=sim)))
         assert res.poses is not None
         saliency, faith, assets = _cnn_sections(
             loaded, res, camera, n_images, stride, seed, Path(tmpdir), chosen, truth_frames
@@ -327,6 +328,7 @@ def explain(
             controller=loaded.controller,
             source=loaded.source,
             world=w,
+            sim=sim,
             label=loaded.label,
             history=loaded.history,
             history_budgets=loaded.budgets,

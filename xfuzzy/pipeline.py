@@ -7,13 +7,7 @@ evaluate all three controllers in the
 training world and the two unseen worlds -> s-metric of baseline vs hybrid trained on in an unseen
 world (the paper's Fig. 5) -> explain -> ``RUN/report/index.html``.
 
-Presets (measured on a 2-core machine; see the README):
-
-- ``quick``: tiny everything, about 2 minutes (the tests use it);
-- ``default``: small defaults, about 10 minutes on an AVX-512 CPU, 15 on an AVX2 one;
-- ``full``: the default with the hybrid's FNN budget equal to the baseline's (24 x 24 x 1000 steps)
-  and 12 + 4 CNN epochs instead of 8 + 3, about 25 minutes on an AVX2 CPU;
-- ``paper``: the authors' lab scale (20k images, 50 particles x 200 generations x 2000 steps).
+The presets (their sizes) are in :mod:`xfuzzy.presets`.
 """
 
 from __future__ import annotations
@@ -21,13 +15,13 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from reports.tables import evaluation_markdown, generalisation_markdown, on_policy_markdown
 from reports.training import training_figures
-from sim2d import CameraConfig, World, load_world
+from sim2d import SimConfig, World, load_world
 from sim2d.plots import trajectory_figure
 from xfuzzy.bundle import load_bundle, write_json_atomic
 from xfuzzy.control.evaluate import (
@@ -40,139 +34,10 @@ from xfuzzy.control.evaluate import (
 )
 from xfuzzy.control.hybrid import HybridController
 from xfuzzy.control.rollout import LidarInput, RolloutConfig
-from xfuzzy.control.train import OBJECTIVE_NAMES, FNNTrainConfig, train_fnn
-from xfuzzy.optim.movbpso import PSOConfig
+from xfuzzy.control.train import OBJECTIVE_NAMES, train_fnn
+from xfuzzy.presets import KINDS, PRESETS, TRAIN_WORLDS, UNSEEN, FNNStage, Preset, preset_by_name
 from xfuzzy.progress import Progress
 from xfuzzy.runlayout import RunLayout
-
-UNSEEN = ("unseen_l", "unseen_hex", "unseen_hex_green")
-#: The default training worlds: the paper's (convex corners only) and one with concave corners.
-TRAIN_WORLDS = ("train", "train_cross")
-#: The CNN kinds the demo trains, each giving one hybrid controller.
-KINDS = ("multitask", "regression")
-
-
-@dataclass(frozen=True)
-class FNNStage:
-    """The budget of one MO-VBPSO training run."""
-
-    particles: int
-    generations: int
-    steps: int  # episode length during training
-    starts: int  # the world file's start poses per particle
-    verify_steps: int  # episode length of the verification of candidates
-    random_starts: int = 0  # more start poses beside the walls per particle (seeded, sim2d.starts)
-
-    def config(self, seed: int = 0) -> FNNTrainConfig:
-        return FNNTrainConfig(
-            pso=PSOConfig(n_particles=self.particles, n_generations=self.generations),
-            rollout=RolloutConfig(
-                max_steps=self.steps, n_starts=self.starts, random_starts=self.random_starts, start_seed=seed
-            ),
-            verify_steps=self.verify_steps,
-        )
-
-
-@dataclass(frozen=True)
-class Preset:
-    """Sizes of every stage of the demo."""
-
-    name: str
-    images: int  # data set frames (scripted policies, in every training world)
-    cnn_epochs: int
-    cnn_lr: float  # Adam learning rate of the CNNs (the paper's 1e-4 needs many more epochs than a demo has)
-    baseline: FNNStage  # starts per training world
-    hybrid: FNNStage  # from scratch with the CNN in the loop (the paper's method); starts per training world
-    unseen: FNNStage  # the Fig. 5 experiment: train on in an unseen world from the pretrained controllers
-    eval_steps: int
-    explain_images: int
-    occlusion_stride: int
-    timeline_steps: int
-    held_out_starts: int = 4  # random start poses per world in the evaluation, drawn from another seed
-    hybrid_from_baseline: bool = False  # seed the hybrid swarm with the baseline (not the paper's method)
-    train_worlds: tuple[str, ...] = TRAIN_WORLDS  # the CNN's data and both FNNs' training
-    appearance: float = 0.5  # share of data set episodes in a random look (sim2d.appearance)
-    aggregate_images: int = 0  # frames collected along the baseline's trajectories (0: no aggregation)
-    aggregate_share: float = 0.6  # share of those episodes the baseline drives (the rest scripted)
-    aggregate_epochs: int = 3  # fine-tuning epochs of each CNN on the scripted + aggregated data
-    fig5_seeds: int = 3  # optimiser seeds of the Fig. 5 runs (same starts and budget: comparable curves)
-    color_augment: bool = True  # photometric colour augmentation of the CNNs' batches (xfuzzy.vision.augment)
-    camera_size: int = 64  # side of the square camera frame, pixels (a multiple of 16: the CNN's input)
-
-    @property
-    def camera(self) -> CameraConfig:
-        """The camera of every data set, and so of the CNNs and hybrids (the default aim and field of view)."""
-        return CameraConfig(width=self.camera_size, height=self.camera_size)
-
-    def __post_init__(self) -> None:
-        if isinstance(self.camera_size, bool) or not isinstance(self.camera_size, int) or self.camera_size < 16:
-            raise ValueError(f"camera_size: expected a multiple of 16 pixels, at least 16, got {self.camera_size!r}")
-        if self.camera_size % 16:
-            raise ValueError(
-                f"camera_size: expected a multiple of 16 pixels (the CNN halves the frame four times), "
-                f"got {self.camera_size}"
-            )
-
-
-PRESETS = {
-    "quick": Preset(
-        "quick",
-        images=1200,
-        cnn_epochs=2,
-        cnn_lr=1e-3,
-        baseline=FNNStage(16, 16, 300, 1, 400, random_starts=1),
-        hybrid=FNNStage(8, 3, 200, 1, 200),
-        unseen=FNNStage(6, 2, 150, 1, 150),
-        eval_steps=400,
-        explain_images=3,
-        occlusion_stride=4,
-        timeline_steps=12,
-        aggregate_images=400,
-        aggregate_epochs=1,
-        fig5_seeds=2,
-    ),
-    "default": Preset(
-        "default",
-        images=12000,
-        cnn_epochs=8,
-        cnn_lr=1e-3,
-        baseline=FNNStage(24, 24, 1000, 1, 2000, random_starts=2),
-        hybrid=FNNStage(24, 16, 600, 1, 2000, random_starts=1),
-        unseen=FNNStage(10, 4, 400, 1, 400),
-        eval_steps=2000,
-        explain_images=5,
-        occlusion_stride=4,
-        timeline_steps=50,
-        aggregate_images=4000,
-        aggregate_epochs=3,
-    ),
-    "paper": Preset(
-        "paper",
-        images=20000,
-        cnn_epochs=40,
-        cnn_lr=1e-4,
-        baseline=FNNStage(50, 200, 2000, 1, 2000, random_starts=1),
-        hybrid=FNNStage(50, 200, 2000, 1, 2000, random_starts=1),
-        unseen=FNNStage(50, 50, 2000, 1, 2000),
-        eval_steps=2000,
-        explain_images=5,
-        occlusion_stride=1,
-        timeline_steps=100,
-        aggregate_images=6000,
-        aggregate_epochs=10,
-    ),
-}
-
-# The default with the hybrid's FNN budget equal to the baseline's and 50% more CNN epochs: on the
-# default's 16 x 600-step budget, one seed of three trained a hybrid that lost 6 of 10 unseen_l starts,
-# and the same CNN with this budget kept all 10 (README, "`xfuzzy demo --full`").
-PRESETS["full"] = replace(
-    PRESETS["default"],
-    name="full",
-    cnn_epochs=12,
-    hybrid=PRESETS["default"].baseline,
-    aggregate_epochs=4,
-)
 
 #: Seed offset of the aggregated data set's collection (other episodes than the scripted set's).
 AGGREGATE_SEED_OFFSET = 7919
@@ -367,7 +232,7 @@ def _train_hybrids(run: _Run, baseline: Any, cnns: dict[str, Any]) -> dict[str, 
         train_fnn(
             run.worlds,
             run.layout.hybrid(kind).folder,
-            config=p.hybrid.config(run.seed),
+            config=p.hybrid.config(run.seed, net.camera),
             source=probe.source(DistanceEstimator(net)),
             seed=run.seed,
             initial=baseline if p.hybrid_from_baseline else None,
@@ -404,7 +269,10 @@ def _evaluate_all(
         first_runs = {}
         for label, (tsk, source) in controllers.items():
             cfg = EvalConfig(
-                max_steps=p.eval_steps, held_out=p.held_out_starts, held_out_seed=run.seed + HELD_OUT_SEED_OFFSET
+                max_steps=p.eval_steps,
+                held_out=p.held_out_starts,
+                held_out_seed=run.seed + HELD_OUT_SEED_OFFSET,
+                rollout=RolloutConfig(sim=SimConfig(camera=cameras.get(label, p.camera))),
             )
             summary, roll = evaluate(tsk, w, source, cfg)
             summary["label"] = label
@@ -448,7 +316,7 @@ def _generalisation(
             train_fnn(
                 unseen_world,
                 folder,
-                config=run.preset.unseen.config(run.seed),  # the same starts for every optimiser seed
+                config=run.preset.unseen.config(run.seed, run.preset.camera),  # the same starts for every seed
                 source=source,
                 seed=run.seed + i,
                 initial=tsk,
@@ -479,13 +347,6 @@ def offline_accuracy(metrics: dict[str, Any]) -> dict[str, list[float | None]]:
         "agreement": [num(test["label_accuracy"][k]) for k in names],
         "in_range_mae": [num(test["eq9_mae_both_in_range"][k]) for k in names],
     }
-
-
-def preset_by_name(name: str, **overrides: Any) -> Preset:
-    """A preset by name, with some fields replaced."""
-    if name not in PRESETS:
-        raise ValueError(f"--preset: expected one of {sorted(PRESETS)}, got {name!r}")
-    return replace(PRESETS[name], **overrides) if overrides else PRESETS[name]
 
 
 __all__ = [

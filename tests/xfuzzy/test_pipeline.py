@@ -153,13 +153,10 @@ def test_the_full_preset_is_the_default_with_the_baselines_budget_for_the_hybrid
     assert build_parser().parse_args(["demo", "--full"]).preset == "full"
 
 
-class _Stop(Exception):
-    pass
-
-
-def test_the_presets_camera_reaches_both_collections(monkeypatch, tmp_path) -> None:
-    """The scripted data set and the aggregated one are recorded with the preset's camera (and so the CNNs
-    and hybrids see frames of that size); a size the CNN cannot take is refused when the preset is made."""
+def test_the_presets_camera_reaches_every_stage(monkeypatch, tmp_path) -> None:
+    """A whole (tiny) demo at 32 x 32 pixels: both collections record with the preset's camera, and the
+    hybrids' training, evaluation and Fig. 5 runs render their CNN's frames (a 64-pixel frame given to
+    a 32-pixel CNN is an error); a size the CNN cannot take is refused when the preset is made."""
     from dataclasses import replace
 
     import xfuzzy.vision.dataset as dataset
@@ -170,17 +167,30 @@ def test_the_presets_camera_reaches_both_collections(monkeypatch, tmp_path) -> N
 
     def spy(*args, camera=None, **kwargs):
         cameras.append(camera)
-        if len(cameras) == 2:  # the aggregated collection: enough seen
-            raise _Stop
         return real(*args, camera=camera, **kwargs)
 
     monkeypatch.setattr(dataset, "collect_dataset", spy)
+    stage = FNNStage(4, 1, 20, 1, 20)
     tiny = replace(
-        PRESETS["quick"], camera_size=32, images=300, aggregate_images=100, baseline=FNNStage(4, 1, 30, 1, 30)
+        PRESETS["quick"],
+        camera_size=32,
+        images=300,
+        cnn_epochs=1,
+        baseline=stage,
+        hybrid=stage,
+        unseen=FNNStage(2, 1, 10, 1, 10),
+        eval_steps=20,
+        held_out_starts=1,
+        explain_images=1,
+        timeline_steps=3,
+        aggregate_images=100,
+        fig5_seeds=1,
     )
-    with pytest.raises(_Stop):
-        run_demo(tmp_path / "run", tiny, seed=0, log=lambda m: None)
-    assert cameras == [CameraConfig(width=32, height=32)] * 2
-    assert load_bundle(tmp_path / "run" / "cnn_multitask_before_aggregation", kind="cnn").cfg.image_size == 32
+    run_demo(tmp_path / "run", tiny, seed=0, log=lambda m: None)
+    small = CameraConfig(width=32, height=32)
+    assert cameras == [small] * 2
+    assert load_bundle(tmp_path / "run" / "hybrid_multitask" / "bundle", kind="hybrid").camera == small
+    table = json.loads((tmp_path / "run" / "eval" / "table.json").read_text())
+    assert all(m["on_policy"]["steps"] > 0 for m in table if m["label"].startswith("hybrid"))
     with pytest.raises(ValueError, match="camera_size: expected a multiple of 16"):
         replace(PRESETS["quick"], camera_size=50)

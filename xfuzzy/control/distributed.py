@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from sim2d import World
+from sim2d import SimConfig, World
 from xfuzzy.control.rollout import InputSource, LidarInput, RolloutConfig, WallFollowProblem
 
 
@@ -41,6 +41,14 @@ class SourceSpec:
         if self.kind == "cnn" and self.cnn_bundle:
             return _cnn_source(self.cnn_bundle, Path(self.cnn_bundle, "weights.safetensors").stat().st_mtime_ns)
         raise ValueError(f"source: expected kind 'lidar', or 'cnn' with a bundle path; got {self}")
+
+    def sim(self) -> SimConfig:
+        """The simulation settings of this source's rollouts: a CNN's own camera renders its frames."""
+        if self.kind == "cnn" and self.cnn_bundle:
+            from xfuzzy.bundle import load_bundle
+
+            return SimConfig(camera=load_bundle(self.cnn_bundle, kind="cnn").camera)
+        return SimConfig()
 
 
 @functools.lru_cache(maxsize=4)
@@ -127,16 +135,17 @@ def sweep_one(seed: int, world: str, kind: str, out: str, settings: Mapping[str,
 
     w = load_world(world)
     spec = SourceSpec(kind, settings.get("cnn"))
-    source = spec.build()
+    source, sim = spec.build(), spec.sim()
     cfg = FNNTrainConfig(
         pso=PSOConfig(n_particles=int(settings["particles"]), n_generations=int(settings["generations"])),
-        rollout=RolloutConfig(max_steps=int(settings["steps"]), n_starts=int(settings.get("starts", 1))),
+        rollout=RolloutConfig(max_steps=int(settings["steps"]), n_starts=int(settings.get("starts", 1)), sim=sim),
         verify_steps=int(settings["eval_steps"]),
     )
     folder = Path(out) / f"{kind}_{w.name}_s{seed}"
     summary = train_fnn(w, folder, config=cfg, source=source, seed=seed)
     tsk = load_bundle(folder / "bundle", kind="tsk")
-    metrics, _ = evaluate(tsk, w, source, EvalConfig(max_steps=int(settings["eval_steps"])))
+    evaluation = EvalConfig(max_steps=int(settings["eval_steps"]), rollout=RolloutConfig(sim=sim))
+    metrics, _ = evaluate(tsk, w, source, evaluation)
     return {
         "seed": seed,
         "world": w.name,

@@ -1,0 +1,158 @@
+"""The demo's presets: the size of every stage of ``xfuzzy demo`` (:mod:`xfuzzy.pipeline` runs them).
+
+Presets (measured on a 2-core machine; see the README):
+
+- ``quick``: tiny everything, about 2 minutes (the tests use it);
+- ``default``: small defaults, about 10 minutes on an AVX-512 CPU, 15 on an AVX2 one;
+- ``full``: the default with the hybrid's FNN budget equal to the baseline's (24 x 24 x 1000 steps)
+  and 12 + 4 CNN epochs instead of 8 + 3, about 25 minutes on an AVX2 CPU;
+- ``paper``: the authors' lab scale (20k images, 50 particles x 200 generations x 2000 steps).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+from sim2d import CameraConfig, SimConfig
+from xfuzzy.control.rollout import RolloutConfig
+from xfuzzy.control.train import FNNTrainConfig
+from xfuzzy.optim.movbpso import PSOConfig
+
+#: The unseen worlds: no CNN and no evaluated controller was trained in them (Fig. 5 trains copies on in unseen_hex).
+UNSEEN = ("unseen_l", "unseen_hex", "unseen_hex_green")
+#: The default training worlds: the paper's (convex corners only) and one with concave corners.
+TRAIN_WORLDS = ("train", "train_cross")
+#: The CNN kinds the demo trains, each giving one hybrid controller.
+KINDS = ("multitask", "regression")
+
+
+@dataclass(frozen=True)
+class FNNStage:
+    """The budget of one MO-VBPSO training run."""
+
+    particles: int
+    generations: int
+    steps: int  # episode length during training
+    starts: int  # the world file's start poses per particle
+    verify_steps: int  # episode length of the verification of candidates
+    random_starts: int = 0  # more start poses beside the walls per particle (seeded, sim2d.starts)
+
+    def config(self, seed: int = 0, camera: CameraConfig | None = None) -> FNNTrainConfig:
+        """The training settings; ``camera``: what a hybrid's rollouts render (its CNN's camera)."""
+        return FNNTrainConfig(
+            pso=PSOConfig(n_particles=self.particles, n_generations=self.generations),
+            rollout=RolloutConfig(
+                sim=SimConfig(camera=camera or CameraConfig()),
+                max_steps=self.steps,
+                n_starts=self.starts,
+                random_starts=self.random_starts,
+                start_seed=seed,
+            ),
+            verify_steps=self.verify_steps,
+        )
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Sizes of every stage of the demo."""
+
+    name: str
+    images: int  # data set frames (scripted policies, in every training world)
+    cnn_epochs: int
+    cnn_lr: float  # Adam learning rate of the CNNs (the paper's 1e-4 needs many more epochs than a demo has)
+    baseline: FNNStage  # starts per training world
+    hybrid: FNNStage  # from scratch with the CNN in the loop (the paper's method); starts per training world
+    unseen: FNNStage  # the Fig. 5 experiment: train on in an unseen world from the pretrained controllers
+    eval_steps: int
+    explain_images: int
+    occlusion_stride: int
+    timeline_steps: int
+    held_out_starts: int = 4  # random start poses per world in the evaluation, drawn from another seed
+    hybrid_from_baseline: bool = False  # seed the hybrid swarm with the baseline (not the paper's method)
+    train_worlds: tuple[str, ...] = TRAIN_WORLDS  # the CNN's data and both FNNs' training
+    appearance: float = 0.5  # share of data set episodes in a random look (sim2d.appearance)
+    aggregate_images: int = 0  # frames collected along the baseline's trajectories (0: no aggregation)
+    aggregate_share: float = 0.6  # share of those episodes the baseline drives (the rest scripted)
+    aggregate_epochs: int = 3  # fine-tuning epochs of each CNN on the scripted + aggregated data
+    fig5_seeds: int = 3  # optimiser seeds of the Fig. 5 runs (same starts and budget: comparable curves)
+    color_augment: bool = True  # photometric colour augmentation of the CNNs' batches (xfuzzy.vision.augment)
+    camera_size: int = 64  # side of the square camera frame, pixels (a multiple of 16: the CNN's input)
+
+    @property
+    def camera(self) -> CameraConfig:
+        """The camera of every data set, and so of the CNNs and hybrids (the default aim and field of view)."""
+        return CameraConfig(width=self.camera_size, height=self.camera_size)
+
+    def __post_init__(self) -> None:
+        size = self.camera_size
+        if isinstance(size, bool) or not isinstance(size, int) or size < 16 or size % 16:
+            raise ValueError(f"camera_size: expected a multiple of 16 pixels (the CNN halves it 4 times), got {size!r}")
+
+
+PRESETS = {
+    "quick": Preset(
+        "quick",
+        images=1200,
+        cnn_epochs=2,
+        cnn_lr=1e-3,
+        baseline=FNNStage(16, 16, 300, 1, 400, random_starts=1),
+        hybrid=FNNStage(8, 3, 200, 1, 200),
+        unseen=FNNStage(6, 2, 150, 1, 150),
+        eval_steps=400,
+        explain_images=3,
+        occlusion_stride=4,
+        timeline_steps=12,
+        aggregate_images=400,
+        aggregate_epochs=1,
+        fig5_seeds=2,
+    ),
+    "default": Preset(
+        "default",
+        images=12000,
+        cnn_epochs=8,
+        cnn_lr=1e-3,
+        baseline=FNNStage(24, 24, 1000, 1, 2000, random_starts=2),
+        hybrid=FNNStage(24, 16, 600, 1, 2000, random_starts=1),
+        unseen=FNNStage(10, 4, 400, 1, 400),
+        eval_steps=2000,
+        explain_images=5,
+        occlusion_stride=4,
+        timeline_steps=50,
+        aggregate_images=4000,
+        aggregate_epochs=3,
+    ),
+    "paper": Preset(
+        "paper",
+        images=20000,
+        cnn_epochs=40,
+        cnn_lr=1e-4,
+        baseline=FNNStage(50, 200, 2000, 1, 2000, random_starts=1),
+        hybrid=FNNStage(50, 200, 2000, 1, 2000, random_starts=1),
+        unseen=FNNStage(50, 50, 2000, 1, 2000),
+        eval_steps=2000,
+        explain_images=5,
+        occlusion_stride=1,
+        timeline_steps=100,
+        aggregate_images=6000,
+        aggregate_epochs=10,
+    ),
+}
+
+# The default with the hybrid's FNN budget equal to the baseline's and 50% more CNN epochs: on the
+# default's 16 x 600-step budget, one seed of three trained a hybrid that lost 6 of 10 unseen_l starts,
+# and the same CNN with this budget kept all 10 (README, "`xfuzzy demo --full`").
+PRESETS["full"] = replace(
+    PRESETS["default"],
+    name="full",
+    cnn_epochs=12,
+    hybrid=PRESETS["default"].baseline,
+    aggregate_epochs=4,
+)
+
+
+def preset_by_name(name: str, **overrides: Any) -> Preset:
+    """A preset by name, with some fields replaced."""
+    if name not in PRESETS:
+        raise ValueError(f"--preset: expected one of {sorted(PRESETS)}, got {name!r}")
+    return replace(PRESETS[name], **overrides) if overrides else PRESETS[name]
