@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from sim2d import SimConfig, World
+from sim2d import CameraConfig, SimConfig, World
 from xfuzzy.control.rollout import InputSource, LidarInput, RolloutConfig, WallFollowProblem
 
 
@@ -39,30 +39,30 @@ class SourceSpec:
         if self.kind == "lidar":
             return LidarInput()
         if self.kind == "cnn" and self.cnn_bundle:
-            return _cnn_source(self.cnn_bundle, Path(self.cnn_bundle, "weights.safetensors").stat().st_mtime_ns)
+            return self._cnn()[0]
         raise ValueError(f"source: expected kind 'lidar', or 'cnn' with a bundle path; got {self}")
 
     def sim(self) -> SimConfig:
         """The simulation settings of this source's rollouts: a CNN's own camera renders its frames."""
-        if self.kind == "cnn" and self.cnn_bundle:
-            from xfuzzy.bundle import load_bundle
+        return SimConfig(camera=self._cnn()[1]) if self.kind == "cnn" and self.cnn_bundle else SimConfig()
 
-            return SimConfig(camera=load_bundle(self.cnn_bundle, kind="cnn").camera)
-        return SimConfig()
+    def _cnn(self) -> tuple[InputSource, CameraConfig]:
+        assert self.cnn_bundle is not None
+        return _cnn_source(self.cnn_bundle, Path(self.cnn_bundle, "weights.safetensors").stat().st_mtime_ns)
 
 
 @functools.lru_cache(maxsize=4)
-def _cnn_source(path: str, mtime_ns: int) -> InputSource:
-    """One CNN per worker process and bundle version (loaded once, reused by every task)."""
-    from sim2d import CameraConfig
+def _cnn_source(path: str, mtime_ns: int) -> tuple[InputSource, CameraConfig]:
+    """One CNN per worker process and bundle version (loaded once, reused by every task), and its camera."""
     from xfuzzy.bundle import load_bundle
     from xfuzzy.control.hybrid import HybridController
     from xfuzzy.vision.inference import DistanceEstimator
 
     del mtime_ns  # part of the cache key only
     net = load_bundle(path, kind="cnn")
-    probe = HybridController(cnn=net, fnn=None, camera=net.camera or CameraConfig())  # type: ignore[arg-type]
-    return probe.source(DistanceEstimator(net))
+    camera = net.camera or CameraConfig()
+    probe = HybridController(cnn=net, fnn=None, camera=camera)  # type: ignore[arg-type]
+    return probe.source(DistanceEstimator(net)), camera
 
 
 def _evaluate_chunk(
