@@ -37,6 +37,16 @@ def sector_azimuths(lidar: LidarConfig) -> list[tuple[float, float]]:
     return list(pairwise(edges))
 
 
+def recorded_steps(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Poses (T, 3), lidar (T, 4) and the CNN's eq. 9 output (T, 4) of every run in a ``trajectory.json``."""
+    runs = json.loads(path.read_text())["runs"]
+
+    def stack(key: str) -> np.ndarray:
+        return np.concatenate([np.asarray(r[key], float)[: int(r["steps"])] for r in runs])
+
+    return stack("poses"), stack("lidar"), stack("sensor")
+
+
 def oracle_calls(world: str, poses: np.ndarray, width: int) -> np.ndarray:
     """(N, 4) in-range calls of S1..S4 from the column rays of a ``width``-column camera."""
     cam = Camera(load_world(world), CameraConfig(width=width, height=16))
@@ -71,13 +81,9 @@ def main(argv: list[str] | None = None) -> str:
             path = Path(run, "eval", args.controller, world, "trajectory.json")
             if not path.exists():
                 continue
-            t = json.loads(path.read_text())
-            cut = [int(r["steps"]) for r in t["runs"]]
-            poses = np.concatenate([np.asarray(r["poses"], float)[:n] for r, n in zip(t["runs"], cut, strict=True)])
-            truth = np.concatenate([np.asarray(r["lidar"], float)[:n] for r, n in zip(t["runs"], cut, strict=True)])
+            poses, truth, est = recorded_steps(path)
             truth = truth < LIDAR.max_range
-            est = np.concatenate([np.asarray(r["sensor"], float)[:n] for r, n in zip(t["runs"], cut, strict=True)])
-            cnn.append(((est < LIDAR.max_range) == truth).mean(axis=0))
+            cnn.append(((est <= LIDAR.max_range) == truth).mean(axis=0))  # eq. 9's call: not the sentinel
             for w in args.width:
                 oracle[w].append((oracle_calls(world, poses, w) == truth).mean(axis=0))
 

@@ -7,9 +7,11 @@ every step) with :func:`xfuzzy.control.evaluate.on_policy_accuracy`, checked aga
 ``metrics.json`` recorded (to 0.002: the trajectory is rounded), so runs made before the far-wall and
 saturated figures existed get them too; the sector-edge figures come from the lidar cast again at the
 recorded poses (:func:`xfuzzy.control.evaluate.edge_calls`). Per controller and world, mean over the
-runs: in/out agreement, the share of disagreements at a far wall (the lidar in range within 1 m of its
-range), the share of steps at a sector edge and of the disagreements there, the agreement off the
-edges, in-range MAE over the test split's, and the MAE of what the saturated rules read.
+runs: in/out agreement (eq. 9's call: not the sentinel; beside it the call the runs before 2026-12-17
+recorded, which counted eq. 9's clipped 3.0 m as out of range), the share of disagreements at a far
+wall (the lidar in range within 1 m of its range), the share of steps at a sector edge and of the
+disagreements there, the agreement off the edges, in-range MAE over the test split's, and the MAE
+of what the saturated rules read.
 """
 
 from __future__ import annotations
@@ -37,8 +39,11 @@ def recompute(folder: Path) -> dict[str, object]:
     edge = edge_calls(read_lidar(poses, load_world(t["world"]).segments, LIDAR).ranges, LIDAR)
     got = on_policy_accuracy(est, lid, MAX_RANGE, edge)
     recorded = json.loads((folder / "metrics.json").read_text())
-    # trajectory.json rounds to 1e-5 m, which moves a reading of 2.999996 m onto the range
-    if not np.allclose(got["agreement"], recorded["on_policy"]["agreement"], atol=2e-3):
+    # trajectory.json rounds to 1e-5 m, which moves a reading of 2.999996 m onto the range. Runs made
+    # before 2026-12-17 recorded the old call, which counted eq. 9's clipped 3.0 m as out of range.
+    old = ((est < MAX_RANGE) == (lid < MAX_RANGE)).mean(axis=0)
+    got["agreement_old_call"] = [float(v) for v in old]
+    if not any(np.allclose(a, recorded["on_policy"]["agreement"], atol=2e-3) for a in (got["agreement"], old)):
         raise SystemExit(f"{folder}: the trajectory does not give the recorded agreement")
     offline = recorded.get("offline", {}).get("in_range_mae") or [None] * len(got["agreement"])
     got["mae_ratio"] = [
@@ -65,14 +70,15 @@ def main(runs: list[str]) -> str:
     out = [
         f"Over {len(runs)} run(s): {', '.join(runs)} (mean over runs)",
         "",
-        "| controller | world | agreement S1..S4 | far-wall share of disagreements | steps at a sector edge | "
-        "sector-edge share of disagreements | agreement off the edges | in-range MAE / test MAE | "
-        "what the rules read: MAE (m) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| controller | world | agreement S1..S4 | old call (3.0 m out) | far-wall share of disagreements | "
+        "steps at a sector edge | sector-edge share of disagreements | agreement off the edges | "
+        "in-range MAE / test MAE | what the rules read: MAE (m) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for (label, world), rs in rows.items():
         out.append(
             f"| {label} | {world} | {fmt(mean('agreement', rs), '.3f')} | "
+            f"{fmt(mean('agreement_old_call', rs), '.3f')} | "
             f"{fmt(mean('far_disagreements', rs), '.2f')} | {fmt(mean('edge_share', rs), '.2f')} | "
             f"{fmt(mean('edge_disagreements', rs), '.2f')} | {fmt(mean('agreement_off_edge', rs), '.3f')} | "
             f"{fmt(mean('mae_ratio', rs), '.2f')} | {fmt(mean('saturated_mae', rs), '.3f')} |"

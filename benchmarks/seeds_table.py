@@ -4,8 +4,8 @@
 
 Per controller and world: survival over every start (file + held-out) and over the held-out starts
 alone, distance along the wall, coverage(0.1), worst-run swing rate, the CNN's on-policy in/out
-agreement on its worst sector; mean +- standard deviation over the runs given (population std), and
-the lowest seed's survival.
+agreement on its worst sector (eq. 9's call, recomputed from the trajectories); mean +- standard
+deviation over the runs given (population std), and the lowest seed's survival.
 """
 
 from __future__ import annotations
@@ -16,9 +16,31 @@ from pathlib import Path
 
 import numpy as np
 
+MAX_RANGE = 3.0  # the lidar's range (sim2d.config.LidarConfig)
+
+
+def eq9_agreement(run: Path, label: str, world: str) -> list[float] | None:
+    """Per-sector agreement of eq. 9's in/out call (not the sentinel) with the lidar, from the run's
+    ``trajectory.json`` of that controller and world: the call the evaluation records since
+    2026-12-17 (before, a reading clipped to 3.0 m counted as out of range); None without one."""
+    for metrics in Path(run, "eval").glob(f"*/{world}/metrics.json"):
+        if json.loads(metrics.read_text()).get("label") != label:
+            continue
+        t = json.loads((metrics.parent / "trajectory.json").read_text())
+        est = np.concatenate([np.asarray(r["sensor"], float)[: int(r["steps"])] for r in t["runs"]])
+        lid = np.concatenate([np.asarray(r["lidar"], float)[: int(r["steps"])] for r in t["runs"]])
+        return [float(v) for v in ((est <= MAX_RANGE) == (lid < MAX_RANGE)).mean(axis=0)]
+    return None
+
 
 def main(folders: list[str]) -> str:
     tables = [json.loads((Path(f) / "eval" / "table.json").read_text()) for f in folders]
+    for f, table in zip(folders, tables, strict=True):
+        for m in table:
+            if m.get("on_policy"):
+                m["on_policy"]["agreement"] = (
+                    eq9_agreement(Path(f), m["label"], m["world"]) or m["on_policy"]["agreement"]
+                )
     configs = [json.loads((Path(f) / "config.json").read_text()) for f in folders]
     seeds = [c["seed"] for c in configs]
     presets = sorted({c["preset"]["name"] for c in configs})

@@ -101,6 +101,36 @@ class Camera:
             foot = np.where(hit, self.cy + self.f * self.cfg.mount_height / depth, self.cy)
         return {"distance": dist, "segment": seg, "top": top, "foot": foot, "aim": aim, "xy": xy}
 
+    def depth_interval(self, depth: np.ndarray, segment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The perpendicular depths ``(lo, hi)`` at which a wall of ``segment`` covers the same whole
+        rows of a column as at ``depth`` (arrays of one shape; a segment < 0 is no wall: 0, inf).
+
+        A wall covers the rows whose centres lie between its top ``cy - f * above / depth`` and its
+        foot ``cy + f * mount / depth``, so every depth in ``[lo, hi)`` draws the same wall pixels in
+        that column: what a column of the frame cannot tell apart. The rows are this camera's
+        rendered ones (at supersample s, the s-times finer rows it averages down).
+
+        >>> from sim2d.world import load_world
+        >>> cam = Camera(load_world("train"))  # 64 x 64, f = 32 px, lens 0.3 m up, walls 0.4 m
+        >>> lo, hi = cam.depth_interval(np.array([3.0]), np.array([0]))
+        >>> round(float(lo[0]), 3), round(float(hi[0]), 3)
+        (2.743, 3.84)
+        """
+        depth = np.asarray(depth, dtype=float)
+        seg = np.asarray(segment)
+        wall = seg >= 0
+        above = np.where(wall, self.wall_top_height[np.maximum(seg, 0)], 0.0)
+        f, mount, half = self.f, self.cfg.mount_height, self.h // 2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            below_rows = np.clip(np.ceil(f * mount / depth - 0.5), 0, half)  # row centres above the foot
+            above_rows = np.clip(np.floor(f * above / depth + 0.5), 0, half)  # row centres below the top
+            foot_lo = np.where(below_rows >= half, 0.0, f * mount / (below_rows + 0.5))
+            foot_hi = np.where(below_rows <= 0, np.inf, f * mount / (below_rows - 0.5))
+            top_lo = np.where(above_rows >= half, 0.0, f * above / (above_rows + 0.5))
+            top_hi = np.where(above_rows <= 0, np.inf, f * above / (above_rows - 0.5))
+        lo, hi = np.maximum(foot_lo, top_lo), np.minimum(foot_hi, top_hi)
+        return np.where(wall, lo, 0.0), np.where(wall, hi, np.inf)
+
     def palette_indices(self, poses: np.ndarray) -> np.ndarray:
         """What each pixel shows, (N, H, W) at the supersampled size: 0 sky, 1-2 floor tiles,
         3 + s wall segment s. Colours come from :attr:`palette`."""

@@ -15,7 +15,7 @@ from typing import Any
 
 from sim2d import CameraConfig, WorldError
 from xfuzzy.bundle import BundleError
-from xfuzzy.cli_support import UsageError, camera_size, config_default, count, positive, share
+from xfuzzy.cli_support import UsageError, camera_size, config_default, count, positive, share, supersample
 from xfuzzy.commands import (
     cmd_collect,
     cmd_demo,
@@ -192,6 +192,11 @@ def _demo_parser(sub: Any) -> None:
         help="side of the square camera frame in pixels, a multiple of 16 (default: the preset's, 64); "
         "96 costs the CNNs 2.25x the arithmetic",
     )
+    p.add_argument(
+        "--camera-supersample",
+        type=supersample("--camera-supersample"),
+        help="render each pixel from N x N rays and average them (anti-aliased wall edges; default: the preset's)",
+    )
     p.set_defaults(func=cmd_demo)
 
 
@@ -243,6 +248,12 @@ def _collect_parser(sub: Any) -> None:
         type=camera_size("--camera-size"),
         default=CameraConfig().width,
         help=f"side of the square camera frame in pixels, a multiple of 16 (default {CameraConfig().width})",
+    )
+    p.add_argument(
+        "--camera-supersample",
+        type=supersample("--camera-supersample"),
+        default=CameraConfig().supersample,
+        help=f"render each pixel from N x N rays and average them, 1 to 4 (default {CameraConfig().supersample}: none)",
     )
     p.add_argument("--resume", action="store_true", help="reuse the parts a killed collection left")
     p.set_defaults(func=cmd_collect)

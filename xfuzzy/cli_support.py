@@ -83,6 +83,21 @@ def positive(name: str) -> Callable[[str], int]:
     return integer(name, 1, "a positive integer")
 
 
+def supersample(name: str) -> Callable[[str], int]:
+    """An argparse type for a camera supersample: 1 (none) to 4 rays per pixel side."""
+    from xfuzzy.presets import MAX_SUPERSAMPLE
+
+    parse_int = integer(name, 1, "a positive integer")
+
+    def parse(text: str) -> int:
+        v = parse_int(text)
+        if v > MAX_SUPERSAMPLE:
+            raise argparse.ArgumentTypeError(f"{name}: expected at most {MAX_SUPERSAMPLE}, got {v}")
+        return v
+
+    return parse
+
+
 def camera_size(name: str) -> Callable[[str], int]:
     """An argparse type for a square camera frame's side: a multiple of 16 pixels (the CNN's input)."""
     parse_int = integer(name, 16, "a multiple of 16, at least 16")

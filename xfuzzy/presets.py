@@ -23,6 +23,8 @@ from xfuzzy.optim.movbpso import PSOConfig
 UNSEEN = ("unseen_l", "unseen_hex", "unseen_hex_green")
 #: The default training worlds: the paper's (convex corners only) and one with concave corners.
 TRAIN_WORLDS = ("train", "train_cross")
+#: The largest camera supersample a preset takes (16 x 16 rays per pixel at 4: rendering cost grows with its square).
+MAX_SUPERSAMPLE = 4
 #: The CNN kinds the demo trains, each giving one hybrid controller.
 KINDS = ("multitask", "regression")
 
@@ -78,16 +80,20 @@ class Preset:
     fig5_seeds: int = 3  # optimiser seeds of the Fig. 5 runs (same starts and budget: comparable curves)
     color_augment: bool = True  # photometric colour augmentation of the CNNs' batches (xfuzzy.vision.augment)
     camera_size: int = 64  # side of the square camera frame, pixels (a multiple of 16: the CNN's input)
+    camera_supersample: int = 1  # render at this multiple and average down (anti-aliased walls; sim2d.CameraConfig)
 
     @property
     def camera(self) -> CameraConfig:
         """The camera of every data set, and so of the CNNs and hybrids (the default aim and field of view)."""
-        return CameraConfig(width=self.camera_size, height=self.camera_size)
+        return CameraConfig(width=self.camera_size, height=self.camera_size, supersample=self.camera_supersample)
 
     def __post_init__(self) -> None:
         size = self.camera_size
         if isinstance(size, bool) or not isinstance(size, int) or size < 16 or size % 16:
             raise ValueError(f"camera_size: expected a multiple of 16 pixels (the CNN halves it 4 times), got {size!r}")
+        ss = self.camera_supersample
+        if isinstance(ss, bool) or not isinstance(ss, int) or not 1 <= ss <= MAX_SUPERSAMPLE:
+            raise ValueError(f"camera_supersample: expected an integer from 1 to {MAX_SUPERSAMPLE}, got {ss!r}")
 
 
 PRESETS = {

@@ -146,3 +146,29 @@ def test_compiled_render_is_bit_identical_to_numpy(name, ss):
         cam.render(poses, out=buf[:, :, :, :2])
     with pytest.raises(ValueError, match="out"):
         cam.render(poses[:3], out=buf)
+
+
+@pytest.mark.parametrize("size", [32, 64, 96])
+def test_depth_interval_is_where_the_rendered_wall_rows_stay_the_same(size):
+    # the reference is the renderer itself: a wall straight ahead moved to just inside the interval
+    # draws the centre column's wall rows exactly as at the depth itself, just outside it does not
+    world = _open_world(0.4)
+    cam = Camera(world, CameraConfig(yaw_deg=0.0, width=size, height=size))
+    c = size // 2 - 1
+
+    def rows(depth: float) -> np.ndarray:
+        img = cam.render(np.array([[20.0 - depth, 10.0, 0.0]]))[0, :, c].astype(int)
+        return (img[:, 0] == img[:, 1]) & (img[:, 1] == img[:, 2])  # grey walls; red/blue floor, green sky
+
+    seg = cam.wall_columns(np.array([[17.0, 10.0, 0.0]]))["segment"][0, c]
+    for depth in [0.7, 1.3, 2.2, 3.0, 4.5, 6.0]:
+        z = depth  # the wall is straight ahead, so the pose's distance to it is the perpendicular depth
+        lo, hi = (float(v[0]) for v in cam.depth_interval(np.array([z]), np.array([seg])))
+        assert lo < z < hi
+        same = rows(z)
+        assert np.array_equal(rows(lo * 1.0005), same) and np.array_equal(rows(hi * 0.9995), same)
+        assert not np.array_equal(rows(lo * 0.995), same)
+        if np.isfinite(hi) and hi < 15:
+            assert not np.array_equal(rows(hi * 1.005), same)
+    lo, hi = cam.depth_interval(np.array([2.0]), np.array([-1]))
+    assert lo[0] == 0.0 and hi[0] == np.inf  # no wall: any depth

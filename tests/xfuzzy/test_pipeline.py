@@ -174,6 +174,7 @@ def test_the_presets_camera_reaches_every_stage(monkeypatch, tmp_path) -> None:
     tiny = replace(
         PRESETS["quick"],
         camera_size=32,
+        camera_supersample=2,
         images=300,
         cnn_epochs=1,
         baseline=stage,
@@ -187,10 +188,12 @@ def test_the_presets_camera_reaches_every_stage(monkeypatch, tmp_path) -> None:
         fig5_seeds=1,
     )
     run_demo(tmp_path / "run", tiny, seed=0, log=lambda m: None)
-    small = CameraConfig(width=32, height=32)
+    small = CameraConfig(width=32, height=32, supersample=2)
     assert cameras == [small] * 2
     assert load_bundle(tmp_path / "run" / "hybrid_multitask" / "bundle", kind="hybrid").camera == small
     table = json.loads((tmp_path / "run" / "eval" / "table.json").read_text())
     assert all(m["on_policy"]["steps"] > 0 for m in table if m["label"].startswith("hybrid"))
     with pytest.raises(ValueError, match="camera_size: expected a multiple of 16"):
         replace(PRESETS["quick"], camera_size=50)
+    with pytest.raises(ValueError, match="camera_supersample: expected an integer from 1 to 4"):
+        replace(PRESETS["quick"], camera_supersample=0)

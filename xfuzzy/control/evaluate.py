@@ -232,13 +232,19 @@ def on_policy_accuracy(
     """The CNN measured on the frames the controller itself produced, per sector (S1..S4).
 
     ``estimate`` and ``lidar`` are (T, 4) at the same steps and poses (the CNN's eq. 9 output and the
-    lidar). A sector is in range when it reads below ``max_range`` (the sentinel otherwise).
+    lidar). The lidar has a sector in range when it reads below ``max_range`` (the sentinel
+    otherwise); the CNN calls it in range when eq. 9 did not give the sentinel, i.e. when its output
+    is at most ``max_range`` (eq. 9 clips an in-range value to ``[0, max_range]``, so a multi-task
+    classifier's "in range" with a regression of 3.4 m reads 3.0 m and is an in-range call). That is
+    the call the offline test split scores (:func:`xfuzzy.vision.scores.evaluate`).
 
     - ``agreement``: share of steps on which the CNN's in/out-of-range call equals the lidar's;
     - ``in_range_mae``: mean |CNN - lidar| (m) over the steps where both say in range;
     - ``in_range_share``: share of steps on which the lidar has the sector in range;
     - ``far_disagreements``: share of the disagreements on which the lidar reads the wall in range
       but within :data:`FAR_WALL_BAND` (1 m) of ``max_range`` (a far wall; None where there is no disagreement);
+    - ``at_range_end``: share of steps on which the CNN called the sector in range at exactly
+      ``max_range`` (eq. 9's clip: the classifier said in range, the regression said ``max_range`` or more);
     - ``saturated_mae``: mean |min(CNN, max_range) - min(lidar, max_range)| (m) over every step: the
       error of what the rules read in the default input mode (``saturate``), where an out-of-range
       call on a wall at 2.6 m costs 0.4 m, not the sentinel's 7.4;
@@ -252,7 +258,7 @@ def on_policy_accuracy(
     ([1.0, 0.5], [None, 0.0], [0.05, 0.5])
     """
     e, t = np.asarray(estimate, dtype=float), np.asarray(lidar, dtype=float)
-    e_in, t_in = e < max_range, t < max_range
+    e_in, t_in = e <= max_range, t < max_range  # eq. 9's call (not the sentinel); the lidar's reading
     both = e_in & t_in
     n = max(len(e), 1)
     mae = [
@@ -272,6 +278,7 @@ def on_policy_accuracy(
         "in_range_mae": mae,
         "in_range_share": [float(v) for v in t_in.sum(axis=0) / n],
         "far_disagreements": far_share,
+        "at_range_end": [float(v) for v in (e == max_range).sum(axis=0) / n],
         "saturated_mae": [float(v) for v in saturated.sum(axis=0) / n],
     }
     if edge is not None:

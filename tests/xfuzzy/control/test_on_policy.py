@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -14,8 +15,14 @@ from xfuzzy.control.evaluate import EDGE_BAND_DEG, FAR_WALL_BAND, edge_calls, on
 
 SENTINEL = 10.0
 READINGS = st.one_of(st.just(SENTINEL), st.floats(0.0, 2.999, allow_nan=False))
-# one step: the CNN's four readings then the lidar's, and whether each sector is at an edge
-STEP = st.tuples(st.lists(READINGS, min_size=8, max_size=8), st.lists(st.booleans(), min_size=4, max_size=4))
+# eq. 9 clips an in-range regression to the lidar's range: the CNN can read exactly 3.0, the lidar not
+EQ9 = st.one_of(READINGS, st.just(3.0))
+# one step: the CNN's four readings, the lidar's, and whether each sector is at an edge
+STEP = st.tuples(
+    st.lists(EQ9, min_size=4, max_size=4),
+    st.lists(READINGS, min_size=4, max_size=4),
+    st.lists(st.booleans(), min_size=4, max_size=4),
+)
 
 
 def by_hand(est: list[list[float]], lid: list[list[float]], edge: list[list[bool]], max_range: float) -> dict:
@@ -23,6 +30,7 @@ def by_hand(est: list[list[float]], lid: list[list[float]], edge: list[list[bool
         "agreement": [],
         "far_disagreements": [],
         "saturated_mae": [],
+        "at_range_end": [],
         "in_range_mae": [],
         "edge_share": [],
         "edge_disagreements": [],
@@ -30,10 +38,11 @@ def by_hand(est: list[list[float]], lid: list[list[float]], edge: list[list[bool
     }
     for j in range(len(est[0])):
         agree = differ = far = at_edge = differ_at_edge = off = agree_off = 0
-        sat, both = 0.0, []
+        sat, both, at_end = 0.0, [], 0
         for e_row, t_row, edge_row in zip(est, lid, edge, strict=True):
             e, t = e_row[j], t_row[j]
-            e_in, t_in = e < max_range, t < max_range
+            e_in, t_in = e != SENTINEL, t != SENTINEL  # the CNN's call: eq. 9 gave no sentinel
+            at_end += e == max_range
             at_edge += edge_row[j]
             if not edge_row[j]:
                 off += 1
@@ -51,6 +60,7 @@ def by_hand(est: list[list[float]], lid: list[list[float]], edge: list[list[bool
         out["agreement"].append(agree / len(est))
         out["far_disagreements"].append(far / differ if differ else None)
         out["saturated_mae"].append(sat / len(est))
+        out["at_range_end"].append(at_end / len(est))
         out["in_range_mae"].append(sum(both) / len(both) if both else None)
         out["edge_share"].append(at_edge / len(est))
         out["edge_disagreements"].append(differ_at_edge / differ if differ else None)
@@ -61,9 +71,9 @@ def by_hand(est: list[list[float]], lid: list[list[float]], edge: list[list[bool
 @settings(max_examples=60, deadline=None)
 @given(st.lists(STEP, min_size=1, max_size=12))
 def test_on_policy_accuracy_equals_a_count_by_hand(rows):
-    est = [list(r[:4]) for r, _ in rows]
-    lid = [list(r[4:]) for r, _ in rows]
-    edge = [list(e) for _, e in rows]
+    est = [list(e) for e, _, _ in rows]
+    lid = [list(t) for _, t, _ in rows]
+    edge = [list(b) for _, _, b in rows]
     got = on_policy_accuracy(np.array(est), np.array(lid), 3.0, np.array(edge))
     want = by_hand(est, lid, edge, 3.0)
     assert got["steps"] == len(rows)
@@ -72,6 +82,24 @@ def test_on_policy_accuracy_equals_a_count_by_hand(rows):
             assert (g is None) == (w is None), key
             if w is not None:
                 assert abs(g - w) < 1e-9, key
+
+
+def test_the_in_out_call_is_the_classifiers_as_in_the_offline_test_split():
+    # eq. 9 on a multi-task head: a positive logit with a regression of 3.4 m reads 3.0 m (clipped);
+    # the on-policy call must be the classifier's own, the one the offline test split scores
+    torch = pytest.importorskip("torch")
+    from xfuzzy.vision.models import CNNConfig, combine_eq9
+
+    rng = np.random.default_rng(0)
+    reg = torch.tensor(rng.uniform(0.0, 4.5, (200, 4)), dtype=torch.float32)
+    logits = torch.tensor(rng.normal(0.0, 2.0, (200, 4)), dtype=torch.float32)
+    lidar = np.where(rng.random((200, 4)) < 0.5, rng.uniform(0.0, 2.99, (200, 4)), SENTINEL)
+    eq9 = combine_eq9(reg, logits, CNNConfig()).numpy()
+    assert (eq9 == 3.0).any()  # the case the call must not drop
+    got = on_policy_accuracy(eq9, lidar, 3.0)
+    classifier = (logits.numpy() > 0) == (lidar < 3.0)
+    assert np.allclose(got["agreement"], classifier.mean(axis=0))
+    assert np.allclose(got["at_range_end"], ((logits.numpy() > 0) & (reg.numpy() >= 3.0)).mean(axis=0))
 
 
 def test_a_far_miss_costs_what_the_saturated_rules_read():
