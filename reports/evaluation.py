@@ -51,7 +51,8 @@ NOTE = (
 )
 CNN_NOTE = (
     "The CNN measured on the frames its own controller produced (the distribution that decides), "
-    "beside its offline test split: in/out-of-range agreement with the lidar and in-range MAE per sector. "
+    "beside its offline test split: in/out-of-range agreement with the lidar and in-range MAE per sector "
+    "(the CNN's call is eq. 9's: in range unless it gave the sentinel, as on the test split). "
     "A far wall is one the lidar reads within 1 m of its range; what the rules read is min(reading, range), "
     "the input of the default saturate mode, so a wall at 2.6 m called out of range costs 0.4 m there. "
     "A step is at a sector edge when the lidar's own call changes as the sector's edges move 2 degrees in or out "
