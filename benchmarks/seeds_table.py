@@ -15,6 +15,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from column_oracle import recorded_steps  # the script's folder is on the path
+
+from xfuzzy.control.evaluate import on_policy_accuracy
 
 MAX_RANGE = 3.0  # the lidar's range (sim2d.config.LidarConfig)
 
@@ -26,10 +29,8 @@ def eq9_agreement(run: Path, label: str, world: str) -> list[float] | None:
     for metrics in Path(run, "eval").glob(f"*/{world}/metrics.json"):
         if json.loads(metrics.read_text()).get("label") != label:
             continue
-        t = json.loads((metrics.parent / "trajectory.json").read_text())
-        est = np.concatenate([np.asarray(r["sensor"], float)[: int(r["steps"])] for r in t["runs"]])
-        lid = np.concatenate([np.asarray(r["lidar"], float)[: int(r["steps"])] for r in t["runs"]])
-        return [float(v) for v in ((est <= MAX_RANGE) == (lid < MAX_RANGE)).mean(axis=0)]
+        _, lid, est = recorded_steps(metrics.parent / "trajectory.json")
+        return on_policy_accuracy(est, lid, MAX_RANGE)["agreement"]
     return None
 
 
