@@ -34,6 +34,7 @@ from sim2d import CameraConfig
 from sim2d.camera import Camera
 from sim2d.config import LidarConfig
 from sim2d.world import load_world
+from xfuzzy.bundle import load_bundle
 
 LIDAR = LidarConfig()
 
@@ -66,16 +67,20 @@ def main(argv: list[str] | None = None) -> str:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", help="demo run folders")
     ap.add_argument("--controller", default="hybrid_FNN_multitask", help="evaluation folder under RUN/eval")
-    ap.add_argument("--size", type=int, default=64, help="the frames' side, pixels (the CNN's camera)")
     args = ap.parse_args(argv)
-    camera = CameraConfig(width=args.size, height=args.size)
+    kind = args.controller.rsplit("_", 1)[-1]  # hybrid_FNN_multitask -> the run's cnn_multitask
+    cameras = {run: load_bundle(Path(run, f"cnn_{kind}"), kind="cnn").camera for run in args.runs}
+    if len(set(cameras.values())) > 1:
+        raise SystemExit("row_oracle: the runs' CNNs have different cameras; pool runs of one camera")
+    camera = next(iter(cameras.values()))
     worlds = sorted(
         {p.parent.name for run in args.runs for p in Path(run, "eval", args.controller).glob("*/trajectory.json")}
     )
     if not worlds:
         raise SystemExit(f"no {args.controller} trajectories under {args.runs}")
     out = [
-        f"{args.controller} over {len(args.runs)} run(s) at {args.size} px; all steps pooled; S1..S4",
+        f"{args.controller} over {len(args.runs)} run(s) at {camera.width} px, vertical zoom "
+        f"{camera.vertical_zoom:g}; all steps pooled; S1..S4",
         "",
         "| world | open steps | CNN agreement, open steps | CNN agreement, settled steps | "
         "open share of the CNN's disagreements |",

@@ -319,7 +319,8 @@ def world_section(world: Any, sim: Any, figures: list[dict[str, str]], episode_s
         "settings": [
             (
                 "camera",
-                f"{c.width}x{c.height}, FOV {c.fov_deg:g} deg, aimed {c.yaw_deg:g} deg left, {c.mount_height:g} m up",
+                f"{c.width}x{c.height}, FOV {c.fov_deg:g} x {c.vfov_deg:.0f} deg, aimed {c.yaw_deg:g} deg left, "
+                f"{c.mount_height:g} m up, supersample {c.supersample}",
             ),
             (
                 "lidar",

@@ -3,9 +3,10 @@
 The camera is level (no pitch), so every image column is a vertical plane through the camera and a
 single horizontal ray per column finds the first wall it shows. For a wall at perpendicular depth
 ``z`` the column shows it between rows ``cy - f (H - h) / z`` (top edge, wall height H, camera
-height h) and ``cy + f h / z`` (foot), with ``f`` the focal length in pixels and ``cy`` the
-horizon row. Below the foot the floor is drawn by inverse projection (row -> ground distance
-``f h / (row - cy)``), so the square tiles show perspective; above the top edge is the constant sky.
+height h) and ``cy + f h / z`` (foot), with ``f`` the rows' focal length in pixels (that of the
+columns unless ``CameraConfig.vertical_zoom`` differs from 1) and ``cy`` the horizon row. Below the
+foot the floor is drawn by inverse projection (row -> ground distance ``f h / (row - cy)``), so the
+square tiles show perspective; above the top edge is the constant sky.
 Each wall face is shaded by its orientation to a fixed light (ambient plus a wrapped Lambert term),
 so faces of different orientation, and hence corners and edges, differ in grey.
 """
@@ -55,7 +56,8 @@ class Camera:
         self.backend = resolve_backend(backend)
         ss = cfg.supersample
         self.w, self.h = cfg.width * ss, cfg.height * ss
-        self.f = cfg.focal_px * ss
+        self.f = cfg.focal_px * ss  # columns
+        self.fy = cfg.focal_px_y * ss  # rows (= f unless cfg.vertical_zoom != 1)
         self.cy = self.h / 2  # horizon (level camera)
         cols = np.arange(self.w) + 0.5
         self.col_angles = np.arctan((self.w / 2 - cols) / self.f)  # (W,) positive = left of the aim
@@ -65,7 +67,7 @@ class Camera:
         self.n_upper = int(np.sum(rows < self.cy))
         below = rows[self.n_upper :] - self.cy
         # Ground distance along the optical axis seen by each floor row, (H_floor,)
-        self.floor_depth = (self.f * cfg.mount_height / below).astype(np.float64)
+        self.floor_depth = (self.fy * cfg.mount_height / below).astype(np.float64)
         self._floor_reach_tiles = (self.floor_depth[:, None] / self.col_cos[None, :] / world.tile_size).astype(
             np.float32
         )
@@ -97,8 +99,8 @@ class Camera:
         depth = dist * self.col_cos[None, :]  # perpendicular depth, avoids the fisheye bend
         hit = seg >= 0
         with np.errstate(divide="ignore", invalid="ignore"):
-            top = np.where(hit, self.cy - self.f * self.wall_top_height[seg] / depth, self.cy)
-            foot = np.where(hit, self.cy + self.f * self.cfg.mount_height / depth, self.cy)
+            top = np.where(hit, self.cy - self.fy * self.wall_top_height[seg] / depth, self.cy)
+            foot = np.where(hit, self.cy + self.fy * self.cfg.mount_height / depth, self.cy)
         return {"distance": dist, "segment": seg, "top": top, "foot": foot, "aim": aim, "xy": xy}
 
     def depth_interval(self, depth: np.ndarray, segment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -120,7 +122,7 @@ class Camera:
         seg = np.asarray(segment)
         wall = seg >= 0
         above = np.where(wall, self.wall_top_height[np.maximum(seg, 0)], 0.0)
-        f, mount, half = self.f, self.cfg.mount_height, self.h // 2
+        f, mount, half = self.fy, self.cfg.mount_height, self.h // 2
         with np.errstate(divide="ignore", invalid="ignore"):
             below_rows = np.clip(np.ceil(f * mount / depth - 0.5), 0, half)  # row centres above the foot
             above_rows = np.clip(np.floor(f * above / depth + 0.5), 0, half)  # row centres below the top
@@ -207,7 +209,7 @@ class Camera:
             self._walls.table,
             self.col_cos,
             self.wall_top_height,
-            float(self.f),
+            float(self.fy),
             float(self.cy),
             float(self.cfg.mount_height),
             1.0 / self.world.tile_size,
@@ -223,5 +225,5 @@ class Camera:
     def always_sky_rows(self, min_depth: float) -> int:
         """How many top rows of the output image show only sky while every wall is at least
         ``min_depth`` metres away (perpendicular to the image plane) from the lens."""
-        top = self.cy - self.f * max(self.world.max_wall_height - self.cfg.mount_height, 0.0) / min_depth
+        top = self.cy - self.fy * max(self.world.max_wall_height - self.cfg.mount_height, 0.0) / min_depth
         return max(math.floor(top / self.cfg.supersample), 0)

@@ -113,6 +113,11 @@ class CameraConfig:
     light_azimuth_deg: float = 30.0  # direction the light comes from, world frame
     ambient: float = 0.3  # shade of a wall facing away from the light
     supersample: int = 1  # render at this multiple of the size and average down (anti-aliasing)
+    vertical_zoom: float = 1.0  # rows' focal length over the columns' (1: square pixels; 2: half the vertical view)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.vertical_zoom) and self.vertical_zoom > 0):
+            raise ValueError(f"vertical_zoom: expected a positive finite number, got {self.vertical_zoom!r}")
 
     @property
     def fov(self) -> float:
@@ -124,8 +129,23 @@ class CameraConfig:
 
     @property
     def focal_px(self) -> float:
-        """Focal length in pixels of the output image (square pixels)."""
+        """Focal length in pixels of the output image's columns (across the frame)."""
         return (self.width / 2) / math.tan(self.fov / 2)
+
+    @property
+    def focal_px_y(self) -> float:
+        """Focal length in pixels of the output image's rows: ``vertical_zoom`` times :attr:`focal_px`.
+
+        A zoom above 1 makes the pixels cover less height than width (as a sensor with a non-square
+        pixel aspect does): the rows resolve depth finer at the horizon and the frame sees less of the
+        floor just in front of the lens and of the sky.
+        """
+        return self.focal_px * self.vertical_zoom
+
+    @property
+    def vfov_deg(self) -> float:
+        """The vertical field of view, degrees."""
+        return math.degrees(2 * math.atan((self.height / 2) / self.focal_px_y))
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,16 @@ from typing import Any
 
 from sim2d import CameraConfig, WorldError
 from xfuzzy.bundle import BundleError
-from xfuzzy.cli_support import UsageError, camera_size, config_default, count, positive, share, supersample
+from xfuzzy.cli_support import (
+    UsageError,
+    camera_size,
+    config_default,
+    count,
+    positive,
+    share,
+    supersample,
+    vertical_zoom,
+)
 from xfuzzy.commands import (
     cmd_collect,
     cmd_demo,
@@ -197,6 +206,12 @@ def _demo_parser(sub: Any) -> None:
         type=supersample("--camera-supersample"),
         help="render each pixel from N x N rays and average them (anti-aliased wall edges; default: the preset's)",
     )
+    p.add_argument(
+        "--camera-vertical-zoom",
+        type=vertical_zoom("--camera-vertical-zoom"),
+        help="the rows' focal length over the columns', 1 to 4: rows that resolve depth Z times finer at the "
+        "horizon, over 1/Z of the vertical view (default: the preset's)",
+    )
     p.set_defaults(func=cmd_demo)
 
 
@@ -254,6 +269,13 @@ def _collect_parser(sub: Any) -> None:
         type=supersample("--camera-supersample"),
         default=CameraConfig().supersample,
         help=f"render each pixel from N x N rays and average them, 1 to 4 (default {CameraConfig().supersample}: none)",
+    )
+    p.add_argument(
+        "--camera-vertical-zoom",
+        type=vertical_zoom("--camera-vertical-zoom"),
+        default=CameraConfig().vertical_zoom,
+        help="the rows' focal length over the columns', 1 to 4 "
+        f"(default {CameraConfig().vertical_zoom:g}: square pixels)",
     )
     p.add_argument("--resume", action="store_true", help="reuse the parts a killed collection left")
     p.set_defaults(func=cmd_collect)

@@ -98,6 +98,22 @@ def supersample(name: str) -> Callable[[str], int]:
     return parse
 
 
+def vertical_zoom(name: str) -> Callable[[str], float]:
+    """An argparse type for a camera's vertical zoom: a number from 1 (square pixels) to the presets' maximum."""
+    from xfuzzy.presets import MAX_VERTICAL_ZOOM
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected a number, got {text!r}") from None
+        if not 1.0 <= v <= MAX_VERTICAL_ZOOM:  # also refuses nan
+            raise argparse.ArgumentTypeError(f"{name}: expected a number from 1 to {MAX_VERTICAL_ZOOM:g}, got {text}")
+        return v
+
+    return parse
+
+
 def camera_size(name: str) -> Callable[[str], int]:
     """An argparse type for a square camera frame's side: a multiple of 16 pixels (the CNN's input)."""
     parse_int = integer(name, 16, "a multiple of 16, at least 16")

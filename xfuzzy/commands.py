@@ -158,7 +158,12 @@ def cmd_collect(args: argparse.Namespace) -> int:
             out,
             seed=args.seed,
             settings=settings,
-            camera=CameraConfig(width=args.camera_size, height=args.camera_size, supersample=args.camera_supersample),
+            camera=CameraConfig(
+                width=args.camera_size,
+                height=args.camera_size,
+                supersample=args.camera_supersample,
+                vertical_zoom=args.camera_vertical_zoom,
+            ),
             drivers=drivers,
             resume=args.resume,
             overwrite=not args.resume,
@@ -282,6 +287,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         preset = replace(preset, camera_size=args.camera_size)
     if args.camera_supersample is not None:
         preset = replace(preset, camera_supersample=args.camera_supersample)
+    if args.camera_vertical_zoom is not None:
+        preset = replace(preset, camera_vertical_zoom=args.camera_vertical_zoom)
     summary = run_demo(out, preset, seed=args.seed, progress=bars(args), log=lambda m: print(m, flush=True))
     print()
     print(evaluation_markdown(summary["evaluation"]))

@@ -206,6 +206,10 @@ def refuse_foreign_folder(
 # ----------------------------------------------------------------------------------------------
 
 
+#: Camera fields a file may leave out (added after files were first written), with the value they had then.
+OPTIONAL_CAMERA_FIELDS = {"vertical_zoom": 1.0}
+
+
 def camera_from_dict(
     values: Mapping[str, Any],
     file: Path | str,
@@ -216,7 +220,8 @@ def camera_from_dict(
 ) -> CameraConfig:
     """Validate camera settings read from ``file`` (at the field ``prefix``) and return them.
 
-    Every field of :class:`sim2d.CameraConfig` must be there and be a finite number (bools refused);
+    Every field of :class:`sim2d.CameraConfig` but those of :data:`OPTIONAL_CAMERA_FIELDS` must be
+    there, and every one must be a finite number (bools refused);
     keys other than the fields and ``extra`` are refused; width and height must be 1..4096 pixels and
     supersample at least 1; then CameraConfig's own checks run. Errors are ``error(file, field, problem)``.
 
@@ -228,6 +233,7 @@ def camera_from_dict(
     xfuzzy.fsio.FieldError: model.json: field 'c.fov_deg': expected a finite number, got 'wide'
     """
     names = [f.name for f in dataclasses.fields(CameraConfig)]
+    values = {**OPTIONAL_CAMERA_FIELDS, **values}  # files written before these fields existed
     unknown = set(values) - set(names) - set(extra)
     if unknown:
         raise error(file, prefix, f"unknown fields {sorted(unknown)}")

@@ -25,6 +25,8 @@ UNSEEN = ("unseen_l", "unseen_hex", "unseen_hex_green")
 TRAIN_WORLDS = ("train", "train_cross")
 #: The largest camera supersample a preset takes (16 x 16 rays per pixel at 4: rendering cost grows with its square).
 MAX_SUPERSAMPLE = 4
+#: The largest vertical zoom a preset takes: at 4 a square frame 90 degrees wide sees 14 degrees up and down.
+MAX_VERTICAL_ZOOM = 4.0
 #: The CNN kinds the demo trains, each giving one hybrid controller.
 KINDS = ("multitask", "regression")
 
@@ -81,11 +83,17 @@ class Preset:
     color_augment: bool = True  # photometric colour augmentation of the CNNs' batches (xfuzzy.vision.augment)
     camera_size: int = 64  # side of the square camera frame, pixels (a multiple of 16: the CNN's input)
     camera_supersample: int = 1  # render at this multiple and average down (anti-aliased walls; sim2d.CameraConfig)
+    camera_vertical_zoom: float = 1.0  # rows' focal length over the columns' (sim2d.CameraConfig.vertical_zoom)
 
     @property
     def camera(self) -> CameraConfig:
         """The camera of every data set, and so of the CNNs and hybrids (the default aim and field of view)."""
-        return CameraConfig(width=self.camera_size, height=self.camera_size, supersample=self.camera_supersample)
+        return CameraConfig(
+            width=self.camera_size,
+            height=self.camera_size,
+            supersample=self.camera_supersample,
+            vertical_zoom=self.camera_vertical_zoom,
+        )
 
     def __post_init__(self) -> None:
         size = self.camera_size
@@ -94,6 +102,9 @@ class Preset:
         ss = self.camera_supersample
         if isinstance(ss, bool) or not isinstance(ss, int) or not 1 <= ss <= MAX_SUPERSAMPLE:
             raise ValueError(f"camera_supersample: expected an integer from 1 to {MAX_SUPERSAMPLE}, got {ss!r}")
+        zoom = self.camera_vertical_zoom
+        if isinstance(zoom, bool) or not isinstance(zoom, int | float) or not 1.0 <= zoom <= MAX_VERTICAL_ZOOM:
+            raise ValueError(f"camera_vertical_zoom: expected a number from 1 to {MAX_VERTICAL_ZOOM:g}, got {zoom!r}")
 
 
 PRESETS = {

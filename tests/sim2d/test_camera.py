@@ -23,10 +23,10 @@ def _open_world(height: float = 0.4) -> World:
     )
 
 
-@pytest.mark.parametrize("height", [0.4, 0.8])
-def test_wall_band_height_follows_projection(height):
+@pytest.mark.parametrize(("height", "zoom"), [(0.4, 1.0), (0.8, 1.0), (0.4, 2.0), (0.8, 1.5)])
+def test_wall_band_height_follows_projection(height, zoom):
     world = _open_world(height)
-    cfg = CameraConfig(yaw_deg=0.0, width=64, height=64)
+    cfg = CameraConfig(yaw_deg=0.0, width=64, height=64, vertical_zoom=zoom)
     cam = Camera(world, cfg)
     dists = np.array([0.6, 1.0, 1.5, 2.5, 4.0, 7.0])
     poses = np.column_stack([20.0 - dists, np.full(6, 10.0), np.zeros(6)])
@@ -34,7 +34,7 @@ def test_wall_band_height_follows_projection(height):
     col = img[:, :, 31].astype(int)  # centre column; floor is red/blue, sky green, walls grey
     white = (col[..., 0] == col[..., 1]) & (col[..., 1] == col[..., 2])
     bands = white.sum(axis=1)
-    f, cy, h = cfg.focal_px, cfg.height / 2, cfg.mount_height
+    f, cy, h = 32.0 * zoom, cfg.height / 2, cfg.mount_height  # 64 px over 90 degrees: 32 px per unit tangent
     for d, band, col in zip(dists, bands, white, strict=True):
         z = d * math.cos(cam.col_angles[31])
         top, foot = max(cy - f * (height - h) / z, 0), min(cy + f * h / z, cfg.height)
@@ -63,9 +63,10 @@ def test_sky_rows_are_constant_over_a_run():
     assert not np.all(imgs[:, k + 8 :] == np.array(world.sky_color, dtype=np.uint8))
 
 
-def test_floor_tiles_match_an_independent_projection():
+@pytest.mark.parametrize("zoom", [1.0, 2.0])
+def test_floor_tiles_match_an_independent_projection(zoom):
     world = load_world("unseen_hex")
-    cfg = CameraConfig()
+    cfg = CameraConfig(vertical_zoom=zoom)
     cam = Camera(world, cfg)
     rng = np.random.default_rng(3)
     pts = rng.uniform([0.5, 0.5], [9.5, 6.5], (200, 2))
@@ -74,6 +75,7 @@ def test_floor_tiles_match_an_independent_projection():
     img = cam.render(poses)
     walls = cam.wall_columns(poses)
     f, cx, cy, h = cfg.focal_px, cfg.width / 2, cfg.height / 2, cfg.mount_height
+    fy = f * zoom  # the rows' focal length
     checked = agree = 0
     colours = np.array(world.floor_colors, dtype=np.uint8)
     for n, (x, y, th) in enumerate(poses):
@@ -84,13 +86,29 @@ def test_floor_tiles_match_an_independent_projection():
                 if r + 0.5 >= walls["top"][n, c] and r + 0.5 < walls["foot"][n, c]:
                     continue  # a wall pixel
                 # camera-frame ray (forward 1, left u, down v) hits the floor at depth h / v
-                u, v = (cx - (c + 0.5)) / f, ((r + 0.5) - cy) / f
+                u, v = (cx - (c + 0.5)) / f, ((r + 0.5) - cy) / fy
                 g = np.array([x, y]) + (h / v) * (fwd + u * left)
                 parity = (math.floor(g[0] / world.tile_size) + math.floor(g[1] / world.tile_size)) % 2
                 checked += 1
                 agree += bool(np.all(img[n, r, c] == colours[parity]))
-    assert checked > 10000
+    assert checked > 6000
     assert agree / checked > 0.999
+
+
+def test_vertical_zoom_changes_the_rows_only():
+    # the columns' rays (what each column shows, how far) stay; only the rows' scale changes
+    world = load_world("train_cross")
+    poses = np.array([[1.0, 1.0, 0.3], [2.0, 1.5, 1.2], [1.5, 2.5, -2.0]])
+    plain, zoomed = Camera(world, CameraConfig()), Camera(world, CameraConfig(vertical_zoom=2.0))
+    a, b = plain.wall_columns(poses), zoomed.wall_columns(poses)
+    np.testing.assert_array_equal(a["distance"], b["distance"])
+    np.testing.assert_array_equal(a["segment"], b["segment"])
+    hit = a["segment"] >= 0
+    np.testing.assert_allclose((b["foot"] - 32)[hit], 2 * (a["foot"] - 32)[hit])
+    np.testing.assert_allclose((32 - b["top"])[hit], 2 * (32 - a["top"])[hit])
+    assert CameraConfig(vertical_zoom=2.0).vfov_deg == pytest.approx(2 * math.degrees(math.atan(0.5)))
+    with pytest.raises(ValueError, match="vertical_zoom: expected a positive finite number"):
+        CameraConfig(vertical_zoom=0.0)
 
 
 def test_faces_of_different_orientation_get_distinct_shades():
@@ -124,15 +142,18 @@ def test_a_supersampled_pixel_is_the_rounded_mean_of_its_block():
         np.testing.assert_array_equal(small, (block + ss * ss // 2) // (ss * ss))
 
 
-@pytest.mark.parametrize(("name", "ss"), [("train", 1), ("unseen_hex", 1), ("train", 2), ("unseen_hex", 3)])
-def test_compiled_render_is_bit_identical_to_numpy(name, ss):
+@pytest.mark.parametrize(
+    ("name", "ss", "zoom"),
+    [("train", 1, 1.0), ("unseen_hex", 1, 1.0), ("train", 2, 1.0), ("unseen_hex", 3, 1.0), ("train_cross", 2, 2.0)],
+)
+def test_compiled_render_is_bit_identical_to_numpy(name, ss, zoom):
     pytest.importorskip("numba")
     world = load_world(name)
     rng = np.random.default_rng(3)
     lo, hi = world.segments[:, :2].min(0) - 1.0, world.segments[:, :2].max(0) + 1.0
     n = 200  # some robots outside the walls and against them, headings well past +-pi
     poses = np.c_[rng.uniform(lo[0], hi[0], n), rng.uniform(lo[1], hi[1], n), rng.uniform(-20, 20, n)]
-    cfg = CameraConfig(supersample=ss)
+    cfg = CameraConfig(supersample=ss, vertical_zoom=zoom)
     ref = Camera(world, cfg, backend="numpy").render(poses)
     cam = Camera(world, cfg, backend="numba")
     np.testing.assert_array_equal(cam.render(poses), ref)
@@ -148,12 +169,12 @@ def test_compiled_render_is_bit_identical_to_numpy(name, ss):
         cam.render(poses[:3], out=buf)
 
 
-@pytest.mark.parametrize("size", [32, 64, 96])
-def test_depth_interval_is_where_the_rendered_wall_rows_stay_the_same(size):
+@pytest.mark.parametrize(("size", "zoom"), [(32, 1.0), (64, 1.0), (96, 1.0), (64, 2.0)])
+def test_depth_interval_is_where_the_rendered_wall_rows_stay_the_same(size, zoom):
     # the reference is the renderer itself: a wall straight ahead moved to just inside the interval
     # draws the centre column's wall rows exactly as at the depth itself, just outside it does not
     world = _open_world(0.4)
-    cam = Camera(world, CameraConfig(yaw_deg=0.0, width=size, height=size))
+    cam = Camera(world, CameraConfig(yaw_deg=0.0, width=size, height=size, vertical_zoom=zoom))
     c = size // 2 - 1
 
     def rows(depth: float) -> np.ndarray:

@@ -70,6 +70,8 @@ def test_foreign_folder_guard(tmp_path):
         ({"zoom": 2}, "c"),
         ({"width": 0}, "c"),
         ({"height": 5000}, "c"),
+        ({"vertical_zoom": 0.0}, "c"),
+        ({"vertical_zoom": "2"}, "c.vertical_zoom"),
     ],
 )
 def test_camera_validator_names_the_field(change, field):
@@ -86,6 +88,11 @@ def test_camera_validator_round_trips_and_needs_every_field():
     del values["ambient"]
     with pytest.raises(FieldError, match="missing \\['ambient'\\]"):
         camera_from_dict(values, "f", "c")
+    zoomed = CameraConfig(vertical_zoom=2.0)
+    assert camera_from_dict(dataclasses.asdict(zoomed), "f", "c") == zoomed
+    older = dataclasses.asdict(CameraConfig())
+    del older["vertical_zoom"]  # written before the field existed: square pixels, as then
+    assert camera_from_dict(older, "f", "c") == CameraConfig()
 
 
 def test_the_same_tensors_give_the_same_bytes_in_every_process(tmp_path):

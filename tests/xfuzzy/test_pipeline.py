@@ -175,6 +175,7 @@ def test_the_presets_camera_reaches_every_stage(monkeypatch, tmp_path) -> None:
         PRESETS["quick"],
         camera_size=32,
         camera_supersample=2,
+        camera_vertical_zoom=1.5,
         images=300,
         cnn_epochs=1,
         baseline=stage,
@@ -188,7 +189,7 @@ def test_the_presets_camera_reaches_every_stage(monkeypatch, tmp_path) -> None:
         fig5_seeds=1,
     )
     run_demo(tmp_path / "run", tiny, seed=0, log=lambda m: None)
-    small = CameraConfig(width=32, height=32, supersample=2)
+    small = CameraConfig(width=32, height=32, supersample=2, vertical_zoom=1.5)
     assert cameras == [small] * 2
     assert load_bundle(tmp_path / "run" / "hybrid_multitask" / "bundle", kind="hybrid").camera == small
     table = json.loads((tmp_path / "run" / "eval" / "table.json").read_text())
@@ -197,3 +198,6 @@ def test_the_presets_camera_reaches_every_stage(monkeypatch, tmp_path) -> None:
         replace(PRESETS["quick"], camera_size=50)
     with pytest.raises(ValueError, match="camera_supersample: expected an integer from 1 to 4"):
         replace(PRESETS["quick"], camera_supersample=0)
+    for zoom in (0.5, 4.5, float("nan"), True):
+        with pytest.raises(ValueError, match="camera_vertical_zoom: expected a number from 1 to 4"):
+            replace(PRESETS["quick"], camera_vertical_zoom=zoom)

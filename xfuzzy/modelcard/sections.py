@@ -142,7 +142,8 @@ def _training_data(model: Mapping[str, Any], training: Mapping[str, Any] | None,
         if cam:
             lines.append(
                 f"- **Appearance**: camera {md(cam.get('width'))}x{md(cam.get('height'))}, field of view "
-                f"{md(cam.get('fov_deg'))} deg, yawed {md(cam.get('yaw_deg'))} deg left, light azimuth "
+                f"{md(cam.get('fov_deg'))} deg wide, vertical zoom {md(cam.get('vertical_zoom', 1.0))}, supersample "
+                f"{md(cam.get('supersample'))}, yawed {md(cam.get('yaw_deg'))} deg left, light azimuth "
                 f"{md(cam.get('light_azimuth_deg'))} deg, ambient {md(cam.get('ambient'))}; "
                 + _looks_line(dataset.get("looks"))
             )
