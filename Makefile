@@ -34,7 +34,7 @@ browser:
 	  echo "make: chromium not installed: the browser tests will be skipped"
 
 test: $(STAMP) browser
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --durations=15
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
