@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any, Final
 
 import xfuzzy
+from xfuzzy.fsio import OPTIONAL_CAMERA_FIELDS
 from xfuzzy.modelcard.sources import EVALUATIONS
 from xfuzzy.modelcard.text import SECTORS, _href, _meta, _num, _table, md
 
@@ -116,6 +117,8 @@ def _training_data(model: Mapping[str, Any], training: Mapping[str, Any] | None,
         modes = counts.get("by_mode", {})
         settings = dataset.get("settings", {})
         cam = dataset.get("camera", {})
+        if cam:
+            cam = {**OPTIONAL_CAMERA_FIELDS, **cam}  # a data set recorded before a field existed
         worlds = dataset.get("worlds") or [dataset.get("world", {})]
         lines.append(
             f"- **CNN data set**: {md(counts.get('frames', dataset.get('n')))} frames in "
@@ -142,7 +145,7 @@ def _training_data(model: Mapping[str, Any], training: Mapping[str, Any] | None,
         if cam:
             lines.append(
                 f"- **Appearance**: camera {md(cam.get('width'))}x{md(cam.get('height'))}, field of view "
-                f"{md(cam.get('fov_deg'))} deg wide, vertical zoom {md(cam.get('vertical_zoom', 1.0))}, supersample "
+                f"{md(cam.get('fov_deg'))} deg wide, vertical zoom {md(cam.get('vertical_zoom'))}, supersample "
                 f"{md(cam.get('supersample'))}, yawed {md(cam.get('yaw_deg'))} deg left, light azimuth "
                 f"{md(cam.get('light_azimuth_deg'))} deg, ambient {md(cam.get('ambient'))}; "
                 + _looks_line(dataset.get("looks"))
