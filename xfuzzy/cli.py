@@ -212,6 +212,17 @@ def _demo_parser(sub: Any) -> None:
         help="the rows' focal length over the columns', 1 to 4: rows that resolve depth Z times finer at the "
         "horizon, over 1/Z of the vertical view (default: the preset's)",
     )
+    p.add_argument(
+        "--images",
+        type=positive("--images"),
+        help="frames of the scripted data set the CNNs learn from (default: the preset's, 12000 for default)",
+    )
+    p.add_argument(
+        "--aggregate-images",
+        type=count("--aggregate-images"),
+        help="frames collected along the baseline's trajectories for the CNNs' fine-tuning "
+        "(0: no data aggregation; default: the preset's, 4000 for default)",
+    )
     p.set_defaults(func=cmd_demo)
 
 

@@ -289,6 +289,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
         preset = replace(preset, camera_supersample=args.camera_supersample)
     if args.camera_vertical_zoom is not None:
         preset = replace(preset, camera_vertical_zoom=args.camera_vertical_zoom)
+    if args.images is not None:
+        preset = replace(preset, images=args.images)
+    if args.aggregate_images is not None:
+        preset = replace(preset, aggregate_images=args.aggregate_images)
     summary = run_demo(out, preset, seed=args.seed, progress=bars(args), log=lambda m: print(m, flush=True))
     print()
     print(evaluation_markdown(summary["evaluation"]))

@@ -153,6 +153,35 @@ def test_the_full_preset_is_the_default_with_the_baselines_budget_for_the_hybrid
     assert build_parser().parse_args(["demo", "--full"]).preset == "full"
 
 
+def test_demo_flags_resize_the_data_sets(monkeypatch, tmp_path, capsys) -> None:
+    """--images and --aggregate-images replace the preset's data set sizes (and nothing else); 0 scripted
+    frames or a negative aggregation is refused in one line before the run folder exists."""
+    from dataclasses import asdict
+
+    import xfuzzy.pipeline as pipeline
+
+    seen = []
+
+    def fake(out, preset, **kwargs):
+        seen.append(preset)
+        return {"evaluation": [], "timings_s": {}, "total_s": 0.0, "report": str(out)}
+
+    monkeypatch.setattr(pipeline, "run_demo", fake)
+    assert main(["demo", "--images", "36000", "--aggregate-images", "0", "--out", str(tmp_path / "a")]) == 0
+    (preset,) = seen
+    changed = {k for k, v in asdict(preset).items() if asdict(PRESETS["default"])[k] != v}
+    assert changed == {"images", "aggregate_images"}
+    assert (preset.images, preset.aggregate_images) == (36000, 0)
+    for flag, value, said in [
+        ("--images", "0", "--images: expected a positive integer, got 0"),
+        ("--aggregate-images", "-1", "--aggregate-images: expected 0 or more, got -1"),
+    ]:
+        assert main(["demo", flag, value, "--out", str(tmp_path / "bad")]) == 2
+        assert said in capsys.readouterr().err.strip().splitlines()[-1]
+        assert not (tmp_path / "bad").exists()
+    assert len(seen) == 1
+
+
 def test_the_presets_camera_reaches_every_stage(monkeypatch, tmp_path) -> None:
     """A whole (tiny) demo at 32 x 32 pixels: both collections record with the preset's camera, and the
     hybrids' training, evaluation and Fig. 5 runs render their CNN's frames (a 64-pixel frame given to
