@@ -16,9 +16,10 @@ import json
 import tempfile
 from pathlib import Path
 
-from sim2d import load_world
+from sim2d import SimConfig, load_world
 from xfuzzy.bundle import load_bundle
 from xfuzzy.control.evaluate import HELD_OUT_SEED_OFFSET, EvalConfig, evaluate
+from xfuzzy.control.rollout import RolloutConfig
 from xfuzzy.pipeline import AGGREGATE_SEED_OFFSET, TRAIN_WORLDS, UNSEEN
 from xfuzzy.vision.aggregate import merge_datasets
 from xfuzzy.vision.dataset import collect_dataset
@@ -42,7 +43,14 @@ def main() -> None:
     worlds = [load_world(w) for w in TRAIN_WORLDS]
     agg = args.out / "dataset_hybrid"
     collect_dataset(
-        worlds, 4000, agg, seed=seed + 2 * AGGREGATE_SEED_OFFSET, settings=settings, drivers=[driver], overwrite=True
+        worlds,
+        4000,
+        agg,
+        seed=seed + 2 * AGGREGATE_SEED_OFFSET,
+        settings=settings,
+        camera=hyb.cnn.camera,  # the run's data sets' camera (merged below)
+        drivers=[driver],
+        overwrite=True,
     )
     with tempfile.TemporaryDirectory() as tmp:
         merged = Path(tmp) / "all"
@@ -59,7 +67,12 @@ def main() -> None:
             init=hyb.cnn,
         )
     print("test split after:", {k: round(v, 3) for k, v in tuned.metrics["test"]["label_accuracy"].items()})
-    cfg = EvalConfig(max_steps=2000, held_out=4, held_out_seed=seed + HELD_OUT_SEED_OFFSET)
+    cfg = EvalConfig(  # the run's evaluation: its CNN's camera (a 96-pixel CNN needs 96-pixel frames)
+        max_steps=2000,
+        held_out=4,
+        held_out_seed=seed + HELD_OUT_SEED_OFFSET,
+        rollout=RolloutConfig(sim=SimConfig(camera=hyb.cnn.camera)),
+    )
     for wname in (*TRAIN_WORLDS, *UNSEEN):
         before = json.loads((run / "eval" / "hybrid_FNN_multitask" / wname / "metrics.json").read_text())
         after, _ = evaluate(hyb.fnn, load_world(wname), hyb.source(DistanceEstimator(tuned.model)), cfg)
