@@ -7,6 +7,14 @@ scripted, half in random looks), fine-tunes the run's multi-task CNN 2 epochs on
 baseline-aggregated + hybrid-aggregated frames, then evaluates the hybrid's unchanged rules with the
 new CNN from the same starts as the run's own evaluation (file + 4 held-out). Prints, per world,
 survival and the on-policy in/out agreement S1..S4 before (the run's metrics.json) and after.
+
+``--replay`` measures the CNN instead of the loop: the hybrid drives with its own CNN from the same
+starts, and the new CNN reads frames rendered again at every 4th step of those trajectories
+(:func:`xfuzzy.control.evaluate.replay_on_policy`, the hybrid's own CNN beside it on the same steps).
+So both CNNs are scored on the frames of the controller they would serve, rules and trajectories
+unchanged; ``--worlds`` picks the worlds (default: the unseen ones, which neither collection visits).
+
+    python benchmarks/hybrid_aggregation_round.py runs/d96big_s0 --seed 0 --replay --out /tmp/replay
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ from pathlib import Path
 
 from sim2d import SimConfig, load_world
 from xfuzzy.bundle import load_bundle
-from xfuzzy.control.evaluate import HELD_OUT_SEED_OFFSET, EvalConfig, evaluate
+from xfuzzy.control.evaluate import HELD_OUT_SEED_OFFSET, EvalConfig, evaluate, replay_on_policy
 from xfuzzy.control.rollout import RolloutConfig
 from xfuzzy.pipeline import AGGREGATE_SEED_OFFSET, TRAIN_WORLDS, UNSEEN
 from xfuzzy.vision.aggregate import merge_datasets
@@ -33,6 +41,10 @@ def main() -> None:
     ap.add_argument("run", type=Path)
     ap.add_argument("--seed", type=int, required=True, help="the run's seed (its held-out starts)")
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--frames", type=int, default=4000, help="frames of the hybrid-driven collection")
+    ap.add_argument("--epochs", type=int, default=2, help="fine-tuning epochs")
+    ap.add_argument("--replay", action="store_true", help="score the new CNN on the old CNN's trajectories")
+    ap.add_argument("--worlds", nargs="+", help="worlds of the evaluation (default: all; with --replay the unseen)")
     args = ap.parse_args()
     run, seed = args.run, args.seed
     hyb = load_bundle(run / "hybrid_multitask" / "bundle", kind="hybrid")
@@ -44,7 +56,7 @@ def main() -> None:
     agg = args.out / "dataset_hybrid"
     collect_dataset(
         worlds,
-        4000,
+        args.frames,
         agg,
         seed=seed + 2 * AGGREGATE_SEED_OFFSET,
         settings=settings,
@@ -60,7 +72,7 @@ def main() -> None:
             "multitask",
             args.out / "cnn_round2",
             seed=seed,
-            epochs=2,
+            epochs=args.epochs,
             lr=1e-3,
             color_augment=True,
             progress=False,
@@ -73,7 +85,18 @@ def main() -> None:
         held_out_seed=seed + HELD_OUT_SEED_OFFSET,
         rollout=RolloutConfig(sim=SimConfig(camera=hyb.cnn.camera)),
     )
-    for wname in (*TRAIN_WORLDS, *UNSEEN):
+    if args.replay:
+        for wname in args.worlds or UNSEEN:
+            w = load_world(wname)
+            _, roll = evaluate(hyb.fnn, w, hyb.source(DistanceEstimator(hyb.cnn)), cfg)
+            replay = replay_on_policy({"round 2": DistanceEstimator(tuned.model)}, w, hyb.cnn.camera, roll)
+            for label in ("recorded", "round 2"):
+                m = replay[label]
+                agree = " / ".join(f"{a:.3f}" for a in m["agreement"])
+                off = " / ".join("-" if a is None else f"{a:.3f}" for a in m["agreement_off_edge"])
+                print(f"{wname} {label} ({m['steps']} steps): agreement {agree}; off the edges {off}")
+        return
+    for wname in args.worlds or (*TRAIN_WORLDS, *UNSEEN):
         before = json.loads((run / "eval" / "hybrid_FNN_multitask" / wname / "metrics.json").read_text())
         after, _ = evaluate(hyb.fnn, load_world(wname), hyb.source(DistanceEstimator(tuned.model)), cfg)
         for label, m in (("before", before), ("after", after)):
