@@ -21,13 +21,13 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from hybrid_aggregation_round import print_replay  # the script's folder is on the path
 
-from sim2d import SimConfig, load_world
+from sim2d import load_world
 from sim2d.config import LidarConfig
 from sim2d.sensors import read_lidar
 from xfuzzy.bundle import load_bundle, save_tensors_atomic, write_json_atomic
-from xfuzzy.control.evaluate import HELD_OUT_SEED_OFFSET, EvalConfig, edge_calls, evaluate, replay_on_policy
-from xfuzzy.control.rollout import RolloutConfig
+from xfuzzy.control.evaluate import edge_calls
 from xfuzzy.pipeline import UNSEEN
 from xfuzzy.vision.aggregate import merge_datasets
 from xfuzzy.vision.dataset import ARRAYS, DATA, EXTRA_ARRAYS, MANIFEST, content_sha256, load_dataset, summary
@@ -93,22 +93,7 @@ def main() -> None:
             )
             acc = tuned[name].metrics["test"]["label_accuracy"]
             print(f"{name}: test split", " / ".join(f"{v:.3f}" for v in acc.values()))
-    cfg = EvalConfig(
-        max_steps=2000,
-        held_out=4,
-        held_out_seed=seed + HELD_OUT_SEED_OFFSET,
-        rollout=RolloutConfig(sim=SimConfig(camera=hyb.cnn.camera)),
-    )
-    for wname in UNSEEN[:2]:
-        w = load_world(wname)
-        _, roll = evaluate(hyb.fnn, w, hyb.source(DistanceEstimator(hyb.cnn)), cfg)
-        estimators = {k: DistanceEstimator(t.model) for k, t in tuned.items()}
-        replay = replay_on_policy(estimators, w, hyb.cnn.camera, roll)
-        for label in ("recorded", *estimators):
-            m = replay[label]
-            agree = " / ".join(f"{a:.3f}" for a in m["agreement"])
-            off = " / ".join("-" if a is None else f"{a:.3f}" for a in m["agreement_off_edge"])
-            print(f"{wname} {label} ({m['steps']} steps): agreement {agree}; off the edges {off}")
+    print_replay(hyb, seed, {k: DistanceEstimator(t.model) for k, t in tuned.items()}, UNSEEN[:2])
 
 
 if __name__ == "__main__":

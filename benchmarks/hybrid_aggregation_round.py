@@ -22,7 +22,9 @@ from __future__ import annotations
 import argparse
 import json
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from sim2d import SimConfig, load_world
 from xfuzzy.bundle import load_bundle
@@ -34,6 +36,32 @@ from xfuzzy.vision.dataset import collect_dataset
 from xfuzzy.vision.driving import CollectSettings, ControllerDriver
 from xfuzzy.vision.inference import DistanceEstimator
 from xfuzzy.vision.train import train_cnn
+
+
+def evaluation_config(hyb: Any, seed: int) -> EvalConfig:
+    """The run's own evaluation (2000 steps, file + 4 held-out starts), rendered with its CNN's camera
+    (a 96-pixel CNN needs 96-pixel frames)."""
+    return EvalConfig(
+        max_steps=2000,
+        held_out=4,
+        held_out_seed=seed + HELD_OUT_SEED_OFFSET,
+        rollout=RolloutConfig(sim=SimConfig(camera=hyb.cnn.camera)),
+    )
+
+
+def print_replay(hyb: Any, seed: int, estimators: dict[str, Any], worlds: Sequence[str]) -> None:
+    """The hybrid drives with its own CNN in each world; ``estimators`` read the frames of every 4th step
+    again (:func:`replay_on_policy`). Prints agreement S1..S4 and off the edges, its own CNN first."""
+    cfg = evaluation_config(hyb, seed)
+    for wname in worlds:
+        w = load_world(wname)
+        _, roll = evaluate(hyb.fnn, w, hyb.source(DistanceEstimator(hyb.cnn)), cfg)
+        replay = replay_on_policy(estimators, w, hyb.cnn.camera, roll)
+        for label in ("recorded", *estimators):
+            m = replay[label]
+            agree = " / ".join(f"{a:.3f}" for a in m["agreement"])
+            off = " / ".join("-" if a is None else f"{a:.3f}" for a in m["agreement_off_edge"])
+            print(f"{wname} {label} ({m['steps']} steps): agreement {agree}; off the edges {off}")
 
 
 def main() -> None:
@@ -79,23 +107,10 @@ def main() -> None:
             init=hyb.cnn,
         )
     print("test split after:", {k: round(v, 3) for k, v in tuned.metrics["test"]["label_accuracy"].items()})
-    cfg = EvalConfig(  # the run's evaluation: its CNN's camera (a 96-pixel CNN needs 96-pixel frames)
-        max_steps=2000,
-        held_out=4,
-        held_out_seed=seed + HELD_OUT_SEED_OFFSET,
-        rollout=RolloutConfig(sim=SimConfig(camera=hyb.cnn.camera)),
-    )
     if args.replay:
-        for wname in args.worlds or UNSEEN:
-            w = load_world(wname)
-            _, roll = evaluate(hyb.fnn, w, hyb.source(DistanceEstimator(hyb.cnn)), cfg)
-            replay = replay_on_policy({"round 2": DistanceEstimator(tuned.model)}, w, hyb.cnn.camera, roll)
-            for label in ("recorded", "round 2"):
-                m = replay[label]
-                agree = " / ".join(f"{a:.3f}" for a in m["agreement"])
-                off = " / ".join("-" if a is None else f"{a:.3f}" for a in m["agreement_off_edge"])
-                print(f"{wname} {label} ({m['steps']} steps): agreement {agree}; off the edges {off}")
+        print_replay(hyb, seed, {"round 2": DistanceEstimator(tuned.model)}, args.worlds or UNSEEN)
         return
+    cfg = evaluation_config(hyb, seed)
     for wname in args.worlds or (*TRAIN_WORLDS, *UNSEEN):
         before = json.loads((run / "eval" / "hybrid_FNN_multitask" / wname / "metrics.json").read_text())
         after, _ = evaluate(hyb.fnn, load_world(wname), hyb.source(DistanceEstimator(tuned.model)), cfg)

@@ -4,7 +4,6 @@ builds the parser and reports errors)."""
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -276,23 +275,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     configure_allocator()  # process-wide (mallopt): the command's choice, never a library call's
 
+    # each of these flags is named after the preset field it replaces; left out, the preset's value stays
+    fields = ("camera_size", "camera_supersample", "camera_vertical_zoom", "images", "aggregate_images")
+    overrides: dict[str, Any] = {f: getattr(args, f) for f in fields if getattr(args, f) is not None}
+    if args.hybrid_from_baseline:
+        overrides["hybrid_from_baseline"] = True
     try:
-        preset = preset_by_name(args.preset)
+        preset = preset_by_name(args.preset, **overrides)
     except ValueError as e:
         raise UsageError(str(e)) from None
     out = prepare_out(args.out, args.force)
-    if args.hybrid_from_baseline:
-        preset = replace(preset, hybrid_from_baseline=True)
-    if args.camera_size is not None:
-        preset = replace(preset, camera_size=args.camera_size)
-    if args.camera_supersample is not None:
-        preset = replace(preset, camera_supersample=args.camera_supersample)
-    if args.camera_vertical_zoom is not None:
-        preset = replace(preset, camera_vertical_zoom=args.camera_vertical_zoom)
-    if args.images is not None:
-        preset = replace(preset, images=args.images)
-    if args.aggregate_images is not None:
-        preset = replace(preset, aggregate_images=args.aggregate_images)
     summary = run_demo(out, preset, seed=args.seed, progress=bars(args), log=lambda m: print(m, flush=True))
     print()
     print(evaluation_markdown(summary["evaluation"]))
