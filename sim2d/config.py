@@ -118,6 +118,8 @@ class CameraConfig:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.vertical_zoom) and self.vertical_zoom > 0):
             raise ValueError(f"vertical_zoom: expected a positive finite number, got {self.vertical_zoom!r}")
+        if not (math.isfinite(self.fov_deg) and 0 < self.fov_deg < 180):  # a pinhole sees less than a half plane
+            raise ValueError(f"fov_deg: expected a field of view between 0 and 180 degrees, got {self.fov_deg!r}")
 
     @property
     def fov(self) -> float:
@@ -141,6 +143,18 @@ class CameraConfig:
         floor just in front of the lens and of the sky.
         """
         return self.focal_px * self.vertical_zoom
+
+    @property
+    def view_deg(self) -> tuple[float, float]:
+        """The bearings of the frame's right and left edges, degrees left of the heading.
+
+        The default (0 to 90) ends exactly where S4 ends (straight ahead) and S1 begins (90 left);
+        a wider field of view leaves the frame a margin past those sector edges.
+
+        >>> CameraConfig().view_deg, CameraConfig(fov_deg=100.0).view_deg
+        ((0.0, 90.0), (-5.0, 95.0))
+        """
+        return (self.yaw_deg - self.fov_deg / 2, self.yaw_deg + self.fov_deg / 2)
 
     @property
     def vfov_deg(self) -> float:

@@ -17,7 +17,9 @@ from sim2d import CameraConfig, WorldError
 from xfuzzy.bundle import BundleError
 from xfuzzy.cli_support import (
     UsageError,
+    camera_fov,
     camera_size,
+    camera_yaw,
     config_default,
     count,
     positive,
@@ -213,6 +215,22 @@ def _demo_parser(sub: Any) -> None:
         "horizon, over 1/Z of the vertical view (default: the preset's)",
     )
     p.add_argument(
+        "--camera-fov",
+        dest="camera_fov_deg",
+        metavar="DEG",
+        type=camera_fov("--camera-fov"),
+        help="horizontal field of view in degrees (default: the preset's, 90, which ends exactly at S4's edge "
+        "straight ahead; 100 leaves the frame 5 degrees past it on each side)",
+    )
+    p.add_argument(
+        "--camera-yaw",
+        dest="camera_yaw_deg",
+        metavar="DEG",
+        type=camera_yaw("--camera-yaw"),
+        help="aim of the camera in degrees left of the heading (default: the preset's, 45); the frame must "
+        "see 0 to 90 degrees left, where S1..S4 lie",
+    )
+    p.add_argument(
         "--images",
         type=positive("--images"),
         help="frames of the scripted data set the CNNs learn from (default: the preset's, 12000 for default)",
@@ -287,6 +305,22 @@ def _collect_parser(sub: Any) -> None:
         default=CameraConfig().vertical_zoom,
         help="the rows' focal length over the columns', 1 to 4 "
         f"(default {CameraConfig().vertical_zoom:g}: square pixels)",
+    )
+    p.add_argument(
+        "--camera-fov",
+        dest="camera_fov_deg",
+        metavar="DEG",
+        type=camera_fov("--camera-fov"),
+        default=CameraConfig().fov_deg,
+        help=f"horizontal field of view in degrees (default {CameraConfig().fov_deg:g})",
+    )
+    p.add_argument(
+        "--camera-yaw",
+        dest="camera_yaw_deg",
+        metavar="DEG",
+        type=camera_yaw("--camera-yaw"),
+        default=CameraConfig().yaw_deg,
+        help=f"aim of the camera in degrees left of the heading (default {CameraConfig().yaw_deg:g})",
     )
     p.add_argument("--resume", action="store_true", help="reuse the parts a killed collection left")
     p.set_defaults(func=cmd_collect)

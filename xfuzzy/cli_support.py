@@ -98,20 +98,38 @@ def supersample(name: str) -> Callable[[str], int]:
     return parse
 
 
-def vertical_zoom(name: str) -> Callable[[str], float]:
-    """An argparse type for a camera's vertical zoom: a number from 1 (square pixels) to the presets' maximum."""
-    from xfuzzy.presets import MAX_VERTICAL_ZOOM
+def number_between(name: str, lo: float, hi: float) -> Callable[[str], float]:
+    """An argparse type for a number from ``lo`` to ``hi``, both included."""
 
     def parse(text: str) -> float:
         try:
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name}: expected a number, got {text!r}") from None
-        if not 1.0 <= v <= MAX_VERTICAL_ZOOM:  # also refuses nan
-            raise argparse.ArgumentTypeError(f"{name}: expected a number from 1 to {MAX_VERTICAL_ZOOM:g}, got {text}")
+        if not lo <= v <= hi:  # also refuses nan
+            raise argparse.ArgumentTypeError(f"{name}: expected a number from {lo:g} to {hi:g}, got {text}")
         return v
 
     return parse
+
+
+def vertical_zoom(name: str) -> Callable[[str], float]:
+    """An argparse type for a camera's vertical zoom: a number from 1 (square pixels) to the presets' maximum."""
+    from xfuzzy.presets import MAX_VERTICAL_ZOOM
+
+    return number_between(name, 1.0, MAX_VERTICAL_ZOOM)
+
+
+def camera_fov(name: str) -> Callable[[str], float]:
+    """An argparse type for a camera's horizontal field of view: degrees, up to the presets' maximum."""
+    from xfuzzy.presets import MAX_FOV_DEG
+
+    return number_between(name, 1.0, MAX_FOV_DEG)
+
+
+def camera_yaw(name: str) -> Callable[[str], float]:
+    """An argparse type for a camera's aim: degrees left of the heading, -90 (right) to 90 (left)."""
+    return number_between(name, -90.0, 90.0)
 
 
 def camera_size(name: str) -> Callable[[str], int]:

@@ -162,6 +162,8 @@ def cmd_collect(args: argparse.Namespace) -> int:
                 height=args.camera_size,
                 supersample=args.camera_supersample,
                 vertical_zoom=args.camera_vertical_zoom,
+                fov_deg=args.camera_fov_deg,
+                yaw_deg=args.camera_yaw_deg,
             ),
             drivers=drivers,
             resume=args.resume,
@@ -275,8 +277,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     configure_allocator()  # process-wide (mallopt): the command's choice, never a library call's
 
-    # each of these flags is named after the preset field it replaces; left out, the preset's value stays
-    fields = ("camera_size", "camera_supersample", "camera_vertical_zoom", "images", "aggregate_images")
+    # each of these flags' dest is the preset field it replaces; left out, the preset's value stays
+    fields = (
+        "camera_size",
+        "camera_supersample",
+        "camera_vertical_zoom",
+        "camera_fov_deg",
+        "camera_yaw_deg",
+        "images",
+        "aggregate_images",
+    )
     overrides: dict[str, Any] = {f: getattr(args, f) for f in fields if getattr(args, f) is not None}
     if args.hybrid_from_baseline:
         overrides["hybrid_from_baseline"] = True

@@ -11,6 +11,7 @@ Presets (measured on a 2-core machine; see the README):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -27,6 +28,10 @@ TRAIN_WORLDS = ("train", "train_cross")
 MAX_SUPERSAMPLE = 4
 #: The largest vertical zoom a preset takes: at 4 a square frame 90 degrees wide sees 14 degrees up and down.
 MAX_VERTICAL_ZOOM = 4.0
+#: The widest horizontal field of view a preset takes, degrees (a pinhole frame stretches its edges as 1/cos^2).
+MAX_FOV_DEG = 150.0
+#: The bearings, degrees left of the heading, that S1..S4 cover: a preset's camera must see all of them.
+SECTORS_VIEW_DEG = (0.0, 90.0)
 #: The CNN kinds the demo trains, each giving one hybrid controller.
 KINDS = ("multitask", "regression")
 
@@ -84,15 +89,19 @@ class Preset:
     camera_size: int = 64  # side of the square camera frame, pixels (a multiple of 16: the CNN's input)
     camera_supersample: int = 1  # render at this multiple and average down (anti-aliased walls; sim2d.CameraConfig)
     camera_vertical_zoom: float = 1.0  # rows' focal length over the columns' (sim2d.CameraConfig.vertical_zoom)
+    camera_fov_deg: float = 90.0  # horizontal field of view (sim2d.CameraConfig.fov_deg)
+    camera_yaw_deg: float = 45.0  # aim, degrees left of the heading (sim2d.CameraConfig.yaw_deg)
 
     @property
     def camera(self) -> CameraConfig:
-        """The camera of every data set, and so of the CNNs and hybrids (the default aim and field of view)."""
+        """The camera of every data set, and so of the CNNs and hybrids."""
         return CameraConfig(
             width=self.camera_size,
             height=self.camera_size,
             supersample=self.camera_supersample,
             vertical_zoom=self.camera_vertical_zoom,
+            fov_deg=self.camera_fov_deg,
+            yaw_deg=self.camera_yaw_deg,
         )
 
     def __post_init__(self) -> None:
@@ -105,6 +114,19 @@ class Preset:
         zoom = self.camera_vertical_zoom
         if isinstance(zoom, bool) or not isinstance(zoom, int | float) or not 1.0 <= zoom <= MAX_VERTICAL_ZOOM:
             raise ValueError(f"camera_vertical_zoom: expected a number from 1 to {MAX_VERTICAL_ZOOM:g}, got {zoom!r}")
+        fov, yaw = self.camera_fov_deg, self.camera_yaw_deg
+        for name, v in (("camera_fov_deg", fov), ("camera_yaw_deg", yaw)):
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ValueError(f"{name}: expected a number of degrees, got {v!r}")
+        if not 0 < fov <= MAX_FOV_DEG:
+            raise ValueError(f"camera_fov_deg: expected above 0 and at most {MAX_FOV_DEG:g} degrees, got {fov!r}")
+        right, left = yaw - fov / 2, yaw + fov / 2
+        lo, hi = SECTORS_VIEW_DEG
+        if right > lo or left < hi:
+            raise ValueError(
+                f"camera_fov_deg, camera_yaw_deg: the frame sees {right:g} to {left:g} degrees left of the heading, "
+                f"and the CNN must see all of S1..S4 ({lo:g} to {hi:g}); widen the field of view or aim it"
+            )
 
 
 PRESETS = {

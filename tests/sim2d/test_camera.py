@@ -111,6 +111,21 @@ def test_vertical_zoom_changes_the_rows_only():
         CameraConfig(vertical_zoom=0.0)
 
 
+@pytest.mark.parametrize(("fov", "yaw"), [(90.0, 45.0), (100.0, 45.0), (96.0, 42.0)])
+def test_the_frame_edges_lie_where_view_deg_says(fov, yaw):
+    # the outermost columns' rays point half a column (at the frame's edge) inside view_deg's bearings
+    cfg = CameraConfig(fov_deg=fov, yaw_deg=yaw)
+    cam = Camera(load_world("train"), cfg)
+    right, left = cfg.view_deg
+    assert left - right == pytest.approx(fov) and (left + right) / 2 == pytest.approx(yaw)
+    half_column = math.degrees(math.atan(cam.w / 2 / cam.f) - math.atan((cam.w / 2 - 0.5) / cam.f))
+    assert yaw + math.degrees(cam.col_angles[0]) == pytest.approx(left - half_column)
+    assert yaw + math.degrees(cam.col_angles[-1]) == pytest.approx(right + half_column)
+    for bad in (0.0, 180.0, float("nan")):
+        with pytest.raises(ValueError, match="fov_deg: expected a field of view between 0 and 180 degrees"):
+            CameraConfig(fov_deg=bad)
+
+
 def test_faces_of_different_orientation_get_distinct_shades():
     world = load_world("train")
     shades = face_shades(world.segment_normals[:4], CameraConfig())

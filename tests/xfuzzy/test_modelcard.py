@@ -36,7 +36,7 @@ from xfuzzy.vision.train import train_cnn
 WORLDS = ("train", "unseen_l")
 
 
-CAMERA = CameraConfig(width=32, height=32)
+CAMERA = CameraConfig(width=32, height=32, fov_deg=100.0)  # not the default aim: the cards must say so
 SIM = SimConfig(camera=CAMERA)
 
 
@@ -273,6 +273,9 @@ def test_card_says_which_worlds_looks_drivers_and_augmentation_the_cnn_saw(run):
     card = write_model_card(run / "cnn_multitask").read_text(encoding="utf-8")
     assert "world train (sha256" in card and "no appearance randomisation" in card
     assert "Colour augmentation** of the CNN's batches: off" in card
+    assert "The camera is yawed 45.0 degrees left with a 100.0-degree field of view" in card
+    hybrid_card = write_model_card(run / "hybrid_multitask" / "bundle").read_text(encoding="utf-8")
+    assert "The camera is yawed 45.0 degrees left with a 100.0-degree field of view" in hybrid_card
     manifest = json.loads((run / "dataset" / "manifest.json").read_text(encoding="utf-8"))
     two = {
         **manifest,

@@ -154,8 +154,9 @@ def test_the_full_preset_is_the_default_with_the_baselines_budget_for_the_hybrid
 
 
 def test_demo_flags_resize_the_data_sets(monkeypatch, tmp_path, capsys) -> None:
-    """--images and --aggregate-images replace the preset's data set sizes (and nothing else); 0 scripted
-    frames or a negative aggregation is refused in one line before the run folder exists."""
+    """--images, --aggregate-images, --camera-fov and --camera-yaw replace the preset's data set sizes and
+    camera aim (and nothing else); 0 scripted frames, a negative aggregation or a frame that misses part
+    of S1..S4 is refused in one line before the run folder exists."""
     from dataclasses import asdict
 
     import xfuzzy.pipeline as pipeline
@@ -167,14 +168,19 @@ def test_demo_flags_resize_the_data_sets(monkeypatch, tmp_path, capsys) -> None:
         return {"evaluation": [], "timings_s": {}, "total_s": 0.0, "report": str(out)}
 
     monkeypatch.setattr(pipeline, "run_demo", fake)
-    assert main(["demo", "--images", "36000", "--aggregate-images", "0", "--out", str(tmp_path / "a")]) == 0
+    argv = ["--images", "36000", "--aggregate-images", "0", "--camera-fov", "100", "--camera-yaw", "44"]
+    assert main(["demo", *argv, "--out", str(tmp_path / "a")]) == 0
     (preset,) = seen
     changed = {k for k, v in asdict(preset).items() if asdict(PRESETS["default"])[k] != v}
-    assert changed == {"images", "aggregate_images"}
+    assert changed == {"images", "aggregate_images", "camera_fov_deg", "camera_yaw_deg"}
     assert (preset.images, preset.aggregate_images) == (36000, 0)
+    assert preset.camera.view_deg == (-6.0, 94.0)
     for flag, value, said in [
         ("--images", "0", "--images: expected a positive integer, got 0"),
         ("--aggregate-images", "-1", "--aggregate-images: expected 0 or more, got -1"),
+        ("--camera-fov", "80", "the frame sees 5 to 85 degrees left of the heading"),
+        ("--camera-yaw", "50", "the frame sees 5 to 95 degrees left of the heading"),
+        ("--camera-fov", "151", "--camera-fov: expected a number from 1 to 150, got 151"),
     ]:
         assert main(["demo", flag, value, "--out", str(tmp_path / "bad")]) == 2
         assert said in capsys.readouterr().err.strip().splitlines()[-1]
@@ -205,6 +211,7 @@ def test_the_presets_camera_reaches_every_stage(monkeypatch, tmp_path) -> None:
         camera_size=32,
         camera_supersample=2,
         camera_vertical_zoom=1.5,
+        camera_fov_deg=100.0,
         images=300,
         cnn_epochs=1,
         baseline=stage,
@@ -218,7 +225,7 @@ def test_the_presets_camera_reaches_every_stage(monkeypatch, tmp_path) -> None:
         fig5_seeds=1,
     )
     run_demo(tmp_path / "run", tiny, seed=0, log=lambda m: None)
-    small = CameraConfig(width=32, height=32, supersample=2, vertical_zoom=1.5)
+    small = CameraConfig(width=32, height=32, supersample=2, vertical_zoom=1.5, fov_deg=100.0)
     assert cameras == [small] * 2
     assert load_bundle(tmp_path / "run" / "hybrid_multitask" / "bundle", kind="hybrid").camera == small
     table = json.loads((tmp_path / "run" / "eval" / "table.json").read_text())
@@ -230,3 +237,6 @@ def test_the_presets_camera_reaches_every_stage(monkeypatch, tmp_path) -> None:
     for zoom in (0.5, 4.5, float("nan"), True):
         with pytest.raises(ValueError, match="camera_vertical_zoom: expected a number from 1 to 4"):
             replace(PRESETS["quick"], camera_vertical_zoom=zoom)
+    for fov in (0.0, 150.5, float("nan"), True):
+        with pytest.raises(ValueError, match="camera_fov_deg: expected"):
+            replace(PRESETS["quick"], camera_fov_deg=fov)

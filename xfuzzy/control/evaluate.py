@@ -205,10 +205,23 @@ FAR_WALL_BAND: float = 1.0
 EDGE_BAND_DEG: float = 2.0
 
 
-def edge_calls(ranges: np.ndarray, lidar: LidarConfig, sectors: int = 4, band_deg: float = EDGE_BAND_DEG) -> np.ndarray:
+def edge_calls(
+    ranges: np.ndarray,
+    lidar: LidarConfig,
+    sectors: int = 4,
+    band_deg: float = EDGE_BAND_DEG,
+    side: str = "both",
+) -> np.ndarray:
     """Beam ranges (N, n_beams) -> (N, sectors) bool: the first ``sectors`` sectors' in/out call differs
     between the sector widened by ``band_deg`` on each side and the sector narrowed by as much
-    (:data:`EDGE_BAND_DEG`); an edge at the end of the lidar's field of view does not move."""
+    (:data:`EDGE_BAND_DEG`); an edge at the end of the lidar's field of view does not move.
+
+    ``side`` moves only one edge of each sector: ``"left"``, the edge at its lower beam index (the
+    larger bearing: S4's at 20 degrees), or ``"right"`` (S4's straight ahead, where the default
+    camera's frame ends); ``"both"`` (default) moves both.
+    """
+    if side not in ("both", "left", "right"):
+        raise ValueError(f"side: expected 'both', 'left' or 'right', got {side!r}")
     r = np.asarray(ranges, dtype=float)
     k = round(band_deg / math.degrees(lidar.fov / lidar.n_beams))
     edges = lidar.sector_edges
@@ -217,11 +230,10 @@ def edge_calls(ranges: np.ndarray, lidar: LidarConfig, sectors: int = 4, band_de
     n = lidar.n_beams
     for j in range(sectors):
         a, b = edges[j], edges[j + 1]
-        # the ends of the lidar's field of view stay where they are: no sector lies beyond them
-        wide_lo, narrow_lo = (a - k, a + k) if a > 0 else (a, a)
-        wide_hi, narrow_hi = (b + k, b - k) if b < n else (b, b)
-        wide = seen[:, wide_lo:wide_hi].any(axis=1)
-        narrow = seen[:, narrow_lo:narrow_hi].any(axis=1) if narrow_hi > narrow_lo else np.zeros(len(r), dtype=bool)
+        ka = k if side in ("both", "left") and a > 0 else 0  # the ends of the lidar's view stay where they are
+        kb = k if side in ("both", "right") and b < n else 0
+        wide = seen[:, a - ka : b + kb].any(axis=1)
+        narrow = seen[:, a + ka : b - kb].any(axis=1) if b - kb > a + ka else np.zeros(len(r), dtype=bool)
         out[:, j] = wide != narrow
     return out
 

@@ -99,11 +99,12 @@ def render_model_card(
     if isinstance(history, dict):
         used.append(folder.parent / "history.json")
     cnn_folder = folder if kind == "cnn" else folder / "cnn" if kind == "hybrid" else None
-    cnn = test_only = dataset = None
+    cnn = test_only = dataset = camera = None
     if cnn_folder is not None:
         cnn = _find_cnn_metrics(cnn_folder, run)
         cnn_model = model if kind == "cnn" else _read_json(cnn_folder / "model.json") or {}
         cmeta = cnn_model.get("metadata") or {}
+        camera = (cnn_model.get("input") or {}).get("camera")
         test_only = cmeta.get("test")
         dataset = _find_dataset((cnn or {}).get("dataset") or cmeta.get("dataset"), folder)
     label = bundle_label(folder, model)
@@ -122,7 +123,7 @@ def render_model_card(
     lines += _training(training, history, cnn)
     lines += _evaluation(evals, cnn, test_only)
     lines += _limitations(evals, cnn, test_only)
-    lines += _deviations(model, training, cnn)
+    lines += _deviations(model, training, cnn, camera)
     lines += [
         "## Ethical considerations",
         "",

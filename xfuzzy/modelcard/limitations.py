@@ -136,7 +136,7 @@ def _limitations(evals: list[dict[str, Any]], cnn: Any, test_only: Any) -> list[
     return [*lines, ""]
 
 
-def _deviations(model: Mapping[str, Any], training: Any, cnn: Any) -> list[str]:
+def _deviations(model: Mapping[str, Any], training: Any, cnn: Any, camera: Any = None) -> list[str]:
     meta = _meta(model)
     lines = [
         "## Deviations from the paper",
@@ -178,5 +178,10 @@ def _deviations(model: Mapping[str, Any], training: Any, cnn: Any) -> list[str]:
         if s.get("target") == "masked":
             lines.append("- Out-of-range sectors are masked out of the regression loss (the classifier decides them).")
     if model.get("kind") in ("cnn", "hybrid"):
-        lines.append("- The camera is yawed 45 degrees left (a forward camera cannot see S1).")
+        cam = camera if isinstance(camera, Mapping) else {}
+        yaw, fov = cam.get("yaw_deg", 45.0), cam.get("fov_deg", 90.0)  # the defaults, where no camera is recorded
+        lines.append(
+            f"- The camera is yawed {md(yaw)} degrees left with a {md(fov)}-degree field of view "
+            "(a forward camera cannot see S1)."
+        )
     return [*lines, ""]

@@ -142,3 +142,32 @@ def test_edge_calls_equal_the_lidar_with_its_sector_edges_moved():
             read_lidar(poses, world.segments, LidarConfig(sector_edges=tuple(e))).in_range[:, j] for e in (wide, narrow)
         ]
         assert np.array_equal(got[:, j], calls[0] != calls[1]), j
+
+
+def test_edge_calls_of_one_side_move_only_that_edge():
+    # the same reference with only the left (lower beam index) or the right edge of sector j moved
+    world = load_world("train_cross")
+    lidar = LidarConfig()
+    poses = wall_poses(world, 400, 6, clearance=(0.6, 2.5), heading_noise_deg=60.0)
+    ranges = read_lidar(poses, world.segments, lidar).ranges
+    both = edge_calls(ranges, lidar)
+    k = round(EDGE_BAND_DEG)
+    sides = {side: edge_calls(ranges, lidar, side=side) for side in ("left", "right")}
+    assert (sides["left"] | sides["right"])[:, 1:].any(axis=0).all()
+    for side, got in sides.items():
+        i = 0 if side == "left" else 1
+        for j in range(4):
+            edges = list(lidar.sector_edges)
+            wide, narrow = edges.copy(), edges.copy()
+            e = j + i
+            if 0 < edges[e] < lidar.n_beams:
+                wide[e], narrow[e] = edges[e] + (k if i else -k), edges[e] - (k if i else -k)
+            calls = [
+                read_lidar(poses, world.segments, LidarConfig(sector_edges=tuple(x))).in_range[:, j]
+                for x in (wide, narrow)
+            ]
+            assert np.array_equal(got[:, j], calls[0] != calls[1]), (side, j)
+    # a step at the edges of a sector (both moved) is at its left edge or at its right one
+    assert ((sides["left"] | sides["right"]) >= both).all()
+    with pytest.raises(ValueError, match="side: expected 'both', 'left' or 'right'"):
+        edge_calls(ranges, lidar, side="middle")

@@ -1,0 +1,119 @@
+"""A CNN trained with another camera aim or field of view, against a control, on a hybrid's own steps.
+
+    python benchmarks/camera_margin.py runs/d96big_s0 --control runs/cnn96_36k_e8 --fov 100 --out runs/fov100
+
+Collects a scripted data set in the training worlds with the control CNN's camera but ``--fov`` /
+``--yaw`` (the same frames, seed, appearance share and size as the control's data set: ``--images``),
+trains a multi-task CNN on it the way the control was trained (``--epochs``, lr 1e-3, colour
+augmentation), then lets the run's multi-task hybrid drive with its own CNN from its evaluation's
+starts (file + 4 held out) in each world. Every 4th step is rendered again with each camera and read
+by the control and by the new CNN; both are compared with the lidar at the same pose. Printed per
+world and CNN: the in/out agreement S1..S4, the agreement off the sector edges, and where the misses of
+S3 and S4 lie: at the sector's left edge (its larger bearing: S3's 40 degrees, S4's 20), at its right
+edge (S3's 20 degrees, S4's straight ahead, where a 90-degree frame aimed 45 degrees left ends), or
+at neither (:func:`xfuzzy.control.evaluate.edge_calls` with ``side``).
+
+What it can show: whether a frame that ends at a sector's edge costs the CNN that edge, on the steps
+of the controller the CNN serves. What it cannot: the rules were trained with the run's CNN, so a
+hybrid trained with the new camera drives elsewhere (run the pipeline with ``xfuzzy demo
+--camera-fov``); one training seed per camera, and the control must have been trained on the same
+recipe (its own data set, no aggregation) for the comparison to be about the camera.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from hybrid_aggregation_round import evaluation_config  # the script's folder is on the path
+
+from sim2d import load_world
+from sim2d.camera import Camera
+from sim2d.config import LidarConfig
+from sim2d.sensors import read_lidar
+from xfuzzy.bundle import load_bundle
+from xfuzzy.control.evaluate import edge_calls, evaluate, on_policy_accuracy
+from xfuzzy.pipeline import TRAIN_WORLDS, UNSEEN
+from xfuzzy.vision.dataset import collect_dataset
+from xfuzzy.vision.driving import CollectSettings
+from xfuzzy.vision.inference import DistanceEstimator
+from xfuzzy.vision.train import train_cnn
+
+
+def misses_by_side(estimate: np.ndarray, truth: np.ndarray, ranges: np.ndarray, lidar: LidarConfig) -> str:
+    """Where S3's and S4's disagreements lie: at the left edge, the right edge, or neither."""
+    e_in, t_in = estimate[:, :4] <= lidar.max_range, truth[:, :4] < lidar.max_range
+    left, right = (edge_calls(ranges, lidar, side=s) for s in ("left", "right"))
+    parts = []
+    for j in (2, 3):
+        miss = e_in[:, j] != t_in[:, j]
+        lo, hi = lidar.sector_edges[j], lidar.sector_edges[j + 1]
+        parts.append(
+            f"S{j + 1} misses {miss.sum()}: at beam {lo} {(miss & left[:, j]).sum()}, at beam {hi} "
+            f"{(miss & right[:, j]).sum()}, neither {(miss & ~left[:, j] & ~right[:, j]).sum()}"
+        )
+    return "; ".join(parts)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run", type=Path, help="a demo run (its multi-task hybrid drives)")
+    ap.add_argument("--control", type=Path, required=True, help="a CNN bundle trained with the run's camera")
+    ap.add_argument("--fov", type=float, help="field of view of the new camera, degrees (default: the control's)")
+    ap.add_argument("--yaw", type=float, help="aim of the new camera, degrees left (default: the control's)")
+    ap.add_argument("--images", type=int, default=36000)
+    ap.add_argument("--epochs", type=int, default=8)
+    ap.add_argument("--seed", type=int, default=0, help="the run's seed (its held-out starts) and the data's")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--worlds", nargs="+", default=[*UNSEEN, *TRAIN_WORLDS])
+    args = ap.parse_args()
+    hyb = load_bundle(args.run / "hybrid_multitask" / "bundle", kind="hybrid")
+    control = DistanceEstimator(args.control)
+    old = control.model.camera
+    assert old is not None
+    cam = replace(old, fov_deg=args.fov or old.fov_deg, yaw_deg=old.yaw_deg if args.yaw is None else args.yaw)
+    right, left = cam.view_deg
+    print(f"camera: {cam.fov_deg:g} degrees aimed {cam.yaw_deg:g} left; the frame sees {right:g} to {left:g} left")
+    t = time.perf_counter()
+    if not (args.out / "cnn" / "model.json").exists():
+        collect_dataset(
+            list(TRAIN_WORLDS),
+            args.images,
+            args.out / "dataset",
+            seed=args.seed,
+            settings=CollectSettings(appearance=0.5),
+            camera=cam,
+            overwrite=True,
+        )
+        res = train_cnn(
+            args.out / "dataset", "multitask", args.out / "cnn", seed=args.seed, epochs=args.epochs, lr=1e-3,
+            color_augment=True, progress=False,
+        )  # fmt: skip
+        print(f"trained in {time.perf_counter() - t:.0f} s; test split", res.metrics["test"]["label_accuracy"])
+    new = DistanceEstimator(args.out / "cnn")
+    lidar = LidarConfig()
+    cfg = evaluation_config(hyb, args.seed)
+    for wname in args.worlds:
+        w = load_world(wname)
+        _, roll = evaluate(hyb.fnn, w, hyb.source(DistanceEstimator(hyb.cnn)), cfg)
+        assert roll.poses is not None and roll.truth is not None
+        picks = [(s, k) for k in range(roll.steps.shape[1]) for s in range(0, int(roll.steps[0, k]), 4)]
+        ti, ki = (np.array(v) for v in zip(*picks, strict=True))
+        poses, truth = roll.poses[ti, ki], roll.truth[ti, ki]
+        ranges = read_lidar(poses, w.segments, lidar).ranges
+        edge = edge_calls(ranges, lidar)
+        for label, est, c in (("control", control, old), (f"fov {cam.fov_deg:g} yaw {cam.yaw_deg:g}", new, cam)):
+            view = Camera(w, c)
+            e = np.concatenate([est(view.render(poses[i : i + 256])) for i in range(0, len(poses), 256)])
+            m = on_policy_accuracy(e, truth, lidar.max_range, edge)
+            agree = " / ".join(f"{a:.3f}" for a in m["agreement"])
+            off = " / ".join("-" if a is None else f"{a:.3f}" for a in m["agreement_off_edge"])
+            print(f"{wname} {label} ({len(poses)} steps): agreement {agree}; off the edges {off}")
+            print(f"    {misses_by_side(e, truth, ranges, lidar)}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
