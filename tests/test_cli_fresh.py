@@ -331,25 +331,31 @@ def test_explain_default_methods_are_the_papers_two(bundles: Path, tmp_path: Pat
 
 
 def test_collect_and_train_cnn_at_another_camera_size(tmp_path: Path) -> None:
-    """collect --camera-size 32 --camera-supersample 2 --camera-vertical-zoom 2 records 32 x 32 anti-aliased
-    frames with that camera, and train-cnn builds a 32-pixel CNN that keeps it; a size the CNN cannot take,
-    a supersample over 4 or a zoom below 1 is refused in one line before anything is written."""
+    """collect --camera-size 32 --camera-supersample 2 --camera-vertical-zoom 2 --camera-fov 100 --camera-yaw 44
+    records 32 x 32 anti-aliased frames with that camera, and train-cnn builds a 32-pixel CNN that keeps it; a
+    size the CNN cannot take, a supersample over 4, a zoom below 1 or a field of view over 150 degrees is
+    refused in one line before anything is written."""
     data = tmp_path / "data"
     camera_flags = ["--camera-size", "32", "--camera-supersample", "2", "--camera-vertical-zoom", "2"]
+    camera_flags += ["--camera-fov", "100", "--camera-yaw", "44"]
     res = xfuzzy("collect", *COLLECT, *camera_flags, "--out", data, cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     camera = json.loads((data / "manifest.json").read_text())["camera"]
     assert camera["width"] == 32 and camera["supersample"] == 2 and camera["vertical_zoom"] == 2.0
+    assert (camera["fov_deg"], camera["yaw_deg"]) == (100.0, 44.0)
     res = xfuzzy("train-cnn", "--dataset", data, "--epochs", "1", "--quiet", "--out", tmp_path / "cnn", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     net = load_bundle(tmp_path / "cnn", kind="cnn")
     assert net.cfg.image_size == 32
-    assert net.camera == CameraConfig(width=32, height=32, supersample=2, vertical_zoom=2.0)
+    wide = CameraConfig(width=32, height=32, supersample=2, vertical_zoom=2.0, fov_deg=100.0, yaw_deg=44.0)
+    assert net.camera == wide
     for flag, value, said in [
         ("--camera-size", "50", "--camera-size: expected a multiple of 16"),
         ("--camera-supersample", "5", "--camera-supersample: expected at most 4"),
         ("--camera-vertical-zoom", "0.5", "--camera-vertical-zoom: expected a number from 1 to 4"),
         ("--camera-vertical-zoom", "tall", "--camera-vertical-zoom: expected a number, got 'tall'"),
+        ("--camera-fov", "160", "--camera-fov: expected a number from 1 to 150, got 160"),
+        ("--camera-yaw", "left", "--camera-yaw: expected a number, got 'left'"),
     ]:
         res = xfuzzy("collect", *COLLECT, flag, value, "--out", tmp_path / "bad", cwd=tmp_path)
         assert res.returncode == 2 and said in res.stderr.strip().splitlines()[-1]
