@@ -10,13 +10,15 @@ only shows the distance as the wall's height in whole pixels), so what it misses
 column grid alone costs: a wall corner between two column centres near a sector's edge. Its agreement
 with the lidar bounds, from above and only for that reason, what a CNN reading frames of that width
 can reach on the same steps; the CNN's own recorded agreement is printed beside it. The frames are
-square (the CNN's input), so a width is also the height; only the columns matter here.
+square (the CNN's input), so a width is also the height; only the columns matter here. ``--fov`` and
+``--yaw`` set the frame (default: the default camera's, 90 degrees aimed 45 left).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 from itertools import pairwise
 from pathlib import Path
 
@@ -47,9 +49,10 @@ def recorded_steps(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return stack("poses"), stack("lidar"), stack("sensor")
 
 
-def oracle_calls(world: str, poses: np.ndarray, width: int) -> np.ndarray:
-    """(N, 4) in-range calls of S1..S4 from the column rays of a ``width``-column camera."""
-    cam = Camera(load_world(world), CameraConfig(width=width, height=16))
+def oracle_calls(world: str, poses: np.ndarray, width: int, camera: CameraConfig | None = None) -> np.ndarray:
+    """(N, 4) in-range calls of S1..S4 from the column rays of a ``width``-column ``camera`` (its aim)."""
+    base = camera or CameraConfig()
+    cam = Camera(load_world(world), replace(base, width=width, height=16, supersample=1))
     near = cam.wall_columns(poses)["distance"] <= LIDAR.max_range  # (N, W)
     azimuth = np.degrees(cam.cfg.yaw + cam.col_angles)  # (W,) left of the heading
     return np.stack(
@@ -62,7 +65,10 @@ def main(argv: list[str] | None = None) -> str:
     ap.add_argument("runs", nargs="+", help="demo run folders")
     ap.add_argument("--width", type=int, nargs="+", default=[64, 96, 128], help="image columns")
     ap.add_argument("--controller", default="hybrid_FNN_multitask", help="evaluation folder under RUN/eval")
+    ap.add_argument("--fov", type=float, default=CameraConfig().fov_deg, help="field of view, degrees")
+    ap.add_argument("--yaw", type=float, default=CameraConfig().yaw_deg, help="aim, degrees left")
     args = ap.parse_args(argv)
+    camera = CameraConfig(fov_deg=args.fov, yaw_deg=args.yaw)
     worlds = sorted(
         {p.parent.name for run in args.runs for p in Path(run, "eval", args.controller).glob("*/trajectory.json")}
     )
@@ -70,7 +76,8 @@ def main(argv: list[str] | None = None) -> str:
         raise SystemExit(f"no {args.controller} trajectories under {args.runs}")
     head = " | ".join(f"oracle, {w} columns" for w in args.width)
     out = [
-        f"{args.controller} over {len(args.runs)} run(s), mean over runs; agreement with the lidar S1..S4",
+        f"{args.controller} over {len(args.runs)} run(s), mean over runs; agreement with the lidar S1..S4 "
+        f"(frame {args.fov:g} degrees aimed {args.yaw:g} left)",
         "",
         f"| world | the CNN (recorded) | {head} |",
         "| --- | --- |" + " --- |" * len(args.width),
@@ -85,7 +92,7 @@ def main(argv: list[str] | None = None) -> str:
             truth = truth < LIDAR.max_range
             cnn.append(((est <= LIDAR.max_range) == truth).mean(axis=0))  # eq. 9's call: not the sentinel
             for w in args.width:
-                oracle[w].append((oracle_calls(world, poses, w) == truth).mean(axis=0))
+                oracle[w].append((oracle_calls(world, poses, w, camera) == truth).mean(axis=0))
 
         def fmt(rows: list[np.ndarray]) -> str:
             return " / ".join(f"{v:.3f}" for v in np.mean(rows, axis=0))

@@ -130,8 +130,9 @@ def _limitations(evals: list[dict[str, Any]], cnn: Any, test_only: Any) -> list[
     if not evals:
         lines.append("- No evaluation recorded yet, so no measured limitation; see Evaluation.")
     lines.append(
-        "- Only simulated worlds; trained in one world, one robot model, one camera and one lighting; a world "
-        "with corner types or appearance the training world lacks should be evaluated before use."
+        "- Only simulated worlds (those under Training data), one robot model and one camera; a world with "
+        "corner types the training worlds lack, or an appearance outside the training ranges, should be "
+        "evaluated before use."
     )
     return [*lines, ""]
 
