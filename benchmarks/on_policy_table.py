@@ -11,7 +11,9 @@ runs: in/out agreement (eq. 9's call: not the sentinel; beside it the call the r
 recorded, which counted eq. 9's clipped 3.0 m as out of range), the share of disagreements at a far
 wall (the lidar in range within 1 m of its range), the share of steps at a sector edge and of the
 disagreements there, the agreement off the edges, in-range MAE over the test split's, and the MAE
-of what the saturated rules read.
+of what the saturated rules read. A second table splits the disagreements by the edge they sit at
+(``edge_calls(side=...)``): a sector's left edge (its larger bearing) and its right edge (S4's is
+straight ahead, where the default 90-degree frame ends).
 """
 
 from __future__ import annotations
@@ -36,8 +38,15 @@ def recompute(folder: Path) -> dict[str, object]:
     est = np.concatenate([np.asarray(r["sensor"], float)[: int(r["steps"])] for r in t["runs"]])
     lid = np.concatenate([np.asarray(r["lidar"], float)[: int(r["steps"])] for r in t["runs"]])
     poses = np.concatenate([np.asarray(r["poses"], float)[: int(r["steps"])] for r in t["runs"]])
-    edge = edge_calls(read_lidar(poses, load_world(t["world"]).segments, LIDAR).ranges, LIDAR)
-    got = on_policy_accuracy(est, lid, MAX_RANGE, edge)
+    ranges = read_lidar(poses, load_world(t["world"]).segments, LIDAR).ranges
+    got = on_policy_accuracy(est, lid, MAX_RANGE, edge_calls(ranges, LIDAR))
+    differ = (est <= MAX_RANGE) != (lid < MAX_RANGE)  # eq. 9's call against the lidar's
+    for side in ("left", "right"):
+        at = edge_calls(ranges, LIDAR, side=side)
+        got[f"{side}_edge_disagreements"] = [
+            float((differ[:, j] & at[:, j]).sum() / differ[:, j].sum()) if differ[:, j].any() else None
+            for j in range(differ.shape[1])
+        ]
     recorded = json.loads((folder / "metrics.json").read_text())
     # trajectory.json rounds to 1e-5 m, which moves a reading of 2.999996 m onto the range. Runs made
     # before 2026-12-17 recorded the old call, which counted eq. 9's clipped 3.0 m as out of range.
@@ -83,6 +92,14 @@ def main(runs: list[str]) -> str:
             f"{fmt(mean('edge_disagreements', rs), '.2f')} | {fmt(mean('agreement_off_edge', rs), '.3f')} | "
             f"{fmt(mean('mae_ratio', rs), '.2f')} | {fmt(mean('saturated_mae', rs), '.3f')} |"
         )
+    out += [
+        "",
+        "| controller | world | share of disagreements at the left edge S1..S4 | at the right edge S1..S4 |",
+        "| --- | --- | --- | --- |",
+    ]
+    for (label, world), rs in rows.items():
+        left, right = (fmt(mean(f"{side}_edge_disagreements", rs), ".2f") for side in ("left", "right"))
+        out.append(f"| {label} | {world} | {left} | {right} |")
     return "\n".join(out) + "\n"
 
 
