@@ -10,8 +10,9 @@ starts (file + 4 held out) in each world. Every 4th step is rendered again with 
 by the control and by the new CNN; both are compared with the lidar at the same pose. Printed per
 world and CNN: the in/out agreement S1..S4, the agreement off the sector edges, and where the misses of
 S3 and S4 lie: at the sector's left edge (its larger bearing: S3's 40 degrees, S4's 20), at its right
-edge (S3's 20 degrees, S4's straight ahead, where a 90-degree frame aimed 45 degrees left ends), or
-at neither (:func:`xfuzzy.control.evaluate.edge_calls` with ``side``).
+edge (S3's 20 degrees, S4's straight ahead, where a 90-degree frame aimed 45 degrees left ends), each
+moved alone (:func:`xfuzzy.control.evaluate.edge_sides`), or off the edges
+(:func:`xfuzzy.control.evaluate.replay_on_policy` renders each CNN's own camera at the same poses).
 
 What it can show: whether a frame that ends at a sector's edge costs the CNN that edge, on the steps
 of the controller the CNN serves. What it cannot: the rules were trained with the run's CNN, so a
@@ -27,15 +28,12 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 from hybrid_aggregation_round import evaluation_config  # the script's folder is on the path
 
 from sim2d import load_world
-from sim2d.camera import Camera
 from sim2d.config import LidarConfig
-from sim2d.sensors import read_lidar
 from xfuzzy.bundle import load_bundle
-from xfuzzy.control.evaluate import edge_calls, evaluate, on_policy_accuracy
+from xfuzzy.control.evaluate import evaluate, replay_on_policy
 from xfuzzy.pipeline import TRAIN_WORLDS, UNSEEN
 from xfuzzy.vision.dataset import collect_dataset
 from xfuzzy.vision.driving import CollectSettings
@@ -43,18 +41,16 @@ from xfuzzy.vision.inference import DistanceEstimator
 from xfuzzy.vision.train import train_cnn
 
 
-def misses_by_side(estimate: np.ndarray, truth: np.ndarray, ranges: np.ndarray, lidar: LidarConfig) -> str:
-    """Where S3's and S4's disagreements lie: at the left edge, the right edge, or neither."""
-    e_in, t_in = estimate[:, :4] <= lidar.max_range, truth[:, :4] < lidar.max_range
-    left, right = (edge_calls(ranges, lidar, side=s) for s in ("left", "right"))
-    parts = []
+def misses_by_side(m: dict) -> str:
+    """Where S3's and S4's disagreements lie (counts): at the left edge, at the right edge (each moved
+    alone), and off the edges (both moved together: the steps ``agreement_off_edge`` counts)."""
+    lidar, parts = LidarConfig(), []
     for j in (2, 3):
-        miss = e_in[:, j] != t_in[:, j]
+        n = m["disagreements"][j]
+        left, right = (round((m["side_disagreements"][s][j] or 0.0) * n) for s in ("left", "right"))
+        both = round((m["edge_disagreements"][j] or 0.0) * n)
         lo, hi = lidar.sector_edges[j], lidar.sector_edges[j + 1]
-        parts.append(
-            f"S{j + 1} misses {miss.sum()}: at beam {lo} {(miss & left[:, j]).sum()}, at beam {hi} "
-            f"{(miss & right[:, j]).sum()}, neither {(miss & ~left[:, j] & ~right[:, j]).sum()}"
-        )
+        parts.append(f"S{j + 1} misses {n}: at beam {lo} {left}, at beam {hi} {right}, off the edges {n - both}")
     return "; ".join(parts)
 
 
@@ -94,25 +90,18 @@ def main() -> None:
         )  # fmt: skip
         print(f"trained in {time.perf_counter() - t:.0f} s; test split", res.metrics["test"]["label_accuracy"])
     new = DistanceEstimator(args.out / "cnn")
-    lidar = LidarConfig()
     cfg = evaluation_config(hyb, args.seed)
+    label = f"fov {cam.fov_deg:g} yaw {cam.yaw_deg:g}"
     for wname in args.worlds:
         w = load_world(wname)
         _, roll = evaluate(hyb.fnn, w, hyb.source(DistanceEstimator(hyb.cnn)), cfg)
-        assert roll.poses is not None and roll.truth is not None
-        picks = [(s, k) for k in range(roll.steps.shape[1]) for s in range(0, int(roll.steps[0, k]), 4)]
-        ti, ki = (np.array(v) for v in zip(*picks, strict=True))
-        poses, truth = roll.poses[ti, ki], roll.truth[ti, ki]
-        ranges = read_lidar(poses, w.segments, lidar).ranges
-        edge = edge_calls(ranges, lidar)
-        for label, est, c in (("control", control, old), (f"fov {cam.fov_deg:g} yaw {cam.yaw_deg:g}", new, cam)):
-            view = Camera(w, c)
-            e = np.concatenate([est(view.render(poses[i : i + 256])) for i in range(0, len(poses), 256)])
-            m = on_policy_accuracy(e, truth, lidar.max_range, edge)
+        replay = replay_on_policy({"control": control, label: new}, w, old, roll, cameras={label: cam})
+        for name in ("control", label):
+            m = replay[name]
             agree = " / ".join(f"{a:.3f}" for a in m["agreement"])
             off = " / ".join("-" if a is None else f"{a:.3f}" for a in m["agreement_off_edge"])
-            print(f"{wname} {label} ({len(poses)} steps): agreement {agree}; off the edges {off}")
-            print(f"    {misses_by_side(e, truth, ranges, lidar)}", flush=True)
+            print(f"{wname} {name} ({m['steps']} steps): agreement {agree}; off the edges {off}")
+            print(f"    {misses_by_side(m)}", flush=True)
 
 
 if __name__ == "__main__":

@@ -27,7 +27,7 @@ import numpy as np
 from sim2d.config import LidarConfig
 from sim2d.sensors import read_lidar
 from sim2d.world import load_world
-from xfuzzy.control.evaluate import edge_calls, on_policy_accuracy
+from xfuzzy.control.evaluate import edge_calls, edge_sides, on_policy_accuracy
 
 LIDAR = LidarConfig()
 MAX_RANGE = LIDAR.max_range
@@ -39,14 +39,9 @@ def recompute(folder: Path) -> dict[str, object]:
     lid = np.concatenate([np.asarray(r["lidar"], float)[: int(r["steps"])] for r in t["runs"]])
     poses = np.concatenate([np.asarray(r["poses"], float)[: int(r["steps"])] for r in t["runs"]])
     ranges = read_lidar(poses, load_world(t["world"]).segments, LIDAR).ranges
-    got = on_policy_accuracy(est, lid, MAX_RANGE, edge_calls(ranges, LIDAR))
-    differ = (est <= MAX_RANGE) != (lid < MAX_RANGE)  # eq. 9's call against the lidar's
-    for side in ("left", "right"):
-        at = edge_calls(ranges, LIDAR, side=side)
-        got[f"{side}_edge_disagreements"] = [
-            float((differ[:, j] & at[:, j]).sum() / differ[:, j].sum()) if differ[:, j].any() else None
-            for j in range(differ.shape[1])
-        ]
+    got = on_policy_accuracy(est, lid, MAX_RANGE, edge_calls(ranges, LIDAR), sides=edge_sides(ranges, LIDAR))
+    for side, shares in got["side_disagreements"].items():
+        got[f"{side}_edge_disagreements"] = shares
     recorded = json.loads((folder / "metrics.json").read_text())
     # trajectory.json rounds to 1e-5 m, which moves a reading of 2.999996 m onto the range. Runs made
     # before 2026-12-17 recorded the old call, which counted eq. 9's clipped 3.0 m as out of range.

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, NotRequired, TypedDict
@@ -189,8 +190,11 @@ def evaluate(
         summary["input_mae_vs_lidar"] = err.mean(axis=0).tolist() if len(err) else None
         lidar_cfg = cfg.rollout.sim.lidar
         assert res.poses is not None
-        at_edge = edge_calls(read_lidar(res.poses[:-1][mask], world.segments, lidar_cfg).ranges, lidar_cfg)
-        summary["on_policy"] = on_policy_accuracy(res.sensor[mask], res.truth[mask], lidar_cfg.max_range, at_edge)
+        ranges = read_lidar(res.poses[:-1][mask], world.segments, lidar_cfg).ranges
+        summary["on_policy"] = on_policy_accuracy(
+            res.sensor[mask], res.truth[mask], lidar_cfg.max_range, edge_calls(ranges, lidar_cfg),
+            sides=edge_sides(ranges, lidar_cfg),
+        )  # fmt: skip
     return summary, res
 
 
@@ -239,7 +243,12 @@ def edge_calls(
 
 
 def on_policy_accuracy(
-    estimate: np.ndarray, lidar: np.ndarray, max_range: float, edge: np.ndarray | None = None
+    estimate: np.ndarray,
+    lidar: np.ndarray,
+    max_range: float,
+    edge: np.ndarray | None = None,
+    *,
+    sides: Mapping[str, np.ndarray] | None = None,
 ) -> dict[str, Any]:
     """The CNN measured on the frames the controller itself produced, per sector (S1..S4).
 
@@ -262,7 +271,10 @@ def on_policy_accuracy(
       call on a wall at 2.6 m costs 0.4 m, not the sentinel's 7.4;
     - with ``edge`` ((T, 4) bool, :func:`edge_calls` at the same steps): ``edge_share``, the share of
       steps at a sector edge, ``edge_disagreements``, the share of the disagreements that lie there,
-      and ``agreement_off_edge``, the agreement over the other steps (None where there are none).
+      and ``agreement_off_edge``, the agreement over the other steps (None where there are none);
+    - with ``sides`` (name -> (T, 4) bool, e.g. :func:`edge_sides`): ``side_disagreements``, per name
+      the share of each sector's disagreements on the steps that mask marks (None where there is no
+      disagreement), and ``disagreements``, their count per sector.
 
     >>> est = np.array([[0.8, 10.0], [1.0, 2.0]]); lid = np.array([[0.9, 10.0], [1.0, 10.0]])
     >>> acc = on_policy_accuracy(est, lid, 3.0)
@@ -294,24 +306,45 @@ def on_policy_accuracy(
         "saturated_mae": [float(v) for v in saturated.sum(axis=0) / n],
     }
     if edge is not None:
-        at = np.asarray(edge, dtype=bool)
-        if at.shape != e.shape:
-            raise ValueError(f"edge: expected the estimate's shape {e.shape}, got {at.shape}")
+        at = _step_mask(edge, e.shape, "edge")
         off = ~at
         out["edge_share"] = [float(v) for v in at.sum(axis=0) / n]
-        out["edge_disagreements"] = [
-            float((differ[:, j] & at[:, j]).sum() / differ[:, j].sum()) if differ[:, j].any() else None
-            for j in range(e.shape[1])
-        ]
+        out["edge_disagreements"] = _disagreement_share(differ, at)
         out["agreement_off_edge"] = [
             float((e_in[off[:, j], j] == t_in[off[:, j], j]).mean()) if off[:, j].any() else None
             for j in range(e.shape[1])
         ]
+    if sides is not None:
+        out["disagreements"] = [int(v) for v in differ.sum(axis=0)]
+        out["side_disagreements"] = {
+            name: _disagreement_share(differ, _step_mask(m, e.shape, f"sides[{name!r}]")) for name, m in sides.items()
+        }
     return out
 
 
+def _step_mask(mask: np.ndarray, shape: tuple[int, ...], name: str) -> np.ndarray:
+    at = np.asarray(mask, dtype=bool)
+    if at.shape != shape:
+        raise ValueError(f"{name}: expected the estimate's shape {shape}, got {at.shape}")
+    return at
+
+
+def _disagreement_share(differ: np.ndarray, at: np.ndarray) -> list[float | None]:
+    """Per sector, the share of the disagreements (``differ``) on the steps ``at`` marks."""
+    return [
+        float((differ[:, j] & at[:, j]).sum() / differ[:, j].sum()) if differ[:, j].any() else None
+        for j in range(differ.shape[1])
+    ]
+
+
+def edge_sides(ranges: np.ndarray, lidar: LidarConfig) -> dict[str, np.ndarray]:
+    """:func:`edge_calls` with one edge moved at a time: ``{"left": ..., "right": ...}``, the
+    ``sides`` argument of :func:`on_policy_accuracy`."""
+    return {side: edge_calls(ranges, lidar, side=side) for side in ("left", "right")}
+
+
 def replay_on_policy(
-    estimators: dict[str, Any],
+    estimators: Mapping[str, Any],
     world: World,
     camera: Any,
     res: RolloutResult,
@@ -319,32 +352,46 @@ def replay_on_policy(
     every: int = 4,
     max_range: float = 3.0,
     batch: int = 256,
+    cameras: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Other CNNs measured on the frames one controller produced: every ``every``-th step of each
     recorded run is rendered again at its pose and given to each estimator (images (N, H, W, 3) uint8
     -> eq. 9 distances (N, 4)); each is compared with the lidar at the same pose
-    (:func:`on_policy_accuracy`). ``"recorded"`` is the controller's own CNN output on the same steps,
-    so the figures compare like with like (e.g. the CNN before and after data aggregation)."""
+    (:func:`on_policy_accuracy`, with the sector-edge masks and their one-sided split
+    :func:`edge_sides`). ``"recorded"`` is the controller's own CNN output on the same steps, so the
+    figures compare like with like (e.g. the CNN before and after data aggregation).
+
+    ``camera`` renders the frames; ``cameras`` (estimator name -> camera) gives an estimator frames of
+    its own camera at the same poses instead (a CNN trained with another field of view or aim). Each
+    distinct camera renders the steps once."""
     from sim2d.camera import Camera
 
     assert res.poses is not None and res.truth is not None and res.sensor is not None
     picks = [(t, k) for k in range(res.steps.shape[1]) for t in range(0, int(res.steps[0, k]), every)]
     if not picks:
         return {"every": every, "steps": 0}
+    unknown = sorted(set(cameras or {}) - set(estimators))
+    if unknown:
+        raise ValueError(f"cameras: no estimator named {', '.join(map(repr, unknown))}")
     t_idx, k_idx = (np.array(v) for v in zip(*picks, strict=True))
     poses, truth = res.poses[t_idx, k_idx], res.truth[t_idx, k_idx]
-    cam = Camera(world, camera)
     lidar = replace(LidarConfig(), max_range=max_range)
-    at_edge = edge_calls(read_lidar(poses, world.segments, lidar).ranges, lidar)
+    ranges = read_lidar(poses, world.segments, lidar).ranges
+    at_edge, sides = edge_calls(ranges, lidar), edge_sides(ranges, lidar)
     out: dict[str, Any] = {
         "every": every,
-        "recorded": on_policy_accuracy(res.sensor[t_idx, k_idx], truth, max_range, at_edge),
+        "recorded": on_policy_accuracy(res.sensor[t_idx, k_idx], truth, max_range, at_edge, sides=sides),
     }
+    frames: dict[Any, Any] = {}  # camera -> a render function over the picked poses
     for name, estimate in estimators.items():
-        est = np.concatenate(
-            [np.asarray(estimate(cam.render(poses[i : i + batch])), float) for i in range(0, len(poses), batch)]
-        )
-        out[name] = on_policy_accuracy(est, truth, max_range, at_edge)
+        cam = (cameras or {}).get(name, camera)
+        if cam not in frames:
+            view = Camera(world, cam)
+            frames[cam] = [view.render(poses[i : i + batch]) for i in range(0, len(poses), batch)]
+        est = np.concatenate([np.asarray(estimate(f), float) for f in frames[cam]])
+        out[name] = on_policy_accuracy(est, truth, max_range, at_edge, sides=sides)
+        if name in (cameras or {}):
+            out[name]["camera"] = {"fov_deg": cam.fov_deg, "yaw_deg": cam.yaw_deg}
     return out
 
 

@@ -171,3 +171,72 @@ def test_edge_calls_of_one_side_move_only_that_edge():
     assert ((sides["left"] | sides["right"]) >= both).all()
     with pytest.raises(ValueError, match="side: expected 'both', 'left' or 'right'"):
         edge_calls(ranges, lidar, side="middle")
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(STEP, st.lists(st.booleans(), min_size=4, max_size=4)), min_size=1, max_size=12))
+def test_side_disagreements_are_each_masks_share_of_the_misses(rows):
+    est = np.array([e for (e, _, _), _ in rows])
+    lid = np.array([t for (_, t, _), _ in rows])
+    sides = {"left": np.array([b for (_, _, b), _ in rows]), "right": np.array([b for _, b in rows])}
+    got = on_policy_accuracy(est, lid, 3.0, sides=sides)
+    for j in range(4):
+        misses = [i for i in range(len(rows)) if (est[i, j] != SENTINEL) != (lid[i, j] != SENTINEL)]
+        assert got["disagreements"][j] == len(misses)
+        for name, mask in sides.items():
+            want = sum(bool(mask[i, j]) for i in misses) / len(misses) if misses else None
+            g = got["side_disagreements"][name][j]
+            assert (g is None) == (want is None) and (want is None or abs(g - want) < 1e-12), (name, j)
+    with pytest.raises(ValueError, match=r"sides\['left'\]: expected the estimate's shape"):
+        on_policy_accuracy(est, lid, 3.0, sides={"left": np.zeros((len(rows) + 1, 4), bool)})
+
+
+def _recorded_run(world, n: int) -> object:
+    """A RolloutResult of one robot over ``n`` wall-side poses, its "own CNN" reading the lidar."""
+    from xfuzzy.control.rollout import RolloutResult
+
+    poses = wall_poses(world, n + 1, 3, clearance=(0.6, 2.5), heading_noise_deg=40.0)
+    lidar = read_lidar(poses[:n], world.segments, LidarConfig())
+    truth = np.where(lidar.in_range, lidar.sectors, SENTINEL)[:, :4]
+    one = np.zeros((1, 1))
+    return RolloutResult(
+        raw=np.zeros((1, 1, 3)), normalised=np.zeros((1, 1, 3)), steps=np.full((1, 1), n), collision=one > 0,
+        lost_wall=one > 0, coverage=one, swing_rate=one, mean_abs_change=one, pressure=one + 1,
+        poses=poses[:, None], sensor=truth[:, None], truth=truth[:, None],
+    )  # fmt: skip
+
+
+def test_replay_renders_each_estimators_own_camera_at_the_recorded_poses():
+    from dataclasses import replace
+
+    from sim2d.camera import Camera
+    from sim2d.config import CameraConfig
+    from xfuzzy.control.evaluate import replay_on_policy
+
+    world = load_world("train")
+    res = _recorded_run(world, 24)
+    wide = replace(CameraConfig(), fov_deg=100.0, yaw_deg=44.0)
+    seen: dict[str, list[np.ndarray]] = {"plain": [], "wide": []}
+
+    def reader(name: str):
+        def read(images: np.ndarray) -> np.ndarray:
+            seen[name].append(images.copy())
+            return np.full((len(images), 4), 1.0)
+
+        return read
+
+    got = replay_on_policy(
+        {"plain": reader("plain"), "wide": reader("wide")}, world, CameraConfig(), res, every=4, batch=4,
+        cameras={"wide": wide},
+    )  # fmt: skip
+    poses = res.poses[0:24:4, 0]
+    for name, cam in (("plain", CameraConfig()), ("wide", wide)):
+        assert np.array_equal(np.concatenate(seen[name]), Camera(world, cam).render(poses)), name
+    assert not np.array_equal(np.concatenate(seen["plain"]), np.concatenate(seen["wide"]))
+    assert got["wide"]["camera"] == {"fov_deg": 100.0, "yaw_deg": 44.0} and "camera" not in got["plain"]
+    # the recorded readings are the lidar's own: they agree everywhere; the constant 1 m does not
+    assert got["recorded"]["agreement"] == [1.0] * 4 and got["recorded"]["disagreements"] == [0] * 4
+    truth_in = res.truth[0:24:4, 0] < 3.0
+    assert got["plain"]["disagreements"] == [int(v) for v in (~truth_in).sum(axis=0)]
+    with pytest.raises(ValueError, match="cameras: no estimator named 'other'"):
+        replay_on_policy({"plain": reader("plain")}, world, CameraConfig(), res, cameras={"other": wide})
