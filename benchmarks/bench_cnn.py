@@ -7,7 +7,8 @@ Forward pass (the control loop's cost): images per second at batch 32 from uint8
   :class:`~xfuzzy.vision.inference.DistanceEstimator` (inference mode, channels-last, bf16 autocast
   where the CPU supports it), with the steps in between reported too.
 Training: samples per second of Adam steps at batch 64 on eq. 8, plain (subprocess, defaults, NCHW)
-against the project's (mallopt + channels-last, the path of ``train_cnn``).
+against the project's (mallopt + channels-last, the path of ``train_cnn``), and where the CPU has
+native bf16 the same step under bf16 autocast (``train_cnn(precision="auto")`` there).
 
 With ``--bundle`` and ``--dataset`` it also measures the bf16 path's eq. 9 output against fp32 on the
 data set's test split: the share of sector readings with the same in/out decision (target >= 99.9%)
@@ -15,6 +16,7 @@ and the distance difference where both say "in range" (target <= 0.05 m).
 
     python benchmarks/bench_cnn.py [--threads 1] [--batch 32] [--seconds 2]
     python benchmarks/bench_cnn.py --bundle runs/x/cnn --dataset runs/x/dataset
+    python benchmarks/bench_cnn.py --epochs-on runs/x/dataset --threads 2   # train_cnn's loop, fp32 vs bf16
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -67,7 +70,7 @@ def forward_plain(batch: int, seconds: float) -> float:
     return rate(run, batch, seconds)
 
 
-def training_step(channels_last: bool, batch: int) -> Callable[[], None]:
+def training_step(channels_last: bool, batch: int, bf16: bool = False) -> Callable[[], None]:
     net = DistanceCNN(CNNConfig()).channels_last(channels_last)
     opt = torch.optim.Adam(net.parameters(), lr=1e-4)
     x = frames(batch, seed=1)
@@ -76,8 +79,9 @@ def training_step(channels_last: bool, batch: int) -> Callable[[], None]:
     inr = torch.from_numpy(rng.random((batch, 4)) < 0.7)
 
     def step() -> None:
-        reg, logits = net(batch_images(x, channels_last))
-        loss = eq8_loss(reg, logits, dist, inr, alpha=1.0, masked=True).total
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):  # as train_cnn's precision "bf16"
+            reg, logits = net(batch_images(x, channels_last))
+        loss = eq8_loss(reg.float(), logits.float(), dist, inr, alpha=1.0, masked=True).total
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -119,6 +123,28 @@ def agreement(bundle: str, dataset: str) -> None:
     print(f"  verdict                : {'bf16 agrees with fp32' if ok else 'bf16 does NOT agree: keep fp32'}")
 
 
+def epochs_interleaved(dataset: str, rounds: int) -> None:
+    """``train_cnn``'s own loop (batches, colour augmentation, Adam, validation) for one epoch on a data set,
+    fp32 and bf16 alternately from the same initial weights: training samples per second of each."""
+    import tempfile
+
+    from xfuzzy.vision.train import train_cnn
+
+    got: dict[str, list[float]] = {"fp32": [], "bf16": []}
+    with tempfile.TemporaryDirectory(prefix="bench-cnn-") as tmp:
+        for r in range(rounds):
+            for precision in got:
+                res = train_cnn(
+                    dataset, "multitask", Path(tmp) / f"{precision}{r}", epochs=1, lr=1e-3, color_augment=True,
+                    precision=precision, progress=False,
+                )  # fmt: skip
+                got[precision].append(res.metrics["history"][0]["train_samples_per_second"])
+    fp32, bf16 = (max(v) for v in got.values())
+    print(f"train_cnn epochs on {dataset}, best of {rounds} interleaved rounds (samples/s):")
+    print(f"  fp32 {fp32:8.0f}  (rounds: {', '.join(f'{v:.0f}' for v in got['fp32'])})")
+    print(f"  bf16 {bf16:8.0f}  (rounds: {', '.join(f'{v:.0f}' for v in got['bf16'])}) -> {bf16 / fp32:.2f}x fp32")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1: a shared machine)")
@@ -127,10 +153,17 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=2.0, help="timing per measurement")
     ap.add_argument("--bundle", help="a cnn bundle: measure bf16 against fp32 on --dataset's test split")
     ap.add_argument("--dataset", help="a data set folder (with --bundle)")
+    ap.add_argument("--epochs-on", metavar="DATASET", help="only: train_cnn epochs fp32 vs bf16 on this data set")
+    ap.add_argument("--rounds", type=int, default=2, help="interleaved rounds of --epochs-on")
     ap.add_argument("--plain-only", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
+    if args.epochs_on:
+        if not cpu_supports_bf16():
+            raise SystemExit("--epochs-on: this CPU has no native bf16 (train_cnn's 'auto' trains in fp32 here)")
+        epochs_interleaved(args.epochs_on, args.rounds)
+        return
     if args.plain_only:
         result = {
             "forward": forward_plain(args.batch, args.seconds),
@@ -153,6 +186,11 @@ def main() -> None:
     project = DistanceEstimator(net)
     project_rate = rate(lambda: project(x), args.batch, args.seconds)
     train_project = rate(training_step(True, args.train_batch), args.train_batch, args.seconds)
+    train_bf16 = (
+        rate(training_step(True, args.train_batch, bf16=True), args.train_batch, args.seconds)
+        if cpu_supports_bf16()
+        else None
+    )
 
     gflop = flops_per_image(CNNConfig()) / 1e9
     print(
@@ -174,6 +212,13 @@ def main() -> None:
         f"  project (mallopt, channels-last)    : {train_project:8.0f} samples/s -> ratio "
         f"{train_project / plain['train']:.2f}x"
     )
+    if train_bf16 is not None:
+        print(
+            f"  project, bf16 autocast (precision auto here): {train_bf16:8.0f} samples/s -> ratio "
+            f"{train_bf16 / plain['train']:.2f}x, {train_bf16 / train_project:.2f}x the fp32 project path"
+        )
+    else:
+        print("  bf16 autocast: not measured (this CPU has no native bf16; precision 'auto' trains in fp32)")
     if args.bundle and args.dataset:
         agreement(args.bundle, args.dataset)
 

@@ -333,8 +333,9 @@ def test_explain_default_methods_are_the_papers_two(bundles: Path, tmp_path: Pat
 def test_collect_and_train_cnn_at_another_camera_size(tmp_path: Path) -> None:
     """collect --camera-size 32 --camera-supersample 2 --camera-vertical-zoom 2 --camera-fov 100 --camera-yaw 44
     records 32 x 32 anti-aliased frames with that camera, and train-cnn builds a 32-pixel CNN that keeps it; a
-    size the CNN cannot take, a supersample over 4, a zoom below 1 or a field of view over 150 degrees is
-    refused in one line before anything is written."""
+    size the CNN cannot take, a supersample over 4, a zoom below 1, a field of view over 150 degrees or an
+    unknown training precision is refused in one line before anything is written; the CNN's model card names
+    its training arithmetic."""
     data = tmp_path / "data"
     camera_flags = ["--camera-size", "32", "--camera-supersample", "2", "--camera-vertical-zoom", "2"]
     camera_flags += ["--camera-fov", "100", "--camera-yaw", "44"]
@@ -343,8 +344,13 @@ def test_collect_and_train_cnn_at_another_camera_size(tmp_path: Path) -> None:
     camera = json.loads((data / "manifest.json").read_text())["camera"]
     assert camera["width"] == 32 and camera["supersample"] == 2 and camera["vertical_zoom"] == 2.0
     assert (camera["fov_deg"], camera["yaw_deg"]) == (100.0, 44.0)
-    res = xfuzzy("train-cnn", "--dataset", data, "--epochs", "1", "--quiet", "--out", tmp_path / "cnn", cwd=tmp_path)
+    res = xfuzzy(
+        "train-cnn", "--dataset", data, "--epochs", "1", "--precision", "fp32", "--quiet", "--out", tmp_path / "cnn",
+        cwd=tmp_path,
+    )  # fmt: skip
     assert res.returncode == 0, res.stderr
+    assert json.loads((tmp_path / "cnn" / "metrics.json").read_text())["settings"]["precision"] == "fp32"
+    assert "fp32 arithmetic" in (tmp_path / "cnn" / "README.md").read_text()  # the model card says it
     net = load_bundle(tmp_path / "cnn", kind="cnn")
     assert net.cfg.image_size == 32
     wide = CameraConfig(width=32, height=32, supersample=2, vertical_zoom=2.0, fov_deg=100.0, yaw_deg=44.0)
@@ -360,3 +366,6 @@ def test_collect_and_train_cnn_at_another_camera_size(tmp_path: Path) -> None:
         res = xfuzzy("collect", *COLLECT, flag, value, "--out", tmp_path / "bad", cwd=tmp_path)
         assert res.returncode == 2 and said in res.stderr.strip().splitlines()[-1]
         assert not (tmp_path / "bad").exists()
+    res = xfuzzy("train-cnn", "--dataset", data, "--precision", "fp16", "--out", tmp_path / "bad", cwd=tmp_path)
+    assert res.returncode == 2 and "--precision: invalid choice: 'fp16'" in res.stderr.strip().splitlines()[-1]
+    assert not (tmp_path / "bad").exists()

@@ -43,7 +43,7 @@ from xfuzzy.control.evaluate import EvalConfig
 from xfuzzy.control.rollout import RolloutConfig
 from xfuzzy.control.train import INPUT_MODES, FNNTrainConfig
 from xfuzzy.optim.config import PSOConfig
-from xfuzzy.vision.config import KINDS, CNNTrainConfig
+from xfuzzy.vision.config import KINDS, PRECISIONS, CNNTrainConfig
 from xfuzzy.vision.dataset import DatasetError
 from xfuzzy.vision.driving import CollectSettings
 
@@ -186,7 +186,7 @@ def _demo_parser(sub: Any) -> None:
     p.add_argument(
         "--preset",
         default="default",
-        help="quick (about 2 min), default (10-15 min), full (the hybrid's budget equal to the baseline's, "
+        help="quick (about 2 min), default (15-20 min), full (the hybrid's budget equal to the baseline's, "
         "about 25 min) or paper",
     )
     p.add_argument("--quick", dest="preset", action="store_const", const="quick", help="same as --preset quick")
@@ -229,6 +229,12 @@ def _demo_parser(sub: Any) -> None:
         type=camera_yaw("--camera-yaw"),
         help="aim of the camera in degrees left of the heading (default: the preset's, 45); the frame must "
         "see 0 to 90 degrees left, where S1..S4 lie",
+    )
+    p.add_argument(
+        "--cnn-precision",
+        choices=PRECISIONS,
+        help="the CNNs' training arithmetic: auto (bf16 autocast where the CPU has native bf16, else fp32), "
+        "fp32 or bf16 (default: the preset's, auto)",
     )
     p.add_argument(
         "--images",
@@ -347,6 +353,15 @@ def _train_cnn_parser(sub: Any) -> None:
         action="store_true",
         help="photometric colour augmentation of every batch (channel order, gains, saturation, brightness: "
         "xfuzzy.vision.augment)",
+    )
+    p.add_argument(
+        "--precision",
+        choices=PRECISIONS,
+        **config_default(
+            CNNTrainConfig,
+            "precision",
+            "training arithmetic: auto is bf16 autocast where the CPU has native bf16, else fp32",
+        ),
     )
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in OUT")
     p.set_defaults(func=cmd_train_cnn)

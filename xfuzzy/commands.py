@@ -215,6 +215,7 @@ def cmd_train_cnn(args: argparse.Namespace) -> int:
                 batch_size=args.batch_size,
                 lr=args.lr,
                 color_augment=args.color_augment,
+                precision=args.precision,
                 resume=args.resume,
                 progress=bars(args),
                 init=init,
@@ -286,6 +287,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         "camera_yaw_deg",
         "images",
         "aggregate_images",
+        "cnn_precision",
     )
     overrides: dict[str, Any] = {f: getattr(args, f) for f in fields if getattr(args, f) is not None}
     if args.hybrid_from_baseline:

@@ -161,6 +161,7 @@ def _collect_and_train_cnns(run: _Run) -> dict[str, Any]:
             epochs=p.cnn_epochs,
             lr=p.cnn_lr,
             color_augment=p.color_augment,
+            precision=p.cnn_precision,
             progress=run.progress,
         )
         done()
@@ -208,6 +209,7 @@ def _aggregate(run: _Run, baseline: Any, cnns0: dict[str, Any]) -> dict[str, Any
                 epochs=p.aggregate_epochs,
                 lr=p.cnn_lr,
                 color_augment=p.color_augment,
+                precision=p.cnn_precision,
                 progress=run.progress,
                 init=before.model,
             )

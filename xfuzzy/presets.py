@@ -3,7 +3,8 @@
 Presets (measured on a 2-core machine; see the README):
 
 - ``quick``: tiny everything, about 2 minutes (the tests use it);
-- ``default``: small defaults, about 10 minutes on an AVX-512 CPU, 15 on an AVX2 one;
+- ``default``: small defaults, 15-20 minutes on a 2-core machine (its multi-task hybrid is a draw of a
+  small FNN budget: README);
 - ``full``: the default with the hybrid's FNN budget equal to the baseline's (24 x 24 x 1000 steps)
   and 12 + 4 CNN epochs instead of 8 + 3, about 25 minutes on an AVX2 CPU;
 - ``paper``: the authors' lab scale (20k images, 50 particles x 200 generations x 2000 steps).
@@ -19,6 +20,7 @@ from sim2d import CameraConfig, SimConfig
 from xfuzzy.control.rollout import RolloutConfig
 from xfuzzy.control.train import FNNTrainConfig
 from xfuzzy.optim.movbpso import PSOConfig
+from xfuzzy.vision.config import PRECISIONS
 
 #: The unseen worlds: no CNN and no evaluated controller was trained in them (Fig. 5 trains copies on in unseen_hex).
 UNSEEN = ("unseen_l", "unseen_hex", "unseen_hex_green")
@@ -91,6 +93,7 @@ class Preset:
     camera_vertical_zoom: float = 1.0  # rows' focal length over the columns' (sim2d.CameraConfig.vertical_zoom)
     camera_fov_deg: float = 90.0  # horizontal field of view (sim2d.CameraConfig.fov_deg)
     camera_yaw_deg: float = 45.0  # aim, degrees left of the heading (sim2d.CameraConfig.yaw_deg)
+    cnn_precision: str = "auto"  # the CNNs' training arithmetic: bf16 autocast where the CPU has it (CNNTrainConfig)
 
     @property
     def camera(self) -> CameraConfig:
@@ -105,6 +108,8 @@ class Preset:
         )
 
     def __post_init__(self) -> None:
+        if self.cnn_precision not in PRECISIONS:
+            raise ValueError(f"cnn_precision: expected one of {PRECISIONS}, got {self.cnn_precision!r}")
         size = self.camera_size
         if isinstance(size, bool) or not isinstance(size, int) or size < 16 or size % 16:
             raise ValueError(f"camera_size: expected a multiple of 16 pixels (the CNN halves it 4 times), got {size!r}")

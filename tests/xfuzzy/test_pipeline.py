@@ -154,9 +154,10 @@ def test_the_full_preset_is_the_default_with_the_baselines_budget_for_the_hybrid
 
 
 def test_demo_flags_resize_the_data_sets(monkeypatch, tmp_path, capsys) -> None:
-    """--images, --aggregate-images, --camera-fov and --camera-yaw replace the preset's data set sizes and
-    camera aim (and nothing else); 0 scripted frames, a negative aggregation or a frame that misses part
-    of S1..S4 is refused in one line before the run folder exists."""
+    """--images, --aggregate-images, --camera-fov, --camera-yaw and --cnn-precision replace the preset's
+    data set sizes, camera aim and CNN arithmetic (and nothing else); 0 scripted frames, a negative
+    aggregation, a frame that misses part of S1..S4 or an unknown precision is refused in one line before
+    the run folder exists."""
     from dataclasses import asdict
 
     import xfuzzy.pipeline as pipeline
@@ -169,11 +170,12 @@ def test_demo_flags_resize_the_data_sets(monkeypatch, tmp_path, capsys) -> None:
 
     monkeypatch.setattr(pipeline, "run_demo", fake)
     argv = ["--images", "36000", "--aggregate-images", "0", "--camera-fov", "100", "--camera-yaw", "44"]
+    argv += ["--cnn-precision", "fp32"]
     assert main(["demo", *argv, "--out", str(tmp_path / "a")]) == 0
     (preset,) = seen
     changed = {k for k, v in asdict(preset).items() if asdict(PRESETS["default"])[k] != v}
-    assert changed == {"images", "aggregate_images", "camera_fov_deg", "camera_yaw_deg"}
-    assert (preset.images, preset.aggregate_images) == (36000, 0)
+    assert changed == {"images", "aggregate_images", "camera_fov_deg", "camera_yaw_deg", "cnn_precision"}
+    assert (preset.images, preset.aggregate_images, preset.cnn_precision) == (36000, 0, "fp32")
     assert preset.camera.view_deg == (-6.0, 94.0)
     for flag, value, said in [
         ("--images", "0", "--images: expected a positive integer, got 0"),
@@ -181,6 +183,7 @@ def test_demo_flags_resize_the_data_sets(monkeypatch, tmp_path, capsys) -> None:
         ("--camera-fov", "80", "the frame sees 5 to 85 degrees left of the heading"),
         ("--camera-yaw", "50", "the frame sees 5 to 95 degrees left of the heading"),
         ("--camera-fov", "151", "--camera-fov: expected a number from 1 to 150, got 151"),
+        ("--cnn-precision", "fp16", "argument --cnn-precision: invalid choice: 'fp16'"),
     ]:
         assert main(["demo", flag, value, "--out", str(tmp_path / "bad")]) == 2
         assert said in capsys.readouterr().err.strip().splitlines()[-1]

@@ -218,7 +218,14 @@ def _training(training: Mapping[str, Any] | None, history: Any, cnn: Mapping[str
             f"{_num(cnn.get('epochs_run'), 'd')} of {_num(cnn.get('epochs_requested'), 'd')} epochs (best "
             f"{_num(cnn.get('best_epoch'), 'd')}{', stopped early' if cnn.get('stopped_early') else ''}) in "
             f"{_num(cnn.get('train_seconds'), '.1f')} s on {_num(cnn.get('threads'), 'd')} threads, seed "
-            f"{md(s.get('seed'))}."
+            f"{md(s.get('seed'))}, "
+            + (
+                f"{md(s['precision'])} arithmetic"
+                + (" (autocast; weights, optimiser and loss in fp32)" if s["precision"] == "bf16" else "")
+                if s.get("precision")
+                else "fp32 arithmetic (trained before the precision was recorded)"
+            )
+            + "."
         )
         aug = s.get("color_augment")
         lines.append(

@@ -11,6 +11,8 @@ from typing import Final
 KINDS: Final = ("multitask", "regression")
 #: What an out-of-range sector's regression target is (see :mod:`xfuzzy.vision.train`).
 TARGETS: Final = ("masked", "sentinel")
+#: The arithmetic of the training steps: bf16 autocast where the CPU has it ("auto"), or as named.
+PRECISIONS: Final = ("auto", "fp32", "bf16")
 
 
 @dataclass(frozen=True)
@@ -27,6 +29,7 @@ class CNNTrainConfig:
     patience: int = 5  # stop after this many epochs without a lower validation loss
     channels_last: bool = True  # memory layout (faster on CPU, same result)
     color_augment: bool = False  # photometric colour augmentation of every batch (xfuzzy.vision.augment)
+    precision: str = "auto"  # the passes' arithmetic: "auto" (bf16 autocast where native, else fp32), "fp32", "bf16"
 
     @property
     def multitask(self) -> bool:
@@ -49,6 +52,8 @@ class CNNTrainConfig:
             raise ValueError(f"alpha: the regression-only model has no classifier, so alpha must be 0, got {alpha}")
         if not (isinstance(self.alpha, int | float | None) and math.isfinite(alpha) and alpha >= 0):
             raise ValueError(f"alpha: expected a finite number >= 0, got {self.alpha!r}")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"precision: expected one of {PRECISIONS}, got {self.precision!r}")
         if self.loss_target not in TARGETS:
             raise ValueError(f"target: expected one of {TARGETS}, got {self.target!r}")
         if self.loss_target == "masked" and not self.multitask:

@@ -57,8 +57,9 @@ from xfuzzy.bundle import is_bundle, load_bundle, load_tensors, save_bundle
 from xfuzzy.progress import Progress, notify, shows_bar
 from xfuzzy.vision.augment import ColorAugment, color_augment
 from xfuzzy.vision.checkpoint import STATE, load_state, optimizer_from_data, save_checkpoint
-from xfuzzy.vision.config import KINDS, TARGETS, CNNTrainConfig
+from xfuzzy.vision.config import KINDS, PRECISIONS, TARGETS, CNNTrainConfig
 from xfuzzy.vision.dataset import Dataset, load_dataset
+from xfuzzy.vision.inference import cpu_supports_bf16
 from xfuzzy.vision.losses import LossParts, batch_images, eq8_loss
 from xfuzzy.vision.models import CNNConfig, DistanceCNN
 from xfuzzy.vision.scores import curve_png, describe, evaluate, headline
@@ -106,6 +107,20 @@ def _torch_settings(threads: int | None) -> Iterator[None]:
         torch.set_num_threads(was_threads)
 
 
+def training_precision(precision: str) -> str:
+    """``CNNTrainConfig.precision`` resolved on this machine: ``"bf16"`` or ``"fp32"``.
+
+    ``"auto"`` is bf16 where the CPU does bf16 arithmetic natively
+    (:func:`xfuzzy.vision.inference.cpu_supports_bf16`), else fp32; ``"bf16"`` on a CPU without it is
+    refused (it would run, emulated, slower than fp32)."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision: expected one of {PRECISIONS}, got {precision!r}")
+    native = cpu_supports_bf16()
+    if precision == "bf16" and not native:
+        raise ValueError("precision: 'bf16' needs a CPU with AVX-512 BF16 or AMX; use 'auto' or 'fp32'")
+    return "bf16" if precision == "bf16" or (precision == "auto" and native) else "fp32"
+
+
 #: The colour augmentation of ``CNNTrainConfig.color_augment`` (recorded in the metrics, applied per batch).
 AUGMENT: Final = ColorAugment()
 
@@ -136,6 +151,7 @@ def train_cnn(
     threads: int | None = None,
     channels_last: bool = True,
     color_augment: bool = False,
+    precision: str = "auto",
     resume: bool = False,
     progress: Progress[Mapping[str, Any]] = True,
     on_epoch: EpochCallback | None = None,
@@ -146,8 +162,8 @@ def train_cnn(
 
     Arguments:
         dataset_dir: a folder written by :func:`xfuzzy.vision.dataset.collect_dataset`.
-        kind, seed, epochs, batch_size, lr, alpha, target, patience, channels_last, color_augment: the fields of
-            :class:`CNNTrainConfig` (ignored when ``config`` is given).
+        kind, seed, epochs, batch_size, lr, alpha, target, patience, channels_last, color_augment, precision:
+            the fields of :class:`CNNTrainConfig` (ignored when ``config`` is given).
         out_dir: the bundle folder to write (``checkpoint/`` lives inside it during training).
         threads: torch threads for the run (default: leave torch's setting); resume with the same.
         resume: continue from ``out_dir/checkpoint`` (same data and settings only); a finished run
@@ -161,7 +177,7 @@ def train_cnn(
         config: the run's settings as one object.
     """
     c = config or CNNTrainConfig(
-        kind, seed, epochs, batch_size, lr, alpha, target, patience, channels_last, color_augment
+        kind, seed, epochs, batch_size, lr, alpha, target, patience, channels_last, color_augment, precision
     )
     c.validate()
     if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
@@ -241,6 +257,7 @@ def _net_config(data: Dataset, c: CNNTrainConfig, init: DistanceCNN | None) -> t
         "dataset_sha256": data.manifest.get("content_sha256"),  # the data itself, wherever it lies
         "initialised_from": None if init is None else _weights_sha256(init),
         "color_augment": AUGMENT.to_dict() if c.color_augment else None,
+        "precision": training_precision(c.precision),
     }
     if init is None:
         return cfg, settings
@@ -269,6 +286,7 @@ class _Run:
     ) -> None:
         self.c, self.data, self.net, self.opt, self.ckpt, self.progress = c, data, net, opt, ckpt, progress
         self.masked = c.loss_target == "masked"
+        self.bf16 = settings["precision"] == "bf16"
         self.best = {k: v.detach().clone() for k, v in net.state_dict().items()}
         self.epoch = 0
         self.state: dict[str, Any] = {
@@ -314,7 +332,9 @@ class _Run:
             if colors is not None:
                 x = color_augment(x, colors, AUGMENT)
                 x = x.contiguous(memory_format=torch.channels_last) if c.channels_last else x.contiguous()
-            reg, logits = net(x)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
+                reg, logits = net(x)
+            reg, logits = reg.float(), None if logits is None else logits.float()  # eq. 8 in fp32
             distances, in_range = torch.from_numpy(data.distances[idx]), torch.from_numpy(data.in_range[idx])
             parts = eq8_loss(reg, logits, distances, in_range, alpha=c.loss_alpha, masked=self.masked)
             self.opt.zero_grad(set_to_none=True)

@@ -161,6 +161,7 @@ def test_regression_only_model_trains_with_the_sentinel(dataset: Path, tmp_path:
         ({"epochs": 0}, "epochs"),
         ({"lr": 0.0}, "lr"),
         ({"alpha": -1.0}, "alpha"),
+        ({"precision": "fp16"}, "precision: expected one of"),
     ],
 )
 def test_bad_arguments(dataset: Path, tmp_path: Path, kwargs: dict, match: str) -> None:
@@ -173,3 +174,45 @@ def test_refuses_to_replace_a_foreign_folder(dataset: Path, tmp_path: Path) -> N
     with pytest.raises(ValueError, match="neither a cnn bundle"):
         train_cnn(dataset, out_dir=tmp_path, epochs=1, progress=False)
     assert (tmp_path / "notes.txt").read_text() == "mine"
+
+
+def test_precision_auto_is_bf16_exactly_where_the_cpu_has_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    import xfuzzy.vision.train as training
+
+    for native in (True, False):
+        monkeypatch.setattr(training, "cpu_supports_bf16", lambda native=native: native)
+        assert training.training_precision("auto") == ("bf16" if native else "fp32")
+        assert training.training_precision("fp32") == "fp32"
+    with pytest.raises(ValueError, match="precision: 'bf16' needs a CPU with AVX-512 BF16 or AMX"):
+        training.training_precision("bf16")  # the last setting: a CPU without native bf16
+
+
+def test_bf16_training_is_recorded_learns_like_fp32_and_does_not_resume_an_fp32_run(
+    dataset: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # bf16 autocast runs on any CPU (emulated where it is not native): pretend it is native here
+    import xfuzzy.vision.train as training
+
+    monkeypatch.setattr(training, "cpu_supports_bf16", lambda: True)
+    common = {"seed": 5, "epochs": 2, "lr": 1e-3, "threads": 1, "progress": False}
+    fp32 = train_cnn(dataset, "multitask", tmp_path / "fp32", precision="fp32", **common)
+    bf16 = train_cnn(dataset, "multitask", tmp_path / "bf16", precision="bf16", **common)
+    assert fp32.metrics["settings"]["precision"] == "fp32" and bf16.metrics["settings"]["precision"] == "bf16"
+    wf, wb = weights(tmp_path / "fp32"), weights(tmp_path / "bf16")
+    assert all(wf[k].dtype == wb[k].dtype == np.float32 for k in wf)  # the weights stay fp32
+    assert not np.array_equal(wf["trunk.0.weight"], wb["trunk.0.weight"])  # the arithmetic did change
+    # same batches from the same initial weights: the training losses stay close
+    for a, b in zip(fp32.metrics["history"], bf16.metrics["history"], strict=True):
+        assert abs(a["train_loss"] - b["train_loss"]) < 0.05 * a["train_loss"], (a["train_loss"], b["train_loss"])
+
+    # a checkpoint of an fp32 run is not continued in bf16
+    class Killed(Exception):
+        pass
+
+    def kill(epoch: int, record: object) -> None:
+        raise Killed
+
+    with pytest.raises(Killed):
+        train_cnn(dataset, "multitask", tmp_path / "k", precision="fp32", on_epoch=kill, **common)
+    with pytest.raises(ValueError, match="other settings"):
+        train_cnn(dataset, "multitask", tmp_path / "k", precision="bf16", resume=True, **common)
