@@ -70,6 +70,7 @@ nav:
       - tutorials/t6_your_own_world.ipynb
   - Exploring live (for teachers): explore.md
   - From the paper to the code: method.md
+  - "Experiments: the CNN in the loop": experiments.md
   - Architecture: architecture.md
   - File formats: formats.md
   - Benchmarks: benchmarks.md

@@ -17,7 +17,7 @@ def test_there_are_six_tutorials():
 
 @pytest.mark.parametrize("script", TUTORIALS, ids=lambda p: p.stem)
 def test_tutorial_runs_as_a_notebook_in_small_mode(script, executed):
-    out, errors, seconds = executed
+    out, errors, _ = executed
     assert script.stem not in errors, errors.get(script.stem)
     nb = json.loads((out / f"{script.stem}.ipynb").read_text())
     code = [c for c in nb["cells"] if c["cell_type"] == "code"]
@@ -26,7 +26,7 @@ def test_tutorial_runs_as_a_notebook_in_small_mode(script, executed):
     images = [o for c in code for o in c.get("outputs", []) if "image/png" in o.get("data", {})]
     assert images, "a tutorial should show at least one figure"
     assert list((out / "figures" / script.stem[:2]).rglob("*.png")), "and write it"
-    assert seconds[script.stem] < 300, seconds
+    # how long it took (the fixture's seconds) is not asserted: a wall-clock limit fails on a busy machine
 
 
 def test_tutorials_are_jupytext_percent_scripts():
