@@ -291,10 +291,7 @@ def on_policy_accuracy(
     ]
     differ = e_in != t_in
     far = t_in & (t >= max_range - FAR_WALL_BAND)
-    far_share = [
-        float((differ[:, j] & far[:, j]).sum() / differ[:, j].sum()) if differ[:, j].any() else None
-        for j in range(e.shape[1])
-    ]
+    far_share = _disagreement_share(differ, far)
     saturated = np.abs(np.minimum(e, max_range) - np.minimum(t, max_range))
     out: dict[str, Any] = {
         "steps": len(e),
@@ -370,7 +367,8 @@ def replay_on_policy(
     picks = [(t, k) for k in range(res.steps.shape[1]) for t in range(0, int(res.steps[0, k]), every)]
     if not picks:
         return {"every": every, "steps": 0}
-    unknown = sorted(set(cameras or {}) - set(estimators))
+    own = dict(cameras or {})
+    unknown = sorted(set(own) - set(estimators))
     if unknown:
         raise ValueError(f"cameras: no estimator named {', '.join(map(repr, unknown))}")
     t_idx, k_idx = (np.array(v) for v in zip(*picks, strict=True))
@@ -384,13 +382,13 @@ def replay_on_policy(
     }
     frames: dict[Any, Any] = {}  # camera -> a render function over the picked poses
     for name, estimate in estimators.items():
-        cam = (cameras or {}).get(name, camera)
+        cam = own.get(name, camera)
         if cam not in frames:
             view = Camera(world, cam)
             frames[cam] = [view.render(poses[i : i + batch]) for i in range(0, len(poses), batch)]
         est = np.concatenate([np.asarray(estimate(f), float) for f in frames[cam]])
         out[name] = on_policy_accuracy(est, truth, max_range, at_edge, sides=sides)
-        if name in (cameras or {}):
+        if name in own:
             out[name]["camera"] = {"fov_deg": cam.fov_deg, "yaw_deg": cam.yaw_deg}
     return out
 
