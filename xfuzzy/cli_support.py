@@ -228,8 +228,9 @@ def controller_tsk(folder: Path, kind: str) -> Any:
     return load_bundle(folder, kind="tsk")
 
 
-def load_controller(path: str | Path) -> tuple[Any, Any, str, Any]:
-    """(controller, input source, label, camera) of a saved controller bundle."""
+def load_controller(path: str | Path, precision: str | None = None) -> tuple[Any, Any, str, Any]:
+    """(controller, input source, label, camera) of a saved controller bundle; a hybrid's CNN runs in
+    its bundle's own arithmetic unless ``precision`` overrides it (the note is printed)."""
     from sim2d import CameraConfig
     from xfuzzy.bundle import load_bundle, read_model_json
     from xfuzzy.control.rollout import LidarInput
@@ -242,8 +243,13 @@ def load_controller(path: str | Path) -> tuple[Any, Any, str, Any]:
         if inputs != "lidar":
             raise UsageError(f"{folder}: a TSK trained on '{inputs}' inputs needs its hybrid bundle")
         return tsk, LidarInput(), "lidar FNN", CameraConfig()
+    from xfuzzy.vision.inference import bundle_precision, estimator_for
+
     hybrid = load_bundle(folder, kind="hybrid")
-    source = hybrid.source(estimator(hybrid.cnn))
+    note = bundle_precision(hybrid.cnn, precision)[1]
+    if note:
+        print(f"note: {note}")
+    source = hybrid.source(estimator_for(hybrid.cnn, precision))
     return hybrid.fnn, source, f"hybrid FNN ({source.name})", hybrid.camera
 
 
@@ -253,9 +259,10 @@ def load_init(path: str | Path) -> Any:
 
 
 def estimator(net: Any) -> Any:
-    from xfuzzy.control.hybrid import torch_estimator
+    """The CNN's estimator in its bundle's own arithmetic (every command drives a bundle the same way)."""
+    from xfuzzy.vision.inference import estimator_for
 
-    return torch_estimator(net)
+    return estimator_for(net)
 
 
 def load_cnn(path: str | Path, flag: str = "--cnn") -> Any:

@@ -56,13 +56,12 @@ def _cnn_source(path: str, mtime_ns: int) -> tuple[InputSource, CameraConfig]:
     """One CNN per worker process and bundle version (loaded once, reused by every task), and its camera."""
     from xfuzzy.bundle import load_bundle
     from xfuzzy.control.hybrid import HybridController
-    from xfuzzy.vision.inference import DistanceEstimator
 
     del mtime_ns  # part of the cache key only
     net = load_bundle(path, kind="cnn")
     camera = net.camera or CameraConfig()
     probe = HybridController(cnn=net, fnn=None, camera=camera)  # type: ignore[arg-type]
-    return probe.source(DistanceEstimator(net)), camera
+    return probe.source(), camera
 
 
 def _evaluate_chunk(

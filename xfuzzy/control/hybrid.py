@@ -88,9 +88,12 @@ class HybridController:
     selection: str = ""
 
     def source(self, estimator: Estimator | None = None) -> CNNInput:
-        """The input source that feeds this controller's FNN (default: plain fp32 inference)."""
+        """The input source that feeds this controller's FNN (default: the CNN in its bundle's own
+        arithmetic, :func:`xfuzzy.vision.inference.estimator_for`)."""
+        from xfuzzy.vision.inference import estimator_for
+
         kind = "multitask" if self.cnn.cfg.multitask else "regression"
-        return CNNInput(estimator or torch_estimator(self.cnn), name=f"cnn-{kind}")
+        return CNNInput(estimator or estimator_for(self.cnn), name=f"cnn-{kind}")
 
 
 def _write_hybrid(model: HybridController, folder: Path, *, metadata: Mapping[str, Any] | None = None) -> dict:

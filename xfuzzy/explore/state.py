@@ -9,7 +9,8 @@ it does (:meth:`Explorer.state`), the chain occlusion map of the steering for a 
 
 - the lidar: :class:`sim2d.sensors.Sensors` (what :class:`sim2d.BatchSim` reads every step);
 - the camera frame: :class:`sim2d.Camera`; the CNN's eq. 9 distances: the input source's estimator
-  (:func:`xfuzzy.control.hybrid.torch_estimator`, as ``xfuzzy evaluate`` drives it), its regression
+  (:func:`xfuzzy.vision.inference.estimator_for`: the bundle's own arithmetic, as every command drives
+  it), its regression
   head and in-range probability: :func:`xfuzzy.explain.chain.chain_trace`;
 - the rules: :func:`xfuzzy.explain.rules.firing_trace` (memberships, raw and normalised firing) and
   :func:`xfuzzy.explain.chain.decision_sensitivity` (d steer / d S, the smallest one-input change

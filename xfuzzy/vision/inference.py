@@ -224,6 +224,36 @@ def cpu_supports_bf16() -> bool:
     return native and torch.backends.mkldnn.is_available()
 
 
+def bundle_precision(net: DistanceCNN, override: str | None = None) -> tuple[str, str | None]:
+    """The arithmetic to run ``net`` in, and a note for the user where it is not the bundle's own.
+
+    The bundle's ``inference`` precision (``model.json``), unless ``override`` ("fp32" or "bf16")
+    says otherwise; a bf16 bundle on a CPU without native bf16 runs in fp32 (its numbers then
+    differ from the bundle's own, and the note says so).
+    """
+    own = getattr(net, "inference", "fp32")
+    wanted = override or own
+    if wanted not in ("fp32", "bf16"):
+        raise ValueError(f"precision: expected 'fp32' or 'bf16', got {wanted!r}")
+    if wanted == "bf16" and not cpu_supports_bf16():
+        return "fp32", f"this CPU has no native bf16: the CNN runs in fp32, not the bundle's {own}"
+    if wanted != own:
+        return wanted, f"the CNN runs in {wanted} (--precision), not the bundle's {own}"
+    return wanted, None
+
+
+#: The torch threads of every forward pass of :func:`estimator_for`: fp32 may round the last bit
+#: differently at 1 and 2 threads, so the count is part of the arithmetic, fixed whatever the process set.
+INFERENCE_THREADS = 2
+
+
+def estimator_for(net: DistanceCNN, override: str | None = None) -> DistanceEstimator:
+    """The control loop's estimator of ``net`` in the bundle's own arithmetic (:func:`bundle_precision`,
+    on :data:`INFERENCE_THREADS` threads, an input buffer of exactly each batch's size): what every
+    command drives a hybrid with, so that one bundle drives the same way, to the bit, everywhere."""
+    return DistanceEstimator(net, precision=bundle_precision(net, override)[0], threads=INFERENCE_THREADS)
+
+
 def _as_batch(images: np.ndarray, size: int) -> np.ndarray:
     images = np.asarray(images)
     if images.dtype != np.uint8 or images.ndim != 4 or images.shape[1:] != (size, size, 3):
@@ -292,10 +322,12 @@ class DistanceEstimator:
             images = np.array(images, order="C")
         src = torch.from_numpy(images).permute(0, 3, 1, 2)
         n = src.shape[0]
-        if self._input is None or self._input.shape[0] < n:
+        if self._input is None or self._input.shape[0] != max(n, 1):
+            # exactly the batch's size: a slice of a larger buffer may take another kernel, so the numbers
+            # would depend on the largest batch seen before
             fmt = torch.channels_last if self.channels_last else torch.contiguous_format
             self._input = torch.empty((max(n, 1), *src.shape[1:]), dtype=torch.float32, memory_format=fmt)
-        x = self._input[:n]  # slicing the batch keeps the channels-last strides
+        x = self._input[:n]
         x.copy_(src)
         return x.div_(255.0)
 

@@ -122,6 +122,8 @@ def _write_cnn(
             "normalisation": "pixel value / 255, in [0, 1]; no mean or std subtraction",
             "camera": _camera_dict(net.camera),
         },
+        # the arithmetic of the forward pass every command uses (xfuzzy.vision.inference.estimator_for)
+        "inference": {"precision": net.inference},
         "outputs": {
             "regression": {
                 "names": list(SECTOR_NAMES[: cfg.outputs]),
@@ -189,7 +191,25 @@ def _read_cnn(folder: Path, data: Mapping[str, Any]) -> DistanceCNN:
     state = {key: torch.from_numpy(tensors[key]) for key in expected}
     net.load_state_dict(state)
     net.camera = camera
+    net.inference = _read_inference(data, path)
     return net.eval()
+
+
+def _read_inference(data: Mapping[str, Any], path: Path) -> str:
+    """The forward pass's arithmetic; "fp32" for a bundle written before it was recorded."""
+    inf = data.get("inference", {"precision": "fp32"})
+    if not isinstance(inf, dict):
+        raise BundleError(path, "inference", "expected an object")
+    precision = inf.get("precision")
+    if precision not in INFERENCE_PRECISIONS:
+        raise BundleError(
+            path, "inference.precision", f"expected one of {INFERENCE_PRECISIONS}, got {str(precision)[:40]!r}"
+        )
+    return str(precision)
+
+
+#: The arithmetic a bundle's CNN can be run in.
+INFERENCE_PRECISIONS = ("fp32", "bf16")
 
 
 #: The "cnn" kind (:mod:`xfuzzy.bundle` names it "xfuzzy.vision.io:CNN_KIND" and imports it on first use).

@@ -94,6 +94,10 @@ class DistanceCNN(nn.Module):
             raise ValueError(f"sentinel and max_range: expected sentinel > max_range > 0, got {cfg}")
         #: Camera settings of the images the network was trained on (set by training and loading).
         self.camera: CameraConfig | None = None
+        #: The arithmetic every command runs the network's forward pass in, "fp32" or "bf16" (a property of
+        #: the bundle, recorded in its model.json: training sets it, :func:`xfuzzy.vision.inference.estimator_for`
+        #: uses it).
+        self.inference = "fp32"
         with torch.device("meta"):  # no memory, no draw from the global generator
             layers: list[nn.Module] = []
             c = cfg.channels

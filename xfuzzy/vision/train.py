@@ -201,6 +201,7 @@ def train_cnn(
         if init is not None:
             net.load_state_dict(init.state_dict())
         net.camera = data.camera
+        net.inference = training_precision(c.precision)  # the bundle is run in the arithmetic it was trained in
         net.channels_last(c.channels_last)
         run = _Run(c, data, net, torch.optim.Adam(net.parameters(), lr=c.lr), settings, ckpt, progress)
         if resume and (ckpt / STATE).is_file():
