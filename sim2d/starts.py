@@ -6,9 +6,9 @@ many more as wanted from a seed: a point at a random position along a random obs
 drawn in proportion to their length), moved out along the edge's outward normal by a clearance drawn
 from ``clearance``, the heading along the edge (the obstacle on the left, as in the world files) plus
 Gaussian noise. A pose is kept only if a robot placed there has not failed (no collision, S1 within
-the lost-the-wall distance) and its clearance from every wall, outer walls included, is at least the
-smallest drawn clearance. Different seeds give disjoint-in-practice sets (a held-out set is just
-another seed).
+the lost-the-wall distance), its clearance from every wall, outer walls included, is at least the
+smallest drawn clearance, and no wall lies within ``ahead`` metres straight ahead. Different seeds
+give disjoint-in-practice sets (a held-out set is just another seed).
 
 >>> from sim2d.world import load_world
 >>> poses = wall_poses(load_world("train"), 5, seed=0)
@@ -25,6 +25,9 @@ from sim2d.config import SimConfig
 from sim2d.geometry import polygon_edges
 from sim2d.world import World
 
+#: The default of ``wall_poses(ahead=)``: about three seconds of driving at the base speed.
+AHEAD_CLEARANCE = 1.2
+
 
 def wall_poses(
     world: World,
@@ -33,6 +36,7 @@ def wall_poses(
     *,
     clearance: tuple[float, float] = (0.6, 1.1),
     heading_noise_deg: float = 10.0,
+    ahead: float = AHEAD_CLEARANCE,
     config: SimConfig | None = None,
 ) -> np.ndarray:
     """Return ``n`` start poses (n, 3) beside the obstacles' walls, drawn from ``seed`` (module doc).
@@ -43,6 +47,9 @@ def wall_poses(
         seed: the seed of the draw.
         clearance: (lo, hi) m, the distance from the wall's line the poses are drawn at.
         heading_noise_deg: standard deviation of the heading about the wall's direction, degrees.
+        ahead: m, the nearest wall the lidar's two middle sectors (S4, S5: 20 degrees either side of
+            the heading) may read: a pose facing a wall closer than this (at a concave corner) leaves
+            no time to turn and is a test of luck, not of wall following.
         config: the sensors and failure thresholds a pose must pass (default :class:`SimConfig`).
     """
     if n < 0:
@@ -72,7 +79,8 @@ def wall_poses(
         ok = world.clearance(xy) >= lo * 0.999
         poses = np.column_stack([xy, np.angle(np.exp(1j * heading))])[ok]
         if len(poses):
-            poses = poses[BatchSim(world, poses, cfg).last.alive]
+            first = BatchSim(world, poses, cfg).last
+            poses = poses[first.alive & (first.lidar.sectors[:, 3:5].min(axis=1) >= ahead)]
         kept.append(poses)
         have += len(poses)
         if have >= n:

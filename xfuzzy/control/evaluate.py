@@ -14,8 +14,9 @@ from sim2d import World
 from sim2d.config import EPISODE_STEPS, LidarConfig
 from sim2d.sensors import read_lidar
 from xfuzzy.bundle import write_json_atomic
+from xfuzzy.control.following import FOLLOWING_TARGET, contour_coverage, following_share
 from xfuzzy.control.rollout import InputSource, RolloutConfig, RolloutResult, rollout, start_set
-from xfuzzy.fuzzy.interpretability import measure
+from xfuzzy.fuzzy.interpretability import COVERAGE_LEVELS, coverage, measure
 from xfuzzy.fuzzy.tsk import TSK
 
 #: A robot within this distance (m) of a wall counts as following it.
@@ -102,6 +103,7 @@ class EvaluationSummary(TypedDict):
     held_out_seed: int | None
     survived_held_out: int
     survived: int
+    followed: int
     collisions: int
     lost_wall: int
     mean: dict[str, float]
@@ -119,9 +121,12 @@ class EvaluationSummary(TypedDict):
     on_policy_replay: NotRequired[dict[str, Any]]
 
 
-def _runs(world: World, starts: np.ndarray, n_file: int, cfg: EvalConfig, res: RolloutResult) -> list[dict[str, Any]]:
-    """One record per start pose: where and how it ended, f1..f3, wall distance and progress, chattering."""
-    assert res.poses is not None
+def _runs(
+    controller: TSK, world: World, starts: np.ndarray, n_file: int, cfg: EvalConfig, res: RolloutResult
+) -> list[dict[str, Any]]:
+    """One record per start pose: where and how it ended, f1..f3, wall distance and progress, following
+    (``control/following``), chattering."""
+    assert res.poses is not None and res.truth is not None and res.inputs is not None
     runs = []
     for k in range(len(starts)):
         steps = int(res.steps[0, k])
@@ -136,7 +141,9 @@ def _runs(world: World, starts: np.ndarray, n_file: int, cfg: EvalConfig, res: R
                 "f": res.raw[0, k].tolist(),
                 "f_normalised": res.normalised[0, k].tolist(),
                 **trajectory_metrics(world, res.poses[:, k], steps),
-                "coverage_0.1": float(res.coverage[0, k]),
+                "following_share": following_share(res.truth[:steps, k, 0]),
+                "contour_coverage": contour_coverage(world, res.poses[: steps + 1, k, :2]),
+                **{f"coverage_{eps:g}": coverage(controller, res.inputs[:steps, k], eps) for eps in COVERAGE_LEVELS},
                 "swing_rate": float(res.swing_rate[0, k]),
                 "mean_abs_change": float(res.mean_abs_change[0, k]),
             }
@@ -157,7 +164,7 @@ def evaluate(
     n = len(starts)
     rc = replace(cfg.rollout, max_steps=cfg.max_steps, n_starts=n, random_starts=0)
     res = rollout(controller, world, source, rc, starts=starts, record=True)
-    runs = _runs(world, starts, n_file, cfg, res)
+    runs = _runs(controller, world, starts, n_file, cfg, res)
     assert res.inputs is not None and res.steer is not None
     lengths = [int(res.steps[0, k]) for k in range(n)]
     interpretability = measure(
@@ -165,7 +172,15 @@ def evaluate(
         [res.inputs[: lengths[k], k] for k in range(n)],
         [res.steer[: lengths[k], k] for k in range(n)],
     ).to_dict()
-    keys = ["steps", "wall_distance_mean", "wall_distance_std", "distance_along_wall", "laps"]
+    keys = [
+        "steps",
+        "wall_distance_mean",
+        "wall_distance_std",
+        "distance_along_wall",
+        "laps",
+        "following_share",
+        "contour_coverage",
+    ]
     summary: EvaluationSummary = {
         "world": world.name,
         "inputs": source.name,
@@ -177,6 +192,7 @@ def evaluate(
         "held_out_seed": cfg.held_out_seed if n > n_file else None,
         "survived_held_out": sum(r["survived"] for r in runs[n_file:]),
         "survived": sum(r["survived"] for r in runs),
+        "followed": sum(bool(r["survived"] and r["following_share"] >= FOLLOWING_TARGET) for r in runs),
         "collisions": sum(r["collision"] for r in runs),
         "lost_wall": sum(r["lost_wall"] for r in runs),
         "mean": {k: float(np.mean([r[k] for r in runs])) for k in keys},

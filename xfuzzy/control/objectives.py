@@ -93,32 +93,84 @@ def normalise(raw: np.ndarray, max_steps: int, cfg: ObjectiveConfig) -> np.ndarr
 class InterpretabilityPressure:
     """Scales a particle's objectives down where its rule base does not describe what it does.
 
-    Every objective of an episode is multiplied by ``min(1, coverage / coverage_target) *
-    min(1, swing_target / swing_rate) * min(1, change_target / mean_abs_change)``, measured on the
+    The smoothness and closeness objectives (f2, f3; f1 too with ``scale_survival``) of an episode are
+    multiplied by ``min(1, coverage / coverage_target) * min(1, swing_target / swing_rate) *
+    min(1, change_target / mean_abs_change) * min(1, following / following_target)``, measured on the
     particle's own visited inputs and commands (``xfuzzy.fuzzy.interpretability``). A controller that
     meets all three targets keeps its objectives; one whose rules do not fire on the inputs it visits
     (the nearest-prototype regime) or whose command chatters loses in proportion. Scaling rather than
     a constraint keeps the three-objective front and gives the swarm a gradient towards the targets;
     it is the variant measured best in the coverage probe (``docs/method.md``, "Interpretability
-    pressure"). ``enabled=False`` gives the paper's unscaled objectives.
+    pressure"). The defaults ask the strongest rule to fire at 0.5 on 60% of the visited inputs: at
+    0.1 and 95% (the first defaults) one catch-all rule fired weakly on almost every step.
+    ``enabled=False`` gives the paper's unscaled objectives. Survival (f1) is not scaled
+    (``scale_survival=False``): scaled, a controller that crashed half-way with well-fired rules scored
+    like one that survived with half of them, and on one seed of the lidar baseline no candidate of 36
+    generations survived every start. With survival unscaled a controller can survive by keeping 2 m
+    off the wall; ``following`` is the share of the episode's steps on which the lidar's S1 lies in the
+    following band (``control/following``; the lidar, like the auxiliary sensor, is read in training
+    only, never by a hybrid's rules). Rule ownership (``owning_target``) is off by default: as a factor
+    it gave rule bases that chatter (``docs/method.md``).
     """
 
     enabled: bool = True
-    coverage_eps: float = 0.1  # raw firing strength the strongest rule must reach
-    coverage_target: float = 0.95  # share of visited inputs that must be covered
+    coverage_eps: float = 0.5  # raw firing strength the strongest rule must reach (was 0.1: rules fired weakly)
+    coverage_target: float = 0.6  # share of visited inputs that must be covered (0.8 drifted off the wall)
     swing_target: float = 0.05  # swings across +-0.1 rad/s per step, at most
     change_target: float = 0.2  # rad/s, mean |u_t - u_{t-1}| per step, at most
+    scale_survival: bool = False  # scale f1 too (the first form); False: survival stays the plain step count
+    following_target: float = 0.9  # share of steps with S1 in the following band (control/following), 0: off
+    combine: str = "product"  # how the factors combine: "product", or "geometric" (their geometric mean)
+    owning_target: int = 0  # rules that must each be the strongest on >= owning_share of the steps (0: off)
+    owning_share: float = 0.05  # share of a controller's decisions (all its episodes) a rule must be the strongest on
 
     def __post_init__(self) -> None:
         if not (0.0 < self.coverage_eps <= 1.0 and 0.0 < self.coverage_target <= 1.0):
             raise ValueError("InterpretabilityPressure: coverage_eps and coverage_target must lie in (0, 1]")
         if not (self.swing_target > 0 and self.change_target > 0 and math.isfinite(self.change_target)):
             raise ValueError("InterpretabilityPressure: swing_target and change_target must be positive")
+        if isinstance(self.owning_target, bool) or not isinstance(self.owning_target, int) or self.owning_target < 0:
+            raise ValueError(
+                f"InterpretabilityPressure: owning_target must be a rule count >= 0, got {self.owning_target!r}"
+            )
+        if not 0.0 <= self.following_target <= 1.0:
+            raise ValueError(
+                f"InterpretabilityPressure: following_target must lie in [0, 1], got {self.following_target!r}"
+            )
+        if self.combine not in ("product", "geometric"):
+            raise ValueError(
+                f"InterpretabilityPressure: combine: expected 'product' or 'geometric', got {self.combine!r}"
+            )
+        if not 0.0 < self.owning_share <= 1.0:
+            raise ValueError(f"InterpretabilityPressure: owning_share must lie in (0, 1], got {self.owning_share!r}")
 
-    def factor(self, coverage: np.ndarray, swing_rate: np.ndarray, mean_abs_change: np.ndarray) -> np.ndarray:
+    def ownership_factor(self, owning: np.ndarray) -> np.ndarray:
+        """The rule-ownership factor of each controller: ``min(1, (owning + 1) / (k + 1))`` for
+        ``owning_target`` k > 0, where ``owning`` counts the rules that were the strongest on at least
+        ``owning_share`` of the controller's decisions over all its episodes (one catch-all rule keeps
+        2 / (k + 1) of its objectives, not nothing); 1 when off or disabled.
+
+        >>> InterpretabilityPressure(owning_target=3).ownership_factor(np.array([1, 2, 4])).tolist()
+        [0.5, 0.75, 1.0]
+        """
+        own = np.asarray(owning, dtype=np.float64)
+        if not (self.enabled and self.owning_target):
+            return np.ones_like(own)
+        return np.asarray(np.minimum(1.0, (own + 1.0) / (self.owning_target + 1.0)))
+
+    def factor(
+        self,
+        coverage: np.ndarray,
+        swing_rate: np.ndarray,
+        mean_abs_change: np.ndarray,
+        following: np.ndarray | None = None,
+    ) -> np.ndarray:
         """The scale factor in (0, 1] of each episode (same shape as the inputs); 1 when disabled.
 
-        >>> p = InterpretabilityPressure()
+        ``following``: each episode's share of steps with the side wall in the following band; with
+        ``following_target`` above 0 the factor also holds ``min(1, following / following_target)``.
+
+        >>> p = InterpretabilityPressure(coverage_eps=0.1, coverage_target=0.95)
         >>> p.factor(np.array([1.0, 0.475, 1.0]), np.array([0.0, 0.0, 0.1]), np.array([0.1, 0.1, 0.4])).tolist()
         [1.0, 0.5, 0.25]
         """
@@ -130,4 +182,9 @@ class InterpretabilityPressure:
         f_change = np.minimum(
             1.0, self.change_target / np.maximum(np.asarray(mean_abs_change, dtype=np.float64), 1e-12)
         )
-        return f_cov * f_swing * f_change
+        f = f_cov * f_swing * f_change
+        k = 3
+        if self.following_target and following is not None:
+            f = f * np.minimum(1.0, np.asarray(following, dtype=np.float64) / self.following_target)
+            k += 1
+        return np.asarray(f ** (1.0 / k) if self.combine == "geometric" else f)

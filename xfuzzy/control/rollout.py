@@ -18,6 +18,7 @@ import numpy as np
 from sim2d import BatchSim, Observation, SimConfig, World
 from sim2d.config import EPISODE_STEPS
 from sim2d.starts import wall_poses
+from xfuzzy.control.following import FOLLOWING_BAND
 from xfuzzy.control.objectives import InterpretabilityPressure, ObjectiveAccumulator, ObjectiveConfig, normalise
 from xfuzzy.fuzzy.interpretability import EpisodeMeasures
 from xfuzzy.fuzzy.tsk import TSK
@@ -67,7 +68,12 @@ class RolloutResult:
         coverage: (P, K) share of each episode's decisions whose strongest rule fired at least
             ``config.pressure.coverage_eps``.
         swing_rate, mean_abs_change: (P, K) chattering of each episode's command.
-        pressure: (P, K) the interpretability factor of each episode (1 when the pressure is off).
+        following: (P, K) share of each episode's decisions taken with the lidar's S1 in the
+            following band (``control/following``).
+        rule_counts: (P, K, R) the decisions of each episode on which each rule was the strongest.
+        pressure: (P, K) the interpretability factor of each episode (1 when the pressure is off),
+            without the rule-ownership factor, which pools a controller's episodes
+            (:meth:`ownership`).
         poses: (T + 1, P * K, 3) trajectories, when recorded.
         inputs: (T, P * K, 4) controller inputs as the rules read them (clamped to the controller's
             input universe), when recorded.
@@ -85,6 +91,8 @@ class RolloutResult:
     coverage: np.ndarray
     swing_rate: np.ndarray
     mean_abs_change: np.ndarray
+    following: np.ndarray
+    rule_counts: np.ndarray
     pressure: np.ndarray
     poses: np.ndarray | None = None
     inputs: np.ndarray | None = None
@@ -97,10 +105,21 @@ class RolloutResult:
         """(P, 3) objectives averaged over the start poses."""
         return np.asarray(self.normalised.mean(axis=1))
 
-    @property
-    def mean_scaled(self) -> np.ndarray:
-        """(P, 3) objectives scaled by each episode's interpretability factor, averaged over the starts."""
-        return np.asarray((self.normalised * self.pressure[..., None]).mean(axis=1))
+    def owning(self, share: float) -> np.ndarray:
+        """(P,) how many rules were the strongest on at least ``share`` of each controller's decisions,
+        pooled over all its episodes."""
+        counts = self.rule_counts.sum(axis=1)  # (P, R)
+        return np.sum(counts / np.maximum(counts.sum(axis=1, keepdims=True), 1) >= share, axis=1)
+
+    def scaled(self, pressure: InterpretabilityPressure) -> np.ndarray:
+        """(P, 3) objectives scaled by each episode's interpretability factor, averaged over the starts,
+        then by the controller's rule-ownership factor over all its episodes
+        (:meth:`InterpretabilityPressure.ownership_factor`)."""
+        own = pressure.ownership_factor(self.owning(pressure.owning_share))
+        factor = self.pressure[..., None] * own[:, None, None]  # (P, K, 1)
+        if not pressure.scale_survival:  # f1 stays the plain survival (InterpretabilityPressure)
+            factor = np.concatenate([np.ones_like(factor), factor, factor], axis=-1)
+        return np.asarray((self.normalised * factor).mean(axis=1))
 
 
 def start_set(
@@ -151,7 +170,7 @@ def rollout(
     k = len(k_starts)
     sim = BatchSim(world, np.tile(k_starts, (p, 1)), cfg.sim)  # robot i runs controller i // K
     acc = ObjectiveAccumulator(p * k, cfg.objectives)
-    measures = EpisodeMeasures(p * k, cfg.pressure.coverage_eps)
+    measures = EpisodeMeasures(p * k, cfg.pressure.coverage_eps, n_rules=swarm.n_rules)
     obs = sim.last
     traj, ins, raw_ins, truth, steers = [obs.poses.copy()], [], [], [], []
     batch = _Batch(sim, swarm, k)
@@ -167,23 +186,45 @@ def rollout(
         if not np.all(np.isfinite(x[running])):
             raise ValueError(f"input source '{source.name}' returned non-finite distances")
         x = np.where(running[:, None], x, 0.0)
-        steer, strongest, own = batch.decide(x)
+        steer, strongest, rule, own = batch.decide(x)
+        s1 = batch.full_side(obs.lidar.left[:, 0])  # the lidar's S1 (the truth) at the decision
         if record:  # the lidar at the pose the inputs were read at (not after the step)
             truth.append(obs.lidar.left.copy())
         obs = batch.step(own, running)
         acc.add(batch.aux, batch.alive)  # a step counts when the robot is still running after it
-        measures.add(steer, strongest, batch.alive)  # so does its decision
+        lo, hi = FOLLOWING_BAND
+        measures.add(steer, strongest, batch.alive, rule, (s1 >= lo) & (s1 <= hi))  # so does its decision
         if record:
             traj.append(obs.poses.copy())
             raw_ins.append(x)
             ins.append(swarm.clamp_inputs(x))
             steers.append(steer)
-    collision, lost_wall = batch.finish(obs)
+    res = _result(cfg, p, k, acc, measures, *batch.finish(obs))
+    if record:
+        res.poses = np.array(traj)
+        res.inputs = np.array(ins).reshape(-1, p * k, 4)
+        res.sensor = np.array(raw_ins).reshape(-1, p * k, 4)
+        res.truth = np.array(truth).reshape(-1, p * k, 4)
+        res.steer = np.array(steers).reshape(-1, p * k)
+    return res
+
+
+def _result(
+    cfg: RolloutConfig,
+    p: int,
+    k: int,
+    acc: ObjectiveAccumulator,
+    measures: EpisodeMeasures,
+    collision: np.ndarray,
+    lost_wall: np.ndarray,
+) -> RolloutResult:
+    """The (P, K) result of a finished rollout from its accumulators (without recordings)."""
     raw = acc.raw().reshape(p, k, 3)
-    cov, swing, change = (
-        v.reshape(p, k) for v in (measures.coverage(), measures.swing_rate(), measures.mean_abs_change())
+    cov, swing, change, following = (
+        v.reshape(p, k)
+        for v in (measures.coverage(), measures.swing_rate(), measures.mean_abs_change(), measures.following_share())
     )
-    res = RolloutResult(
+    return RolloutResult(
         raw=raw,
         normalised=normalise(raw, cfg.max_steps, cfg.objectives),
         steps=acc.steps.reshape(p, k),
@@ -192,15 +233,10 @@ def rollout(
         coverage=cov,
         swing_rate=swing,
         mean_abs_change=change,
-        pressure=cfg.pressure.factor(cov, swing, change),
+        following=following,
+        rule_counts=measures.rule_counts.reshape(p, k, -1),
+        pressure=cfg.pressure.factor(cov, swing, change, following),
     )
-    if record:
-        res.poses = np.array(traj)
-        res.inputs = np.array(ins).reshape(-1, p * k, 4)
-        res.sensor = np.array(raw_ins).reshape(-1, p * k, 4)
-        res.truth = np.array(truth).reshape(-1, p * k, 4)
-        res.steer = np.array(steers).reshape(-1, p * k)
-    return res
 
 
 class _Batch:
@@ -221,6 +257,7 @@ class _Batch:
         self.aux, self.alive = obs.aux.copy(), obs.alive.copy()
         self.collision, self.lost_wall = obs.failure.collision.copy(), obs.failure.lost_wall.copy()
         self.steer_all, self.strongest_all = np.zeros(self.n), np.zeros(self.n)
+        self.rule_all = np.zeros(self.n, dtype=np.int64)
 
     @property
     def full(self) -> bool:
@@ -245,16 +282,25 @@ class _Batch:
         )
         return self.sim.last
 
-    def decide(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(steering, strongest firing) of all N robots for the inputs ``x`` of the batch's, and the
-        batch's own steering."""
+    def decide(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(steering, strongest firing, strongest rule) of all N robots for the inputs ``x`` of the
+        batch's, and the batch's own steering."""
         if self.full:
-            out, strongest = self.swarm.output_and_strongest(x.reshape(self.n // self.k, self.k, -1))
+            out, strongest, rule = self.swarm.decide(x.reshape(self.n // self.k, self.k, -1))
             steer = np.asarray(out).reshape(self.n)
-            return steer, np.asarray(strongest).reshape(self.n), steer
-        out, strongest = self.ctl.output_and_strongest(x[:, None, :])
+            return steer, np.asarray(strongest).reshape(self.n), np.asarray(rule).reshape(self.n), steer
+        out, strongest, rule = self.ctl.decide(x[:, None, :])
         self.steer_all[self.act], self.strongest_all[self.act] = np.asarray(out)[:, 0], np.asarray(strongest)[:, 0]
-        return self.steer_all, self.strongest_all, self.steer_all[self.act]
+        self.rule_all[self.act] = np.asarray(rule)[:, 0]
+        return self.steer_all, self.strongest_all, self.rule_all, self.steer_all[self.act]
+
+    def full_side(self, values: np.ndarray) -> np.ndarray:
+        """Per-robot ``values`` of the batch's robots as an (N,) array of the full batch (0 elsewhere)."""
+        if self.full:
+            return np.asarray(values)
+        out = np.zeros(self.n)
+        out[self.act] = values
+        return out
 
     def step(self, steer: np.ndarray, running: np.ndarray) -> Observation:
         """One control step of the batch (robots not ``running`` get 0); the full-batch arrays follow."""
@@ -297,6 +343,8 @@ def merge_results(results: Sequence[RolloutResult]) -> RolloutResult:
         "coverage",
         "swing_rate",
         "mean_abs_change",
+        "following",
+        "rule_counts",
         "pressure",
     )
     merged = {n: np.concatenate([getattr(r, n) for r in results], axis=1) for n in names}
@@ -334,4 +382,4 @@ class WallFollowProblem:
         swarm = TSK.from_particles(np.atleast_2d(particles), shoulders=self.shoulders, input_range=self.input_range)
         res = merge_results([rollout(swarm, w, self.source, self.config) for w in self.worlds])
         self.evaluations += len(particles) * (self.config.n_starts + self.config.random_starts) * len(self.worlds)
-        return res.mean_scaled
+        return res.scaled(self.config.pressure)

@@ -19,15 +19,7 @@ them. ``input_mode="sentinel"`` is the paper's form (unclamped, centres [0, 5], 
 :class:`~xfuzzy.control.objectives.InterpretabilityPressure` (coverage of the visited inputs, swings
 and changes of the command), so the swarm is pushed towards rule bases that fire on what they see.
 
-**Picking one controller from the Pareto front.** The candidates are the archive members, then every
-particle's personal best (a pressured archive can hold very few members; indices past the archive in
-``training.json`` are personal bests). They are ranked by survival (f1), then by
-f2n + f3n (smooth and close). The top candidates are driven again for a full episode from every start
-pose of the world file and every random start training used (none of the held-out evaluation starts);
-the chosen controller is the first that survives them all and meets the
-interpretability targets on every start (factor 1), else the first that survives them all, else the
-one with the largest mean of survival times interpretability factor (the pressured f1 training
-maximised; plain survival picked rule bases whose rules fire on a quarter of what they see). The
+**Picking one controller, and training on until one passes**: :mod:`xfuzzy.control.selection`. The
 s-metric is the hypervolume of the normalised objectives (bounds [0, 1], reference point 1.1 after
 the conversion to minimisation; ``xfuzzy.optim.indicators``).
 """
@@ -53,9 +45,10 @@ from xfuzzy.control.rollout import (
     RolloutConfig,
     WallFollowProblem,
     as_worlds,
-    merge_results,
-    rollout,
-    start_set,
+)
+from xfuzzy.control.selection import (
+    SELECTION_RULE,
+    Rounds,
 )
 from xfuzzy.fuzzy.tsk import SENTINEL_UNIVERSE, TSK, ParticleBounds
 from xfuzzy.optim.indicators import Normalization
@@ -86,10 +79,27 @@ class FNNTrainConfig:
     shoulders: bool = False
     verify_steps: int = EPISODE_STEPS  # episode length of the verification of candidates (not rollout.max_steps)
     verify_candidates: int = 10  # how many top archive members are verified
+    validation_starts: int = 0  # random start poses per training world used only by the verification
+    max_generations: int | None = None  # train on past pso.n_generations until a candidate is verified, up to this
+    extend_by: int = 4  # generations per extension (the verification runs after each)
 
     def __post_init__(self) -> None:
         if self.input_mode not in INPUT_MODES:
             raise ValueError(f"input_mode: expected one of {INPUT_MODES}, got {self.input_mode!r}")
+        if self.validation_starts < 0:
+            raise ValueError(f"validation_starts: expected 0 or more, got {self.validation_starts}")
+        if self.max_generations is not None and self.max_generations < self.pso.n_generations:
+            raise ValueError(
+                f"max_generations: expected at least pso.n_generations ({self.pso.n_generations}), "
+                f"got {self.max_generations}"
+            )
+        if self.extend_by < 1:
+            raise ValueError(f"extend_by: expected at least 1 generation, got {self.extend_by}")
+
+    @property
+    def generation_cap(self) -> int:
+        """The most generations a run may take (``pso.n_generations`` when it never extends)."""
+        return self.pso.n_generations if self.max_generations is None else self.max_generations
 
     @property
     def input_range(self) -> tuple[float, float] | None:
@@ -110,61 +120,6 @@ def budget_text(cfg: FNNTrainConfig, world: str) -> str:
         f"{world}: {r.max_steps}-step episodes from {r.n_starts} file + {r.random_starts} random starts "
         f"(seed {r.start_seed}), {cfg.pso.n_particles} particles, inputs {cfg.input_mode}, {pressure}"
     )
-
-
-def rank_archive(objectives: np.ndarray) -> np.ndarray:
-    """Order of archive members (K, 3) by survival, then by smoothness + closeness (best first)."""
-    obj = np.asarray(objectives)
-    return np.lexsort((-(obj[:, 1] + obj[:, 2]), -obj[:, 0]))
-
-
-def select_controller(
-    positions: np.ndarray,
-    objectives: np.ndarray,
-    world: World | Sequence[World],
-    source: InputSource,
-    config: FNNTrainConfig,
-) -> tuple[int, list[dict[str, Any]]]:
-    """Pick the archive member to keep (see the module docstring); returns its index and the checks."""
-    order = rank_archive(objectives)[: config.verify_candidates]
-    r = config.rollout
-    swarm = TSK.from_particles(positions[order], shoulders=config.shoulders, input_range=config.input_range)
-    results = []
-    for w in as_worlds(world):
-        # every start pose of the world file and the random ones training used (never held-out ones)
-        all_starts = start_set(w, len(w.start_poses), r.random_starts, r.start_seed, r.sim)
-        verify = RolloutConfig(
-            max_steps=config.verify_steps,
-            n_starts=len(all_starts),
-            objectives=r.objectives,
-            sim=r.sim,
-            pressure=r.pressure,
-        )
-        results.append(rollout(swarm, w, source, verify, starts=all_starts))
-    res = merge_results(results)
-    checks = [
-        {
-            "archive_index": int(i),
-            "steps": res.steps[r].tolist(),
-            "survived_all": bool(np.all(res.steps[r] >= config.verify_steps)),
-            "meets_interpretability": bool(np.all(res.pressure[r] >= 1.0)),
-            "coverage": res.coverage[r].tolist(),
-            "scaled_survival": (res.steps[r] / config.verify_steps * res.pressure[r]).tolist(),
-            "swing_rate": res.swing_rate[r].tolist(),
-            "mean_abs_change": res.mean_abs_change[r].tolist(),
-            "normalised": res.mean_normalised[r].tolist(),
-        }
-        for r, i in enumerate(order)
-    ]
-    for wanted in (lambda c: c["survived_all"] and c["meets_interpretability"], lambda c: c["survived_all"]):
-        for c in checks:
-            if wanted(c):
-                return c["archive_index"], checks
-    # none survives every start: the most of survival and interpretability together (what training maximised)
-    best = max(
-        range(len(checks)), key=lambda r: (float(np.mean(checks[r]["scaled_survival"])), checks[r]["normalised"][2])
-    )
-    return checks[best]["archive_index"], checks
 
 
 @contextmanager
@@ -240,14 +195,38 @@ def train_fnn(
     )
     opt = _optimiser(problem, cfg, seed, initial)
     t0 = time.perf_counter()
+    rounds = Rounds(worlds, source, cfg)
     with _generation_bar(progress, cfg.pso.n_generations + 1, f"train-fnn ({source.name})") as callback:
-        result = opt.run(callback=callback, checkpoint=out / "checkpoint.npz", resume=resume)
+        result = opt.run(callback=callback, checkpoint=out / "checkpoint.npz", resume=resume, more=rounds)
     train_seconds = time.perf_counter() - t0
-    positions, objectives = result.archive.positions, result.archive.objectives
-    controller, chosen, chosen_f, checks = _choose(result, worlds, source, cfg)
+    controller, chosen, chosen_f, checks = rounds.final(result)
+    generations = rounds.record(cfg)
     meta = _metadata(source.name, names, seed, cfg, chosen_f, metadata, initial is not None)
+    meta["generations"] = generations
     _write_run(out, controller, package, meta, result, cfg, names)
-    summary = {
+    summary = _summary(names, source, seed, cfg, meta, train_seconds, int(problem.evaluations), result)
+    summary["chosen"] = {
+        "archive_index": chosen,
+        "candidate": "archive" if chosen < len(result.archive.positions) else "personal best",
+        "objectives": chosen_f.tolist(),
+    }
+    summary.update(verification=checks, selection_rule=SELECTION_RULE, generations=generations)
+    write_json_atomic(out / "training.json", summary)
+    return summary
+
+
+def _summary(
+    names: list[str],
+    source: InputSource,
+    seed: int,
+    cfg: FNNTrainConfig,
+    meta: dict[str, Any],
+    train_seconds: float,
+    evaluations: int,
+    result: Any,
+) -> dict[str, Any]:
+    """The start of ``training.json``: what was trained where, with which settings, for how long."""
+    return {
         "world": "+".join(names),
         "worlds": names,
         "inputs": source.name,
@@ -257,19 +236,10 @@ def train_fnn(
         "initialised_from": meta["initialised_from"],
         "config": _jsonable(asdict(cfg)),
         "train_seconds": round(train_seconds, 2),
-        "episode_evaluations": int(problem.evaluations),
+        "episode_evaluations": evaluations,
         "final_s_metric": float(result.history.s_metric[-1]),
-        "archive_size": len(objectives),
-        "chosen": {
-            "archive_index": chosen,
-            "candidate": "archive" if chosen < len(positions) else "personal best",
-            "objectives": chosen_f.tolist(),
-        },
-        "verification": checks,
-        "selection_rule": SELECTION_RULE,
+        "archive_size": len(result.archive.objectives),
     }
-    write_json_atomic(out / "training.json", summary)
-    return summary
 
 
 def _optimiser(problem: Any, cfg: FNNTrainConfig, seed: int, initial: TSK | None) -> MOVBPSO:
@@ -277,21 +247,6 @@ def _optimiser(problem: Any, cfg: FNNTrainConfig, seed: int, initial: TSK | None
     lower, upper = cfg.particle_bounds.arrays()
     init = None if initial is None else np.clip(initial.to_particles().reshape(1, -1), lower, upper)
     return MOVBPSO(problem, lower, upper, cfg.pso, seed=seed, normalization=UNIT_NORMALIZATION, initial_positions=init)
-
-
-def _choose(
-    result: Any, worlds: Sequence[World], source: InputSource, cfg: FNNTrainConfig
-) -> tuple[TSK, int, np.ndarray, list[dict[str, Any]]]:
-    """The controller :func:`select_controller` keeps from the archive and personal bests: (controller,
-    its candidate index, its objectives, the verification of every candidate)."""
-    pool_x, pool_f = _candidates(result)
-    chosen, checks = select_controller(pool_x, pool_f, worlds, source, cfg)
-    for c in checks:
-        c["candidate"] = "archive" if c["archive_index"] < len(result.archive.positions) else "personal best"
-    controller = TSK.from_particles(
-        pool_x[chosen : chosen + 1], shoulders=cfg.shoulders, input_range=cfg.input_range
-    ).controller(0)
-    return controller, chosen, pool_f[chosen], checks
 
 
 def _write_run(
@@ -312,15 +267,6 @@ def _write_run(
     archive = result.archive
     write_npz_atomically(out / "archive.npz", {"positions": archive.positions, "objectives": archive.objectives})
     write_json_atomic(out / "history.json", _history(result, budget_text(cfg, "+".join(names))))
-
-
-#: How :func:`select_controller` picks, as recorded in ``training.json``.
-SELECTION_RULE = (
-    "candidates: the archive, then the personal bests (indices past the archive); "
-    "rank by f1, then f2n + f3n; first of the top candidates that survives a full "
-    "episode from every start pose and meets the interpretability targets on each, else the first "
-    "that survives every start, else the largest mean survival x interpretability factor"
-)
 
 
 def _metadata(
@@ -347,18 +293,6 @@ def _metadata(
     # from scratch (None) unless a controller seeded the swarm; the caller may name it
     meta["initialised_from"] = (meta.get("initialised_from") or "a given controller") if seeded else None
     return meta
-
-
-def _candidates(result: Any) -> tuple[np.ndarray, np.ndarray]:
-    """The archive, then the particles' personal bests not in it (a pressured archive can be tiny)."""
-    pool_x, pool_f = result.archive.positions, result.archive.objectives
-    if result.pbest_positions is not None and result.pbest_objectives is not None:
-        pool_x = np.concatenate([pool_x, result.pbest_positions])
-        pool_f = np.concatenate([pool_f, result.pbest_objectives])
-        _, first = np.unique(pool_x, axis=0, return_index=True)
-        keep = np.sort(first)
-        pool_x, pool_f = pool_x[keep], pool_f[keep]
-    return pool_x, pool_f
 
 
 def _history(result: Any, budget: str) -> dict[str, Any]:

@@ -40,6 +40,8 @@ COVERAGE_LEVELS = (0.1, 0.5)
 SWING_BAND = 0.1
 #: A rule is "used" when it is the strongest on at least this share of the decisions.
 USED_SHARE = 0.01
+#: A rule "owns a situation" when it is the strongest on at least this share of the decisions.
+OWNING_SHARE = 0.05
 
 
 class EpisodeMeasures:
@@ -57,10 +59,12 @@ class EpisodeMeasures:
     ([0.75], [0.3333333333333333], [1.3])
     """
 
-    def __init__(self, n: int, eps: float = COVERAGE_LEVELS[0], band: float = SWING_BAND) -> None:
+    def __init__(self, n: int, eps: float = COVERAGE_LEVELS[0], band: float = SWING_BAND, n_rules: int = 0) -> None:
         if not (0.0 < eps <= 1.0):
             raise ValueError(f"eps: expected a firing strength in (0, 1], got {eps}")
         self.log_eps = math.log(eps)
+        self.rule_counts = np.zeros((n, n_rules), dtype=np.int64)  # (N, R) decisions each rule was strongest on
+        self.in_band = np.zeros(n, dtype=np.int64)  # decisions taken with the side wall in the following band
         self.band = float(band)
         self.steps = np.zeros(n, dtype=np.int64)
         self.covered = np.zeros(n, dtype=np.int64)
@@ -69,10 +73,24 @@ class EpisodeMeasures:
         self._side = np.zeros(n, dtype=np.int8)  # -1 / +1: where the command last left the band; 0: not yet
         self._last = np.zeros(n)
 
-    def add(self, steer: np.ndarray, log_strongest: np.ndarray, running: np.ndarray) -> None:
-        """Count one decision of the robots ``running`` (N,): their command and ``max_i log Phi_i``."""
+    def add(
+        self,
+        steer: np.ndarray,
+        log_strongest: np.ndarray,
+        running: np.ndarray,
+        rule: np.ndarray | None = None,
+        in_band: np.ndarray | None = None,
+    ) -> None:
+        """Count one decision of the robots ``running`` (N,): their command, ``max_i log Phi_i``,
+        where the accumulator counts rules (``n_rules``) the index of the strongest rule (N,), and
+        whether the side wall lay in the following band (N,) bool (``control/following``)."""
         u = np.asarray(steer, dtype=np.float64)
         run = np.asarray(running, dtype=bool)
+        if in_band is not None:
+            self.in_band += run & np.asarray(in_band, dtype=bool)
+        if rule is not None and self.rule_counts.shape[1]:
+            idx = np.flatnonzero(run)
+            np.add.at(self.rule_counts, (idx, np.asarray(rule)[idx]), 1)
         self.covered += run & (np.asarray(log_strongest) >= self.log_eps)
         side = np.where(u > self.band, 1, np.where(u < -self.band, -1, 0)).astype(np.int8)
         self.swings += run & (side != 0) & (self._side != 0) & (side != self._side)
@@ -92,6 +110,17 @@ class EpisodeMeasures:
     def mean_abs_change(self) -> np.ndarray:
         """(N,) mean |u_t - u_{t-1}| per step change (rad/s)."""
         return self.abs_change / np.maximum(self.steps - 1, 1)
+
+    def following_share(self) -> np.ndarray:
+        """(N,) the share of each robot's decisions taken with the side wall in the following band
+        (1 before any)."""
+        return np.where(self.steps > 0, self.in_band / np.maximum(self.steps, 1), 1.0)
+
+    def owning_rules(self, share: float = OWNING_SHARE) -> np.ndarray:
+        """(N,) how many rules were the strongest on at least ``share`` of each robot's decisions
+        (the rule count given at construction; 0 where no rule was counted)."""
+        shares = self.rule_counts / np.maximum(self.steps, 1)[:, None]
+        return np.sum(shares >= share, axis=1)
 
 
 def coverage(tsk: TSK, inputs: ArrayLike, eps: float = COVERAGE_LEVELS[0]) -> float:
@@ -139,11 +168,16 @@ def distinguishability(tsk: TSK, points: int = 1201) -> dict[str, Any]:
 
     Returns ``{"max": float, "per_input": {name: float}, "pairs": {name: [rule_a, rule_b]}}`` (rules
     numbered from 1). Shoulders are taken into account. Computed on ``points`` evenly spaced points.
+    Rules that share a term (the same membership function, as ``xfuzzy simplify`` leaves merged terms)
+    use one term of the input: it is compared with the others once, not with itself.
 
-    >>> tsk = TSK(centres=[[0.5], [0.5], [2.5]], widths=[[0.4], [0.4], [0.4]], consequents=[1.0, 0.0, -1.0])
+    >>> tsk = TSK(centres=[[0.5], [0.52], [2.5]], widths=[[0.4], [0.4], [0.4]], consequents=[1.0, 0.0, -1.0])
     >>> d = distinguishability(tsk)
-    >>> round(d["max"], 6), d["pairs"]["S1"]
-    (1.0, [1, 2])
+    >>> round(d["max"], 2), d["pairs"]["S1"]
+    (0.95, [1, 2])
+    >>> shared = TSK(centres=[[0.5], [0.5], [2.5]], widths=[[0.4], [0.4], [0.4]], consequents=[1.0, 0.0, -1.0])
+    >>> round(distinguishability(shared)["max"], 6)  # rules 1 and 2 share one term
+    0.0
     """
     if tsk.n_rules < 2:
         return {"max": 0.0, "per_input": dict.fromkeys(tsk.input_names, 0.0), "pairs": {}}
@@ -152,8 +186,15 @@ def distinguishability(tsk: TSK, points: int = 1201) -> dict[str, Any]:
     mu = tsk.with_input_range(None).membership_degrees(np.repeat(grid[:, None], tsk.n_inputs, axis=1))  # (G, R, n)
     per_input: dict[str, float] = {}
     pairs: dict[str, list[int]] = {}
-    a, b = np.triu_indices(tsk.n_rules, k=1)
     for j, name in enumerate(tsk.input_names):
+        _, first = np.unique(np.round(mu[:, :, j].T, 12), axis=0, return_index=True)
+        terms = np.sort(first)  # one rule per distinct term of this input
+        if len(terms) < 2:
+            per_input[name] = 0.0
+            continue
+        m = mu[:, terms, j]  # (G, distinct terms)
+        ia, ib = np.triu_indices(len(terms), k=1)
+        a, b = terms[ia], terms[ib]
         m = mu[:, :, j]  # (G, R)
         inter = np.minimum(m[:, a], m[:, b]).sum(0)
         union = np.maximum(m[:, a], m[:, b]).sum(0)
@@ -185,6 +226,7 @@ class InterpretabilityReport:
 
     coverage: dict[str, float]  # "0.1", "0.5" -> share of visited inputs
     rules_used: int
+    rules_owning: int  # rules that are the strongest on at least OWNING_SHARE of the decisions
     strongest_rule_shares: list[float]  # (R,)
     distinguishability: dict[str, Any]
     swing_rate_mean: float
@@ -198,6 +240,8 @@ class InterpretabilityReport:
         return {
             "coverage": dict(self.coverage),
             "rules_used": self.rules_used,
+            "rules_owning": self.rules_owning,
+            "owning_share": OWNING_SHARE,
             "strongest_rule_shares": list(self.strongest_rule_shares),
             "distinguishability": self.distinguishability,
             "swing_rate_mean": self.swing_rate_mean,
@@ -222,6 +266,7 @@ def measure(tsk: TSK, inputs: Sequence[ArrayLike], steers: Sequence[ArrayLike]) 
     return InterpretabilityReport(
         coverage={str(eps): coverage(tsk, x, eps) for eps in COVERAGE_LEVELS},
         rules_used=rules_used(tsk, x),
+        rules_owning=rules_used(tsk, x, OWNING_SHARE),
         strongest_rule_shares=strongest_rule_shares(tsk, x).tolist(),
         distinguishability=distinguishability(tsk),
         swing_rate_mean=float(np.mean(swings)),

@@ -384,6 +384,17 @@ class TSK:
         w = _normalised(xp, log_phi)
         return (w * a).sum(-1), xp.amax(log_phi, -1)
 
+    def decide(self, inputs: Any) -> tuple[Any, Any, Any]:
+        """Return (output, ``max_i log Phi_i``, the index of the strongest rule), shapes lead + batch.
+
+        The rollouts' one evaluation per step: the command, the coverage of the visited input and
+        which rule decided it (``interpretability.EpisodeMeasures`` counts each rule's share).
+        """
+        xp, x, m, s, a, above, below = self._prepare(inputs)
+        log_phi = _log_firing(_standardised_distances(xp, x, m, s, above, below))
+        w = _normalised(xp, log_phi)
+        return (w * a).sum(-1), xp.amax(log_phi, -1), xp.argmax(log_phi, -1)
+
     def infer(self, inputs: Any) -> Inference:
         """Evaluate once and return memberships, firing strengths (raw and normalised) and output."""
         xp, x, m, s, a, above, below = self._prepare(inputs)

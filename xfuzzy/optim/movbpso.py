@@ -167,6 +167,7 @@ class MOVBPSO:
         callback: Callable[[GenerationInfo], object] | None = None,
         checkpoint: str | os.PathLike[str] | None = None,
         resume: bool = False,
+        more: Callable[[PSOResult, int], int] | None = None,
     ) -> PSOResult:
         """Run all generations and return the archive and history.
 
@@ -177,6 +178,11 @@ class MOVBPSO:
                 generation; default None (no checkpoint).
             resume: continue from ``checkpoint`` (which must exist and come from the same config,
                 seed, bounds, normalisation and initial positions) instead of starting afresh.
+            more: asked, once the swarm has run ``config.n_generations`` and again after every
+                extension, with the result so far and the generation reached: how many generations
+                to run on (0: stop). It must be a function of its arguments alone (a resumed run asks
+                it at the generation it resumed from, so that run ends where an uninterrupted one does).
+                Past ``n_generations`` the vibration keeps decaying towards its floor.
         """
         if resume and checkpoint is None:
             raise ValueError("MOVBPSO.run: resume=True needs a checkpoint path")
@@ -187,10 +193,15 @@ class MOVBPSO:
         else:
             state = self._initialise(rng)
             self._finish_generation(state, rng, callback, checkpoint)
-        while state.generation < self.config.n_generations:
-            self._step(state, rng)
-            self._finish_generation(state, rng, callback, checkpoint)
-        return self._result(state)
+        target = self.config.n_generations
+        while True:
+            while state.generation < target:
+                self._step(state, rng)
+                self._finish_generation(state, rng, callback, checkpoint)
+            extra = 0 if more is None else int(more(self._result(state), state.generation))
+            if extra <= 0:
+                return self._result(state)
+            target = state.generation + extra
 
     def _finish_generation(
         self,

@@ -201,7 +201,8 @@ def _recorded_run(world, n: int) -> object:
     one = np.zeros((1, 1))
     return RolloutResult(
         raw=np.zeros((1, 1, 3)), normalised=np.zeros((1, 1, 3)), steps=np.full((1, 1), n), collision=one > 0,
-        lost_wall=one > 0, coverage=one, swing_rate=one, mean_abs_change=one, pressure=one + 1,
+        lost_wall=one > 0, coverage=one, swing_rate=one, mean_abs_change=one, following=one,
+        rule_counts=np.zeros((1, 1, 10)), pressure=one + 1,
         poses=poses[:, None], sensor=truth[:, None], truth=truth[:, None],
     )  # fmt: skip
 

@@ -45,6 +45,7 @@ def test_problem_is_deterministic_and_ranks_a_wall_follower_first():
 
 
 def test_rollout_measures_match_the_offline_measures_of_its_recording():
+    from xfuzzy.control.following import following_share
     from xfuzzy.fuzzy.interpretability import chattering, coverage
 
     world = load_world("train")
@@ -59,11 +60,16 @@ def test_rollout_measures_match_the_offline_measures_of_its_recording():
             r = p * 2 + k
             n = int(res.steps[p, k])
             one = tsk.controller(p)
-            assert res.coverage[p, k] == coverage(one, res.inputs[:n, r], 0.1)
+            pressure = RolloutConfig().pressure
+            assert res.coverage[p, k] == coverage(one, res.inputs[:n, r], pressure.coverage_eps)
             assert (res.swing_rate[p, k], res.mean_abs_change[p, k]) == pytest.approx(chattering(res.steer[:n, r]))
-    expected = RolloutConfig().pressure.factor(res.coverage, res.swing_rate, res.mean_abs_change)
+            assert res.following[p, k] == pytest.approx(following_share(res.truth[:n, r, 0]))
+    pressure = RolloutConfig().pressure
+    expected = pressure.factor(res.coverage, res.swing_rate, res.mean_abs_change, res.following)
     np.testing.assert_array_equal(res.pressure, expected)
-    np.testing.assert_allclose(res.mean_scaled, (res.normalised * expected[..., None]).mean(axis=1))
+    # survival (f1) stays unscaled; f2 and f3 carry the factor
+    scale = np.stack([np.ones_like(expected), expected, expected], axis=-1)
+    np.testing.assert_allclose(res.scaled(pressure), (res.normalised * scale).mean(axis=1))
 
 
 def test_random_starts_extend_the_file_starts():

@@ -8,7 +8,8 @@ from xfuzzy.bundle import load_bundle
 from xfuzzy.cli import main
 from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.rollout import LidarInput, RolloutConfig
-from xfuzzy.control.train import FNNTrainConfig, rank_archive, train_fnn
+from xfuzzy.control.selection import rank_archive
+from xfuzzy.control.train import FNNTrainConfig, train_fnn
 from xfuzzy.optim.movbpso import PSOConfig
 
 SMALL = FNNTrainConfig(
@@ -130,3 +131,63 @@ def test_cli_train_fnn_in_several_worlds(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "--world" in err and "one world" in err
     assert not (tmp_path / "dask" / "bundle").exists()
+
+
+def _tiny(**kw):
+    from xfuzzy.control.objectives import InterpretabilityPressure
+
+    return FNNTrainConfig(
+        pso=PSOConfig(n_particles=4, n_generations=1),
+        rollout=RolloutConfig(max_steps=40, pressure=InterpretabilityPressure(**kw.pop("pressure", {}))),
+        verify_candidates=2,
+        **kw,
+    )
+
+
+def test_no_verified_candidate_trains_on_to_the_cap_and_says_so(tmp_path):
+    # four random rule bases after one generation of 40-step episodes: none survives 600 steps from
+    # every start, so training goes on, one generation at a time, up to its cap of 3
+    cfg = _tiny(verify_steps=600, validation_starts=1, max_generations=3, extend_by=1)
+    summary = train_fnn(load_world("train"), tmp_path / "fnn", config=cfg, seed=0)
+    g = summary["generations"]
+    assert g["planned"] == 1 and g["cap"] == 3 and g["used"] == 3
+    assert [v["generation"] for v in g["verifications"]] == [1, 2, 3]
+    assert g["status"] != "verified" and g["cap_hit_unverified"]
+    history = json.loads((tmp_path / "fnn" / "history.json").read_text())
+    assert len(history["s_metric"]) == 4  # generations 0..3
+    # every check ran the verification starts: the file's, training's and the validation start
+    world = load_world("train")
+    assert all(len(c["steps"]) == len(world.start_poses) + 1 for c in summary["verification"])
+    meta = json.loads((tmp_path / "fnn" / "bundle" / "model.json").read_text())["metadata"]
+    assert meta["generations"]["cap_hit_unverified"]
+
+
+def test_a_verified_candidate_stops_training_at_the_planned_generations(tmp_path):
+    # without pressure and with 5-step verification episodes, every candidate passes at once
+    cfg = _tiny(verify_steps=5, max_generations=5, extend_by=2, pressure={"enabled": False})
+    summary = train_fnn(load_world("train"), tmp_path / "fnn", config=cfg, seed=0)
+    g = summary["generations"]
+    assert g["used"] == 1 and g["status"] == "verified" and not g["cap_hit_unverified"]
+    assert [v["generation"] for v in g["verifications"]] == [1]
+
+
+def test_resume_inside_an_extension_ends_where_an_uninterrupted_run_does(tmp_path):
+    cfg = _tiny(verify_steps=600, max_generations=4, extend_by=2)
+    world = load_world("train")
+    full = train_fnn(world, tmp_path / "a", config=cfg, seed=2)
+
+    def kill(info):
+        if info.generation == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_fnn(world, tmp_path / "b", config=cfg, seed=2, progress=kill)
+    resumed = train_fnn(world, tmp_path / "b", config=cfg, seed=2, resume=True)
+    assert load_bundle(tmp_path / "a" / "bundle") == load_bundle(tmp_path / "b" / "bundle")
+    assert full["generations"]["used"] == resumed["generations"]["used"]
+    assert full["final_s_metric"] == resumed["final_s_metric"]
+
+
+def test_train_config_refuses_a_cap_below_the_planned_generations():
+    with pytest.raises(ValueError, match="max_generations"):
+        FNNTrainConfig(pso=PSOConfig(n_particles=4, n_generations=5), max_generations=3)

@@ -43,27 +43,32 @@ def test_rules_used_and_shares():
     assert rules_used(tsk, x, share=0.02) == 1
 
 
-def test_identical_membership_functions_are_indistinguishable():
+def test_near_identical_membership_functions_are_indistinguishable_and_shared_ones_count_once():
     tsk = TSK(
-        centres=[[0.5, 0.5], [0.5, 2.5], [2.9, 1.0]],
+        centres=[[0.5, 0.5], [0.51, 2.5], [2.9, 1.0]],
         widths=[[0.4, 0.4], [0.4, 0.4], [0.3, 0.3]],
         consequents=[1.0, 0.0, -1.0],
         input_range=(0.0, 3.0),
     )
     d = distinguishability(tsk)
-    assert d["per_input"]["S1"] == pytest.approx(1.0)
+    assert d["per_input"]["S1"] > 0.95
     assert d["pairs"]["S1"] == [1, 2]
     # S2: centres 0.5, 2.5, 1.0 -> the closest pair is 0.5 / 1.0 (widths 0.4 / 0.3): partial overlap
     assert 0.05 < d["per_input"]["S2"] < 0.6
-    assert d["max"] == pytest.approx(1.0)
+    assert d["max"] == d["per_input"]["S1"]
+    # rules 1 and 2 sharing one term of S1 (as a simplification leaves them): S1 has two terms, far apart
+    shared_centres = tsk.centres.copy()
+    shared_centres[1, 0] = 0.5
+    shared = TSK(shared_centres, tsk.widths, tsk.consequents, input_range=(0.0, 3.0))
+    assert distinguishability(shared)["per_input"]["S1"] < 0.01
 
 
 def test_jaccard_of_far_apart_functions_is_zero_and_of_flat_shoulders_is_one():
     far = TSK(centres=[[0.0], [30.0]], widths=[[0.3], [0.3]], consequents=[0.0, 1.0])
     assert distinguishability(far)["max"] < 1e-12
-    # with shoulders "both" a one-input rule base has mu = 1 everywhere: every pair is identical
+    # with shoulders "both" a one-input rule base has mu = 1 everywhere: one "any value" term, nothing to tell apart
     flat = TSK(centres=[[0.0], [2.0]], widths=[[0.3], [0.3]], consequents=[0.0, 1.0], shoulders=True)
-    assert distinguishability(flat)["max"] == pytest.approx(1.0)
+    assert distinguishability(flat)["max"] == 0.0
 
 
 def test_chattering_of_an_alternating_command():
