@@ -73,8 +73,90 @@ def _rules_note(rules: Mapping[str, Any]) -> str:
     )
 
 
-def rules_section(rules: Mapping[str, Any], assets: dict[str, Any], tmp: Path) -> dict[str, Any]:
-    """Rule table (Table II form), rules as text, membership plots.
+def ownership_block(own: Mapping[str, Any], where: str) -> dict[str, Any]:
+    """The "who decides" table: rules ordered by their share of the decisions, where each decides in words.
+
+    ``own``: :func:`xfuzzy.explain.ownership.rule_ownership`'s data; ``where``: what the decisions were.
+    """
+    rows = []
+    for r in own["rules"]:
+        if not r["decides"]:
+            rows.append(
+                [f"rule {r['rule']}", "0%", "never the strongest rule", "owns nothing", "-", f"{r['consequent']:+.2f}"]
+            )
+            continue
+        mark = r["situation"] if r["owns"] else f"{r['situation']} (below {own['owning_share']:.0%}: owns no situation)"
+        rows.append(
+            [
+                f"rule {r['rule']}",
+                f"{r['share']:.1%}",
+                r["where"],
+                mark,
+                sig(float(r["firing_median"])),
+                f"{r['consequent']:+.2f}",
+            ]
+        )
+    note = (
+        f"Over {own['steps']} decisions ({where}): the rule with the largest firing strength is the one that "
+        f"decided. {own['rules_owning']} rules each decide at least {own['owning_share']:.0%} of them; the "
+        f"strongest rule fires at 0.5 or more on {own['strongest_fires_0.5']:.0%} of them. Where a rule decides "
+        "is the median of the inputs on the decisions it owns; the situation is read off S1..S4."
+    )
+    header = ["rule", "share of decisions", "where it decides (median inputs)", "situation", "median firing there",
+              "consequent (rad/s)"]  # fmt: skip
+    return {"note": note, "header": header, "rows": rows}
+
+
+def simplified_block(simplified: Mapping[str, Any]) -> dict[str, Any]:
+    """The other rule base of a simplified pair (the full one where the page explains the simplified one,
+    else the simplified one): its table and the closed-loop result of both.
+
+    ``simplified``: ``rules`` (the other rule base's :func:`xfuzzy.report.rules_data`), ``record``
+    (:meth:`xfuzzy.control.simplify.ClosedLoopCheck.to_dict`), ``explained`` and ``other`` ("full" or
+    "simplified").
+    """
+    record = simplified["record"]
+    rows = [
+        [w, f"{c['before']['survived']}/{c['before']['starts']}", f"{c['after']['survived']}/{c['after']['starts']}",
+         f"{c['before']['followed']}", f"{c['after']['followed']}"]
+        for w, c in record["closed_loop"].items()
+    ]  # fmt: skip
+    merged = "; ".join(
+        f"{k}: rules " + " / ".join("+".join(map(str, g)) for g in v) for k, v in (record["merged_terms"] or {}).items()
+    )
+    note = (
+        f"{record['rules_after']} of {record['rules_before']} rules kept (removed: "
+        f"{', '.join(map(str, record['removed_rules'])) or 'none'}, never the strongest rule); merged terms: "
+        f"{merged or 'none'}; consequents {'refitted' if record['refitted'] else 'kept'}. "
+        + (
+            "It drives as well as the full rule base (as many starts survived in every world)"
+            if record["drives_as_well"]
+            else "It does not drive as well as the full rule base (it loses starts)"
+        )
+        + f"; this page explains the {simplified['explained']} rule base, and shows the {simplified['other']} "
+        "one here."
+    )
+    rules = simplified["rules"]
+    return {
+        "note": note,
+        "title": f"The {simplified['other']} rule base",
+        "explained": simplified["explained"],
+        "header": list(rules["header"]),
+        "rows": rules["rows"],
+        "loop_header": ["world", "survived, full", "survived, simplified", "followed, full", "followed, simplified"],
+        "loop_rows": rows,
+    }
+
+
+def rules_section(
+    rules: Mapping[str, Any],
+    assets: dict[str, Any],
+    tmp: Path,
+    ownership: dict[str, Any] | None = None,
+    simplified: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Rule table (Table II form), rules as text, membership plots; the "who decides" table
+    (:func:`ownership_block`) and the simplified rule base (:func:`simplified_block`) where given.
 
     ``rules``: header, rows, text (the table); x (G,), mu (n, R, G), input_names, rule_names, terms
     (R x n antecedent texts); bands (label, low, high); short_name, short_from, medium_from, high_from;
@@ -92,6 +174,8 @@ def rules_section(rules: Mapping[str, Any], assets: dict[str, Any], tmp: Path) -
         "rows": rules["rows"],
         "text": rules["text"],
         "figures": [{"file": "membership.png", "caption": "membership functions of every rule, per input"}],
+        "ownership": ownership,
+        "simplified": simplified,
     }
 
 
@@ -335,6 +419,43 @@ def world_section(world: Any, sim: Any, figures: list[dict[str, str]], episode_s
         ],
         "figures": figures,
     }
+
+
+def verdict_lines(label: str, evaluations: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Per world, whether the controller evaluated as ``label`` survived and followed the wall, or failed:
+    failing worlds first, then those it survived without following, then those it followed in."""
+    rows = [e for e in evaluations if e.get("label") == label]
+    verdicts = []
+    for e in rows:
+        starts, survived, followed = int(e["starts"]), int(e["survived"]), int(e.get("followed", 0))
+        if survived < starts:
+            rank, text = 0, f"failed {starts - survived} of {starts} starts"
+        elif followed < starts:
+            rank, text = 1, f"survived all {starts} starts, followed the wall on {followed}"
+        else:
+            rank, text = 2, f"survived and followed the wall from all {starts} starts"
+        verdicts.append((rank, f"'{e['world']}': {text}"))
+    if not verdicts:
+        return []
+    verdicts.sort(key=lambda v: v[0])
+    return [f"{label}, world by world (failing worlds first): " + "; ".join(t for _, t in verdicts) + "."]
+
+
+def generations_line(generations: Mapping[str, Any] | None) -> tuple[list[str], list[str]]:
+    """(summary lines, warnings) of the explained controller's training length and verification."""
+    if not generations:
+        return [], []
+    line = (
+        f"Its rules trained for {generations['used']} generations ({generations['planned']} planned, cap "
+        f"{generations['cap']}); the chosen candidate: {generations['status']}."
+    )
+    warn = (
+        [f"Training reached its cap of {generations['cap']} generations without a verified candidate: the "
+         "controller explained did not pass every check of the verification."]
+        if generations.get("cap_hit_unverified")
+        else []
+    )  # fmt: skip
+    return [line], warn
 
 
 def summary_lines(label: str, world_name: str, summary: Mapping[str, Any], extra: Sequence[str]) -> list[str]:

@@ -13,10 +13,10 @@ def evaluation_markdown(evaluations: Sequence[Mapping[str, Any]]) -> str:
     """The evaluation table as Markdown (survival of the held-out starts in brackets; notes say which
     controllers were seeded from another one and which share identical rule bases)."""
     lines = [
-        "| controller | world | survived (held out) | collisions | lost wall | mean steps | wall distance (m) "
-        "| along wall (m) | laps | coverage 0.1 / 0.5 | rules used | swings (max) | mean abs change (max, rad/s) "
-        "| notes |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| controller | world | survived (held out) | followed | collisions | lost wall | mean steps "
+        "| wall distance (m) | along wall (m) | contour coverage | laps | coverage 0.1 / 0.5 | rules owning "
+        "| swings (max) | mean abs change (max, rad/s) | notes |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for m in evaluations:
         mean = m["mean"]
@@ -33,9 +33,11 @@ def evaluation_markdown(evaluations: Sequence[Mapping[str, Any]]) -> str:
             notes.append("identical rule base to " + ", ".join(m["identical_rules_to"]))
         lines.append(
             f"| {m.get('label', m['inputs'])} | {m['world']} | {m['survived']}/{m['starts']}{held_text} | "
+            f"{m.get('followed', '-')}/{m['starts']} | "
             f"{m['collisions']} | {m['lost_wall']} | {mean['steps']:.0f} | {mean['wall_distance_mean']:.2f} +- "
-            f"{mean['wall_distance_std']:.2f} | {mean['distance_along_wall']:.1f} | {mean['laps']:+.2f} | "
-            f"{cov.get('0.1', float('nan')):.2f} / {cov.get('0.5', float('nan')):.2f} | {i.get('rules_used', '-')} | "
+            f"{mean['wall_distance_std']:.2f} | {mean['distance_along_wall']:.1f} | "
+            f"{mean.get('contour_coverage', float('nan')):.2f} | {mean['laps']:+.2f} | "
+            f"{cov.get('0.1', float('nan')):.2f} / {cov.get('0.5', float('nan')):.2f} | {i.get('rules_owning', '-')} | "
             f"{i.get('swing_rate_max', float('nan')):.1%} | {i.get('mean_abs_change_max', float('nan')):.3f} | "
             f"{'; '.join(notes) or '-'} |"
         )
@@ -92,4 +94,47 @@ def generalisation_markdown(finals: dict[str, list[float]], world: str) -> str:
             f"| {label} | {len(a)} | {a.mean():.4f} | {a.std(ddof=1) if len(a) > 1 else 0.0:.4f} | "
             f"{a.min():.4f} | {a.max():.4f} |"
         )
+    return "\n".join(lines) + "\n"
+
+
+def _pct(s: Mapping[str, float]) -> str:
+    return f"{s['mean']:.0%} +- {s['std']:.0%}"
+
+
+def seeds_markdown(summary: Mapping[str, Any]) -> str:
+    """The seeds table (:func:`xfuzzy.seeds.seeds_summary`) as Markdown: one row per controller and world,
+    then the rule figures per controller and the time per seed."""
+    seeds = ", ".join(map(str, summary["seeds"]))
+    lines = [
+        f"Seeds {seeds} of the {' + '.join(summary['presets'])} preset (mean +- standard deviation over the seeds; "
+        "all starts: the world file's and the held-out ones):",
+        "",
+        "| controller | world | survived | worst seed | survived and followed the wall | contour coverage "
+        "| wall distance (m) | swings, worst run | mean abs change, worst run (rad/s) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in summary["rows"]:
+        lines.append(
+            f"| {r['controller']} | {r['world']} | {_pct(r['survived'])} | {r['survived']['min']:.0%} "
+            f"(seed {r['worst_seed']}) | {_pct(r['followed'])} | {r['contour_coverage']['mean']:.2f} | "
+            f"{r['wall_distance']['mean']:.2f} | {r['swing_rate_worst_run']:.1%} | "
+            f"{r['mean_abs_change_worst_run']:.3f} |"
+        )
+    lines += [
+        "",
+        f"Rules, pooled over each seed's evaluation steps in the training worlds (rules owning: the strongest on at "
+        f"least {summary['owning_share']:.0%} of the steps):",
+        "",
+        "| controller | rules owning (fewest) | strongest rule fires >= 0.5 (lowest) | distinguishability (max) |",
+        "| --- | --- | --- | --- |",
+    ]
+    for label, r in summary["rules"].items():
+        lines.append(
+            f"| {label} | {r['rules_owning']['mean']:.1f} ({r['rules_owning']['min']:.0f}) | "
+            f"{r['strongest_fires_0.5']['mean']:.0%} ({r['strongest_fires_0.5']['min']:.0%}) | "
+            f"{r['distinguishability']['mean']:.2f} ({r['distinguishability']['max']:.2f}) |"
+        )
+    times = [t for t in summary["total_s"] if t is not None]
+    if times:
+        lines += ["", f"`xfuzzy demo` time per seed: {np.mean(times):.0f} s on average, at most {max(times):.0f} s."]
     return "\n".join(lines) + "\n"

@@ -137,11 +137,29 @@ def _check_sweep(kind: str, bundle: Path, out: Path, stdout: str) -> None:
     assert "| cnn |" in stdout
 
 
+def _check_simplify(kind: str, bundle: Path, out: Path, stdout: str) -> None:
+    simplified, original = load_bundle(out), load_bundle(bundle)
+    assert type(simplified) is type(original)
+    fnn = simplified if kind == "tsk" else simplified.fnn
+    model = json.loads((out / ("model.json" if kind == "tsk" else "fnn/model.json")).read_text())
+    record = model["metadata"]["simplification"]
+    assert fnn.n_rules == record["rules_after"] == len(record["kept_rules"]) <= 10
+    assert record["closed_loop"]["train"]["before"]["starts"] >= 1
+    assert model["metadata"]["simplified_from"] == str(bundle)
+    assert "Simplified" in (out / "README.md").read_text()
+    assert "rules kept" in stdout and "train: survived" in stdout
+
+
 VERBS: dict[str, Verb] = {
     "evaluate": Verb(
         lambda b, o: ["evaluate", b, "--steps", "10", "--starts", "1", "--out", o], ("tsk", "hybrid"), _check_evaluate
     ),
     "export": Verb(lambda b, o: ["export", b, "--out", o], ("tsk", "hybrid"), _check_export),
+    "simplify": Verb(
+        lambda b, o: ["simplify", b, "--world", "train", "--steps", "20", "--held-out", "0", "--out", o],
+        ("tsk", "hybrid"),
+        _check_simplify,
+    ),
     "explain": Verb(
         lambda b, o: ["explain", b, "--world", b.parent / "short.json", *EXPLAIN, "--out", o],
         ("tsk", "hybrid"),

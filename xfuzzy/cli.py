@@ -22,6 +22,7 @@ from xfuzzy.cli_support import (
     camera_yaw,
     config_default,
     count,
+    number_between,
     positive,
     share,
     supersample,
@@ -34,6 +35,7 @@ from xfuzzy.commands import (
     cmd_explain,
     cmd_explore,
     cmd_export,
+    cmd_simplify,
     cmd_sweep,
     cmd_train_cnn,
     cmd_train_fnn,
@@ -61,6 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     _train_cnn_parser(sub)
     _explain_parser(sub)
     _export_parser(sub)
+    _simplify_parser(sub)
     _explore_parser(sub)
     return ap
 
@@ -127,6 +130,14 @@ def _train_fnn_parser(sub: Any) -> None:
             RolloutConfig, "random_starts", "more start poses per particle, drawn beside the walls from --seed"
         ),
     )
+    for flag, kind, what in (
+        ("validation-starts", count, "start poses per world that only the verification of candidates uses"),
+        ("max-generations", positive, "train on past --generations until a candidate passes the verification"),
+        ("extend-by", positive, "generations per extension of --max-generations"),
+    ):
+        p.add_argument(
+            f"--{flag}", type=kind(f"--{flag}"), **config_default(FNNTrainConfig, flag.replace("-", "_"), what)
+        )
     p.add_argument(
         "--no-pressure",
         action="store_true",
@@ -177,6 +188,12 @@ def _evaluate_parser(sub: Any) -> None:
             "more random start poses beside the walls, drawn from --seed + 104729 (training draws from --seed)",
         ),
     )
+    p.add_argument(
+        "--precision",
+        choices=("fp32", "bf16"),
+        default=None,
+        help="run a hybrid's CNN in this arithmetic instead of its bundle's own (model.json inference.precision)",
+    )
     p.set_defaults(func=cmd_evaluate)
 
 
@@ -186,12 +203,18 @@ def _demo_parser(sub: Any) -> None:
     p.add_argument(
         "--preset",
         default="default",
-        help="quick (about 2 min), default (15-20 min), full (the hybrid's budget equal to the baseline's, "
+        help="quick (about 2 min), default (about 10 min), full (the hybrid's budget equal to the baseline's, "
         "about 25 min) or paper",
     )
     p.add_argument("--quick", dest="preset", action="store_const", const="quick", help="same as --preset quick")
     p.add_argument("--paper", dest="preset", action="store_const", const="paper", help="same as --preset paper")
     p.add_argument("--full", dest="preset", action="store_const", const="full", help="same as --preset full")
+    p.add_argument(
+        "--seeds",
+        default=None,
+        help="run the whole demo once per seed (e.g. 0-4 or 0,2,5) into OUT/seed<S>/ and write OUT/seeds.md and "
+        "OUT/seeds.json: mean, spread and worst seed of every figure (instead of --seed)",
+    )
     p.add_argument(
         "--hybrid-from-baseline",
         action="store_true",
@@ -400,6 +423,42 @@ def _export_parser(sub: Any) -> None:
     _common(p, None)
     p.add_argument("bundle", help="a tsk or hybrid bundle (or a training folder with bundle/)")
     p.set_defaults(func=cmd_export)
+
+
+def _simplify_parser(sub: Any) -> None:
+    from xfuzzy.fuzzy.simplify import MERGE_JACCARD
+
+    p = sub.add_parser(
+        "simplify",
+        help="drop the rules that decide nothing, merge near-identical terms, refit; checked in the closed loop",
+        description="Simplify a controller's rules on its own evaluation steps in its training worlds, drive the "
+        "full and the simplified one from the same starts in every world, and write the simplified one as a "
+        "bundle of the same kind whose model card says what was removed and how both drove.",
+    )
+    _common(p, None)
+    p.add_argument("bundle", help="a tsk or hybrid bundle (or a training folder with bundle/)")
+    p.add_argument(
+        "--world",
+        action="append",
+        help="world to check the simplified controller in (repeat; default: the training worlds and the unseen ones)",
+    )
+    p.add_argument("--steps", type=positive("--steps"), **config_default(EvalConfig, "max_steps", "steps per episode"))
+    p.add_argument(
+        "--held-out",
+        type=count("--held-out"),
+        default=4,
+        help="random start poses per world beside the file's, drawn from --seed + 104729 (default 4)",
+    )
+    p.add_argument(
+        "--min-share",
+        type=number_between("--min-share", 0.0, 0.99),
+        default=0.0,
+        help="remove the rules that are the strongest on at most this share of the visited inputs (default 0)",
+    )
+    jaccard = f"merge terms of one input at least this similar (default {MERGE_JACCARD:g}; above 1: none)"
+    p.add_argument("--jaccard", type=number_between("--jaccard", 0.01, 2.0), default=MERGE_JACCARD, help=jaccard)
+    p.add_argument("--no-refit", action="store_true", help="keep the consequents of the kept rules as they are")
+    p.set_defaults(func=cmd_simplify)
 
 
 def _explore_parser(sub: Any) -> None:

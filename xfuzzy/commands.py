@@ -4,6 +4,7 @@ builds the parser and reports errors)."""
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +52,9 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
         ),
         input_mode=args.input_mode,
         verify_steps=args.verify_steps,
+        validation_starts=args.validation_starts,
+        max_generations=args.max_generations,
+        extend_by=args.extend_by,
     )
     problem = None
     client = dask_client(args)
@@ -78,8 +82,14 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
     print(
         f"trained {source.name} FNN in '{'+'.join(w.name for w in worlds)}' in {summary['train_seconds']:.1f} s: "
         f"s-metric {summary['final_s_metric']:.4f}, {ok}/{len(summary['verification'])} verified candidates "
-        f"survive every start; chosen survives {min(steps)}..{max(steps)} of {cfg.verify_steps} steps"
+        f"survive every start; chosen survives {min(steps)}..{max(steps)} of {cfg.verify_steps} steps; "
+        f"{summary['generations']['used']} generations ({summary['generations']['status']})"
     )
+    from xfuzzy.control.selection import unverified_warning
+
+    warning = unverified_warning(summary, f"{source.name} FNN")
+    if warning:
+        print(warning)
     from reports.training import training_figures
     from xfuzzy.control.train import OBJECTIVE_NAMES
     from xfuzzy.modelcard import write_model_card
@@ -95,7 +105,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from xfuzzy.control.rollout import RolloutConfig
 
     world = world_arg(args.world)
-    controller, source, label, camera = load_controller(args.bundle)
+    controller, source, label, camera = load_controller(args.bundle, args.precision)
     out = prepare_out(args.out, args.force)
     rollout = RolloutConfig(sim=SimConfig(camera=camera))  # a hybrid's images come from its own camera
     config = EvalConfig(
@@ -297,11 +307,48 @@ def cmd_demo(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise UsageError(str(e)) from None
     out = prepare_out(args.out, args.force)
+    if args.seeds is not None:
+        return _demo_seeds(args, preset, out)
     summary = run_demo(out, preset, seed=args.seed, progress=bars(args), log=lambda m: print(m, flush=True))
     print()
     print(evaluation_markdown(summary["evaluation"]))
     print(f"stages (s): {summary['timings_s']}")
     print(f"total {summary['total_s']:.0f} s; report: {summary['report']}")
+    return 0
+
+
+def _demo_seeds(args: argparse.Namespace, preset: Any, out: Path) -> int:
+    """``xfuzzy demo --seeds``: one run per seed (a finished one is kept), then the seeds table."""
+    from reports.tables import seeds_markdown
+    from xfuzzy.bundle import write_json_atomic
+    from xfuzzy.pipeline import run_demo
+    from xfuzzy.seeds import parse_seeds, seeds_summary
+
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    folders = []
+    for seed in seeds:
+        folder = out / f"seed{seed}"
+        done = folder / "summary.json"
+        if done.exists() and json.loads(done.read_text()).get("preset") == preset.name:
+            print(f"seed {seed}: {folder} is finished; kept", flush=True)
+        else:
+            print(f"seed {seed}: running the {preset.name} demo into {folder}", flush=True)
+            run_demo(
+                prepare_out(folder, args.force),
+                preset,
+                seed=seed,
+                progress=bars(args),
+                log=lambda m: print(m, flush=True),
+            )
+        folders.append(folder)
+    summary = seeds_summary(folders)
+    write_json_atomic(out / "seeds.json", summary)
+    (out / "seeds.md").write_text(seeds_markdown(summary))
+    print(seeds_markdown(summary))
+    print(f"wrote {out / 'seeds.md'} and {out / 'seeds.json'}")
     return 0
 
 
@@ -357,3 +404,55 @@ def cmd_explore(args: argparse.Namespace) -> int:
         return serve(args.bundle, args.world, args.port)
     except OSError as e:  # the port is taken or not ours to use
         raise UsageError(f"--port {args.port}: cannot listen on 127.0.0.1:{args.port} ({e.strerror or e})") from None
+
+
+def cmd_simplify(args: argparse.Namespace) -> int:
+    from sim2d import SimConfig
+    from xfuzzy.bundle import load_bundle, read_model_json
+    from xfuzzy.control.evaluate import HELD_OUT_SEED_OFFSET, EvalConfig, evaluate
+    from xfuzzy.control.rollout import RolloutConfig
+    from xfuzzy.control.simplify import check_simplified, save_simplified, trained_worlds
+    from xfuzzy.fuzzy.interpretability import distinguishability
+    from xfuzzy.modelcard import write_model_card
+    from xfuzzy.presets import UNSEEN
+
+    folder, kind = bundle_kind(args.bundle, ("tsk", "hybrid"), "has no fuzzy rules to simplify")
+    tsk, source, label, camera = load_controller(folder)
+    meta_json = read_model_json(folder / "fnn" if kind == "hybrid" else folder)
+    found = meta_json.get("metadata")
+    metadata: dict[str, Any] = found if isinstance(found, dict) else {}
+    trained = trained_worlds(metadata)
+    names = args.world or [*trained, *(u for u in UNSEEN if u not in trained)]
+    worlds = {n: world_arg(n) for n in dict.fromkeys([*trained, *names])}
+    if Path(args.out).resolve() == folder.resolve():
+        raise UsageError(f"--out {args.out}: the simplified bundle must not replace the one it comes from")
+    guard_out(Path(args.out), args.force, ours=lambda p: (p / "model.json").exists())
+    config = EvalConfig(
+        max_steps=args.steps,
+        held_out=args.held_out,
+        held_out_seed=args.seed + HELD_OUT_SEED_OFFSET,
+        rollout=RolloutConfig(sim=SimConfig(camera=camera)),
+    )
+    full = {}
+    for name, world in worlds.items():
+        summary, roll = evaluate(tsk, world, source, config)
+        full[name] = (world, summary, roll)
+    check = check_simplified(
+        tsk, source, full, trained, config, min_share=args.min_share, jaccard=args.jaccard, refit=not args.no_refit
+    )
+    original = load_bundle(folder, kind=kind)
+    out = save_simplified(check, original, args.out, metadata, str(folder))
+    s = check.simplification
+    d0, d1 = distinguishability(tsk)["max"], distinguishability(s.tsk)["max"]
+    print(
+        f"{label}: {len(s.kept_rules)} of {tsk.n_rules} rules kept (removed {s.removed_rules or 'none'}), "
+        f"merged terms {s.merged_terms or 'none'}, consequents {'refitted' if s.refitted else 'kept'} "
+        f"(RMS {s.rms_after:.3f} rad/s against the full controller on its visited inputs); "
+        f"distinguishability {d0:.2f} -> {d1:.2f}"
+    )
+    for name in check.before:
+        b, a = check.before[name], check.after[name]
+        print(f"  {name}: survived {b['survived']}/{b['starts']} -> {a['survived']}/{a['starts']}")
+    verdict = "drives as well" if check.drives_as_well else "does NOT drive as well (it loses starts)"
+    print(f"the simplified controller {verdict}; wrote {out}; model card {write_model_card(out)}")
+    return 0

@@ -28,6 +28,7 @@ from xfuzzy.bundle import load_bundle, read_model_json
 from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.hybrid import HybridController
 from xfuzzy.control.rollout import InputSource, LidarInput, RolloutConfig
+from xfuzzy.control.simplify import trained_worlds
 from xfuzzy.explain.attribution import (
     DEFAULT_METHODS,
     METHODS,
@@ -42,9 +43,8 @@ from xfuzzy.explain.saliency import CNNOcclusion, CNNSmoothGrad, sky_rows_from_c
 from xfuzzy.explain.timeline import chain_saliency
 from xfuzzy.explain.trust import TRUTH_FRAMES, truth_data
 from xfuzzy.fuzzy.tsk import LEFT_SECTORS, TSK
-from xfuzzy.report import ReportInputs, build_report
+from xfuzzy.report import ReportInputs, build_report, rules_data
 from xfuzzy.runlayout import CONTROLLER_STAGES, RunLayout
-from xfuzzy.vision.inference import DistanceEstimator
 from xfuzzy.vision.models import DistanceCNN
 
 
@@ -65,6 +65,32 @@ class ExplainTarget:
     budgets: dict[str, str] = field(default_factory=dict)
     evaluations: list[dict[str, Any]] = field(default_factory=list)
     comparison_figures: list[tuple[str, str]] = field(default_factory=list)
+    simplified: dict[str, Any] | None = None  # the other rule base of a simplified pair (report.simplified_block)
+    eval_label: str | None = None  # the controller's label in the run's evaluation table
+
+
+def _simplification(fnn_folder: Path) -> dict[str, Any] | None:
+    """The simplification record in a (simplified) controller's model.json, if any."""
+    meta = read_model_json(fnn_folder).get("metadata")
+    record = meta.get("simplification") if isinstance(meta, dict) else None
+    return record if isinstance(record, dict) else None
+
+
+def _explained_of_pair(full: Path) -> tuple[Path, dict[str, Any] | None]:
+    """The bundle to explain of a stage's full bundle and its ``simplified/`` sibling (if the demo wrote
+    one): the simplified one where it drives as well, else the full one; and the other's data."""
+    simplified = full.parent / "simplified"
+    if not (simplified / "model.json").exists():
+        return full, None
+    fnn = simplified / "fnn" if (simplified / "fnn" / "model.json").exists() else simplified
+    record = _simplification(fnn)
+    if record is None:
+        return full, None
+    explained, other = (simplified, full) if record.get("drives_as_well") else (full, simplified)
+    other_kind = read_model_json(other)["kind"]
+    other_tsk = load_bundle(other, kind="hybrid").fnn if other_kind == "hybrid" else load_bundle(other, kind="tsk")
+    names = ("simplified", "full") if explained == simplified else ("full", "simplified")
+    return explained, {"tsk": other_tsk, "record": record, "explained": names[0], "other": names[1]}
 
 
 def _trained_in(metadata: dict[str, Any]) -> str:
@@ -95,7 +121,7 @@ def _controller(bundle: Path) -> ExplainTarget:
     kind = read_model_json(bundle)["kind"]
     if kind == "hybrid":
         hybrid: HybridController = load_bundle(bundle, kind="hybrid")
-        source: InputSource = hybrid.source(DistanceEstimator(hybrid.cnn))
+        source: InputSource = hybrid.source()
         name = "multitask" if hybrid.cnn.cfg.multitask else "regression"
         target = ExplainTarget(bundle, kind, hybrid.fnn, hybrid.camera, source, f"hybrid FNN ({source.name})", hybrid)
         target.nets[name] = hybrid.cnn
@@ -110,16 +136,22 @@ def load_target(target: str | Path) -> ExplainTarget:
     """Load the controller of a bundle (or of a run folder, with the run's own data)."""
     target = Path(target)
     run = RunLayout(target)
+    simplified: dict[str, Any] | None = None
     if run.is_run():
-        bundle = run.controller_bundle()
-        if bundle is None:
+        full = run.controller_bundle()
+        if full is None:
             raise ValueError(f"{target}: no controller bundle in hybrid_multitask/, hybrid_regression/ or baseline/")
+        bundle, simplified = _explained_of_pair(full)
     else:
         bundle = target if (target / "model.json").exists() else target / "bundle"
         if not (bundle / "model.json").exists():
             raise ValueError(f"{target}: neither a run folder (config.json) nor a bundle (model.json)")
     loaded = _controller(bundle)
     if run.is_run():
+        loaded.simplified = simplified
+        stage = bundle.parent.name
+        base = "lidar FNN" if stage == "baseline" else f"hybrid FNN ({stage.removeprefix('hybrid_')})"
+        loaded.eval_label = base + (", simplified" if bundle.name == "simplified" else "")
         own, loaded.cnn_folders = loaded.cnn_folders, {}
         _read_run(run, loaded)
         for name, folder in own.items():  # the run's CNN bundle (with its metrics) wins over the hybrid's copy
@@ -318,6 +350,7 @@ def explain(
         sim = SimConfig(camera=loaded.camera)  # a hybrid renders its own camera's frames
         run_metrics, res = evaluate(loaded.controller, w, loaded.source, EvalConfig(rollout=RolloutConfig(sim=sim)))
         assert res.poses is not None
+        decisions, where = _decisions(loaded, w, res, trained_worlds(metadata), sim)
         saliency, faith, assets = _cnn_sections(
             loaded, res, camera, n_images, stride, seed, Path(tmpdir), chosen, truth_frames
         )
@@ -341,5 +374,40 @@ def explain(
             timeline_steps=timeline_steps,
             cnn_assets=assets,
             run=(run_metrics, res),
+            decisions=decisions,
+            decisions_where=where,
+            eval_label=loaded.eval_label,
+            generations=_generations(loaded.bundle),
+            simplified=None
+            if loaded.simplified is None
+            else {**loaded.simplified, "rules": rules_data(loaded.simplified["tsk"])},
         )
         return build_report(inp, out)
+
+
+def _generations(bundle: Path) -> dict[str, Any] | None:
+    """The "generations" record of the training.json beside a controller bundle, if there is one."""
+    path = bundle.parent / "training.json"
+    if not path.is_file():
+        return None
+    record = json.loads(path.read_text()).get("generations")
+    return record if isinstance(record, dict) else None
+
+
+def _decisions(loaded: ExplainTarget, world: World, res: Any, trained: list[str], sim: SimConfig) -> tuple[Any, str]:
+    """The decisions whose owners the report names: every step from the world file's starts in each
+    training world (the explained world's run reused), else in the explained world alone."""
+    names = trained if world.name in trained else [world.name]
+    parts = []
+    for name in names:
+        roll = (
+            res
+            if name == world.name
+            else evaluate(
+                loaded.controller, load_world(name), loaded.source, EvalConfig(rollout=RolloutConfig(sim=sim))
+            )[1]
+        )
+        assert roll.inputs is not None
+        parts += [roll.inputs[: int(roll.steps[0, k]), k] for k in range(roll.steps.shape[1])]
+    where = "every step from the world file's starts in " + " and ".join(f"'{n}'" for n in names)
+    return np.concatenate(parts) if parts else None, where

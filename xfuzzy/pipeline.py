@@ -23,7 +23,7 @@ from reports.tables import evaluation_markdown, generalisation_markdown, on_poli
 from reports.training import training_figures
 from sim2d import SimConfig, World, load_world
 from sim2d.plots import trajectory_figure
-from xfuzzy.bundle import load_bundle, write_json_atomic
+from xfuzzy.bundle import load_bundle, read_model_json, write_json_atomic
 from xfuzzy.control.evaluate import (
     HELD_OUT_SEED_OFFSET,
     EvalConfig,
@@ -34,8 +34,9 @@ from xfuzzy.control.evaluate import (
 )
 from xfuzzy.control.hybrid import HybridController
 from xfuzzy.control.rollout import LidarInput, RolloutConfig
+from xfuzzy.control.selection import unverified_warning
 from xfuzzy.control.train import OBJECTIVE_NAMES, train_fnn
-from xfuzzy.presets import KINDS, PRESETS, TRAIN_WORLDS, UNSEEN, FNNStage, Preset, preset_by_name
+from xfuzzy.presets import PRESETS, TRAIN_WORLDS, UNSEEN, FNNStage, Preset, preset_by_name
 from xfuzzy.progress import Progress
 from xfuzzy.runlayout import RunLayout
 
@@ -94,13 +95,15 @@ def run_demo(
     write_json_atomic(run.layout.config, {"preset": asdict(preset), "seed": seed, "worlds": list(names)})
     cnns0 = _collect_and_train_cnns(run)
     done = run.stage("train-fnn lidar")
-    train_fnn(run.worlds, run.layout.baseline.folder, config=preset.baseline.config(seed), seed=seed)
+    trained = train_fnn(run.worlds, run.layout.baseline.folder, config=preset.baseline.config(seed), seed=seed)
+    warn_unverified(trained, "lidar FNN", log)
     training_figures(run.layout.baseline.folder, OBJECTIVE_NAMES)
     baseline = load_bundle(run.layout.baseline.bundle, kind="tsk")
     done()
     cnns = _aggregate(run, baseline, cnns0)
     controllers = _train_hybrids(run, baseline, cnns)
-    evaluations, figures = _evaluate_all(run, controllers, cnns, cnns0)
+    evaluations, figures, rolls = _evaluate_all(run, controllers, cnns, cnns0)
+    evaluations += _simplify_all(run, controllers, rolls)
     curves, budgets = _generalisation(run, controllers)
 
     done = run.stage("explain")
@@ -150,7 +153,7 @@ def _collect_and_train_cnns(run: _Run) -> dict[str, Any]:
     )
     done()
     cnns: dict[str, Any] = {}
-    for kind in KINDS:
+    for kind in p.kinds:
         done = run.stage(f"train-cnn {kind}")
         folder = run.layout.cnn_before_aggregation(kind) if p.aggregate_images else run.layout.cnn(kind)
         cnns[kind] = train_cnn(
@@ -219,8 +222,6 @@ def _aggregate(run: _Run, baseline: Any, cnns0: dict[str, Any]) -> dict[str, Any
 
 def _train_hybrids(run: _Run, baseline: Any, cnns: dict[str, Any]) -> dict[str, tuple[Any, Any]]:
     """The hybrid FNNs, from scratch with each CNN in the loop (or seeded with the baseline)."""
-    from xfuzzy.vision.inference import DistanceEstimator
-
     p = run.preset
     controllers: dict[str, tuple[Any, Any]] = {"lidar FNN": (baseline, LidarInput())}
     for kind, trained in cnns.items():
@@ -231,52 +232,67 @@ def _train_hybrids(run: _Run, baseline: Any, cnns: dict[str, Any]) -> dict[str, 
         def package(tsk: Any, net: Any = net) -> HybridController:
             return HybridController(cnn=net, fnn=tsk, camera=net.camera, selection="see training.json")
 
-        train_fnn(
+        trained_fnn = train_fnn(
             run.worlds,
             run.layout.hybrid(kind).folder,
             config=p.hybrid.config(run.seed, net.camera),
-            source=probe.source(DistanceEstimator(net)),
+            source=probe.source(),
             seed=run.seed,
             initial=baseline if p.hybrid_from_baseline else None,
             metadata={"initialised_from": "baseline/bundle (the lidar FNN)"} if p.hybrid_from_baseline else None,
             package=package,
         )
+        warn_unverified(trained_fnn, f"hybrid FNN ({kind})", run.log)
         training_figures(run.layout.hybrid(kind).folder, OBJECTIVE_NAMES)
         hybrid = load_bundle(run.layout.hybrid(kind).bundle, kind="hybrid")
-        controllers[f"hybrid FNN ({kind})"] = (hybrid.fnn, hybrid.source(DistanceEstimator(hybrid.cnn)))
+        controllers[f"hybrid FNN ({kind})"] = (hybrid.fnn, hybrid.source())
         done()
     return controllers
 
 
+#: Which training folder holds each controller the demo trains, by its label.
+def _stage_of(label: str) -> str:
+    return "baseline" if label == "lidar FNN" else "hybrid_" + label.removeprefix("hybrid FNN (").rstrip(")")
+
+
+def _eval_config(run: _Run, camera: Any) -> EvalConfig:
+    p = run.preset
+    return EvalConfig(
+        max_steps=p.eval_steps,
+        held_out=p.held_out_starts,
+        held_out_seed=run.seed + HELD_OUT_SEED_OFFSET,
+        rollout=RolloutConfig(sim=SimConfig(camera=camera)),
+    )
+
+
+Rolls = dict[str, dict[str, tuple[World, EvaluationSummary, Any]]]
+
+
 def _evaluate_all(
     run: _Run, controllers: dict[str, tuple[Any, Any]], cnns: dict[str, Any], cnns0: dict[str, Any]
-) -> tuple[list[EvaluationSummary], list[tuple[str, str]]]:
+) -> tuple[list[EvaluationSummary], list[tuple[str, str]], Rolls]:
     """Every controller in every training and unseen world, from the file's and held-out starts; the
     hybrids' CNNs also measured on their own frames, beside the CNN before data aggregation."""
-    from xfuzzy.vision.inference import DistanceEstimator
+    from xfuzzy.vision.inference import estimator_for
 
     p = run.preset
     done = run.stage("evaluate")
     offline = {f"hybrid FNN ({k})": offline_accuracy(t.metrics) for k, t in cnns.items()}
     aggregated = cnns is not cnns0  # _aggregate returns the first CNNs themselves when it does nothing
     offline_before = {f"hybrid FNN ({k})": offline_accuracy(t.metrics) for k, t in cnns0.items() if aggregated}
-    before = {f"hybrid FNN ({k})": DistanceEstimator(t.model) for k, t in cnns0.items() if aggregated}
+    before = {f"hybrid FNN ({k})": estimator_for(t.model) for k, t in cnns0.items() if aggregated}
     cameras = {f"hybrid FNN ({k})": t.model.camera for k, t in cnns.items()}
     seeded = "the lidar FNN" if p.hybrid_from_baseline else None
     evaluations: list[EvaluationSummary] = []
     figures: list[tuple[str, str]] = []
+    rolls: Rolls = {label: {} for label in controllers}
     trained_in = [w.name for w in run.worlds]
     for wname in (*trained_in, *(u for u in UNSEEN if u not in trained_in)):
         w = load_world(wname)
         first_runs = {}
         for label, (tsk, source) in controllers.items():
-            cfg = EvalConfig(
-                max_steps=p.eval_steps,
-                held_out=p.held_out_starts,
-                held_out_seed=run.seed + HELD_OUT_SEED_OFFSET,
-                rollout=RolloutConfig(sim=SimConfig(camera=cameras.get(label, p.camera))),
-            )
-            summary, roll = evaluate(tsk, w, source, cfg)
+            summary, roll = evaluate(tsk, w, source, _eval_config(run, cameras.get(label, p.camera)))
+            rolls[label][wname] = (w, summary, roll)
             summary["label"] = label
             summary["trained_in"] = trained_in
             summary["initialised_from"] = seeded if label != "lidar FNN" else None
@@ -297,7 +313,44 @@ def _evaluate_all(
     write_json_atomic(run.layout.eval_table, evaluations)
     run.layout.eval_markdown.write_text(evaluation_markdown(evaluations) + "\n" + on_policy_markdown(evaluations))
     done()
-    return evaluations, figures
+    return evaluations, figures, rolls
+
+
+def _simplify_all(run: _Run, controllers: dict[str, tuple[Any, Any]], rolls: Rolls) -> list[EvaluationSummary]:
+    """Each controller simplified on its evaluation steps in the training worlds (``xfuzzy simplify``),
+    written to its stage's ``simplified/`` and evaluated in every world from the same starts (rows
+    labelled "<label>, simplified" in the evaluation table)."""
+    from xfuzzy.control.simplify import check_simplified, save_simplified
+
+    done = run.stage("simplify")
+    trained_in = [w.name for w in run.worlds]
+    rows: list[EvaluationSummary] = []
+    for label, (tsk, source) in controllers.items():
+        stage = run.layout.stage(_stage_of(label))
+        camera = getattr(load_bundle(stage.bundle), "camera", run.preset.camera)
+        check = check_simplified(tsk, source, rolls[label], trained_in, _eval_config(run, camera))
+        original = load_bundle(stage.bundle)
+        metadata = (read_model_json(stage.bundle / "fnn" if label != "lidar FNN" else stage.bundle)).get("metadata", {})
+        save_simplified(check, original, stage.simplified, metadata, str(stage.bundle.relative_to(run.out)))
+        for wname, (summary, roll) in check.evaluations.items():
+            summary["label"] = f"{label}, simplified"
+            summary["trained_in"] = trained_in
+            w = rolls[label][wname][0]
+            write_evaluation(summary, roll, w, run.layout.eval_run(summary["label"], wname), summary["label"])
+            rows.append(summary)
+        s = check.simplification
+        run.log(
+            f"  {label}: {len(s.kept_rules)} of {tsk.n_rules} rules kept; "
+            + (
+                "drives as well in every world"
+                if check.drives_as_well
+                else "loses starts: the report explains the full one"
+            )
+        )
+    table = json.loads(run.layout.eval_table.read_text())
+    write_json_atomic(run.layout.eval_table, table + rows)
+    done()
+    return rows
 
 
 def _generalisation(
@@ -310,7 +363,8 @@ def _generalisation(
     curves: dict[str, list[float]] = {}
     budgets: dict[str, str] = {}
     finals: dict[str, list[float]] = {}
-    for label in ("lidar FNN", "hybrid FNN (multitask)"):
+    hybrid = "multitask" if "multitask" in run.preset.kinds else run.preset.kinds[0]
+    for label in ("lidar FNN", f"hybrid FNN ({hybrid})"):
         tsk, source = controllers[label]
         for i in range(run.preset.fig5_seeds):
             trained = run.layout.generalisation_run(label, run.seed + i)
@@ -335,6 +389,13 @@ def _generalisation(
     run.layout.generalisation_markdown.write_text(generalisation_markdown(finals, unseen_world.name))
     done()
     return curves, budgets
+
+
+def warn_unverified(training: dict[str, Any], label: str, log: Callable[[str], None]) -> None:
+    """Log :func:`unverified_warning` where there is one."""
+    text = unverified_warning(training, label)
+    if text:
+        log(text)
 
 
 def offline_accuracy(metrics: dict[str, Any]) -> dict[str, list[float | None]]:

@@ -3,10 +3,12 @@
 Presets (measured on a 2-core machine; see the README):
 
 - ``quick``: tiny everything, about 2 minutes (the tests use it);
-- ``default``: small defaults, 15-20 minutes on a 2-core machine (its multi-task hybrid is a draw of a
-  small FNN budget: README);
-- ``full``: the default with the hybrid's FNN budget equal to the baseline's (24 x 24 x 1000 steps)
-  and 12 + 4 CNN epochs instead of 8 + 3, about 25 minutes on an AVX2 CPU;
+- ``default``: small defaults (10k frames, 6 + 2 CNN epochs); the multi-task hybrid alone (the
+  paper's recommended one) beside the lidar baseline; each FNN trains on past its planned
+  generations, up to a cap, until a candidate survives every training and validation start
+  (its time per machine: the README's results);
+- ``full``: the default with the hybrid's FNN budget equal to the baseline's (24 x 24 x 1000 steps),
+  12k frames, 12 + 4 CNN epochs, and the regression hybrid too;
 - ``paper``: the authors' lab scale (20k images, 50 particles x 200 generations x 2000 steps).
 """
 
@@ -48,10 +50,18 @@ class FNNStage:
     starts: int  # the world file's start poses per particle
     verify_steps: int  # episode length of the verification of candidates
     random_starts: int = 0  # more start poses beside the walls per particle (seeded, sim2d.starts)
+    validation_starts: int = 0  # start poses per world the verification alone uses (FNNTrainConfig)
+    max_generations: int | None = None  # train on until a candidate is verified, up to this (None: never)
+    extend_by: int = 4  # generations per extension
+    verify_candidates: int = 10  # top candidates driven from every verification start (each a full episode)
 
     def config(self, seed: int = 0, camera: CameraConfig | None = None) -> FNNTrainConfig:
         """The training settings; ``camera``: what a hybrid's rollouts render (its CNN's camera)."""
         return FNNTrainConfig(
+            validation_starts=self.validation_starts,
+            max_generations=self.max_generations,
+            extend_by=self.extend_by,
+            verify_candidates=self.verify_candidates,
             pso=PSOConfig(n_particles=self.particles, n_generations=self.generations),
             rollout=RolloutConfig(
                 sim=SimConfig(camera=camera or CameraConfig()),
@@ -94,6 +104,7 @@ class Preset:
     camera_fov_deg: float = 90.0  # horizontal field of view (sim2d.CameraConfig.fov_deg)
     camera_yaw_deg: float = 45.0  # aim, degrees left of the heading (sim2d.CameraConfig.yaw_deg)
     cnn_precision: str = "auto"  # the CNNs' training arithmetic: bf16 autocast where the CPU has it (CNNTrainConfig)
+    kinds: tuple[str, ...] = KINDS  # the CNN kinds trained, each giving a hybrid (the default: multi-task alone)
 
     @property
     def camera(self) -> CameraConfig:
@@ -108,6 +119,8 @@ class Preset:
         )
 
     def __post_init__(self) -> None:
+        if not self.kinds or any(k not in KINDS for k in self.kinds) or len(set(self.kinds)) != len(self.kinds):
+            raise ValueError(f"kinds: expected distinct CNN kinds from {KINDS}, got {self.kinds!r}")
         if self.cnn_precision not in PRECISIONS:
             raise ValueError(f"cnn_precision: expected one of {PRECISIONS}, got {self.cnn_precision!r}")
         size = self.camera_size
@@ -153,26 +166,39 @@ PRESETS = {
     ),
     "default": Preset(
         "default",
-        images=12000,
-        cnn_epochs=8,
+        images=10000,
+        cnn_epochs=6,
         cnn_lr=1e-3,
-        baseline=FNNStage(24, 24, 1000, 1, 2000, random_starts=2),
-        hybrid=FNNStage(24, 16, 600, 1, 2000, random_starts=1),
+        baseline=FNNStage(24, 24, 1000, 1, 2000, random_starts=2, validation_starts=2, max_generations=36),
+        # the CNN in the loop sets the demo's time: fewer candidates verified, less often
+        hybrid=FNNStage(
+            24,
+            16,
+            600,
+            1,
+            2000,
+            random_starts=1,
+            validation_starts=2,
+            max_generations=28,
+            extend_by=6,
+            verify_candidates=6,
+        ),
         unseen=FNNStage(10, 4, 400, 1, 400),
         eval_steps=2000,
         explain_images=5,
         occlusion_stride=4,
         timeline_steps=50,
         aggregate_images=4000,
-        aggregate_epochs=3,
+        aggregate_epochs=2,
+        kinds=("multitask",),  # the paper's recommended hybrid; --full and --paper train the regression one too
     ),
     "paper": Preset(
         "paper",
         images=20000,
         cnn_epochs=40,
         cnn_lr=1e-4,
-        baseline=FNNStage(50, 200, 2000, 1, 2000, random_starts=1),
-        hybrid=FNNStage(50, 200, 2000, 1, 2000, random_starts=1),
+        baseline=FNNStage(50, 200, 2000, 1, 2000, random_starts=1, validation_starts=2, max_generations=240),
+        hybrid=FNNStage(50, 200, 2000, 1, 2000, random_starts=1, validation_starts=2, max_generations=240),
         unseen=FNNStage(50, 50, 2000, 1, 2000),
         eval_steps=2000,
         explain_images=5,
@@ -189,9 +215,11 @@ PRESETS = {
 PRESETS["full"] = replace(
     PRESETS["default"],
     name="full",
+    images=12000,
     cnn_epochs=12,
     hybrid=PRESETS["default"].baseline,
     aggregate_epochs=4,
+    kinds=KINDS,
 )
 
 

@@ -24,6 +24,7 @@ from reports.render import write_report
 from sim2d import Camera, SimConfig, World
 from xfuzzy.control.evaluate import EvalConfig, EvaluationSummary, evaluate
 from xfuzzy.control.rollout import InputSource, RolloutConfig
+from xfuzzy.explain.ownership import rule_ownership
 from xfuzzy.explain.rules import check_weighted_sum, firing_trace, membership_curves, rule_usage
 from xfuzzy.explain.timeline import rule_timeline
 from xfuzzy.fsio import atomic_folder
@@ -58,6 +59,11 @@ class ReportInputs:
     summary_lines: list[str] = field(default_factory=list)
     sim: SimConfig = field(default_factory=SimConfig)
     run: tuple[EvaluationSummary, Any] | None = None  # (metrics, RolloutResult) of the controller, if already run
+    decisions: np.ndarray | None = None  # (B, n) inputs of the decisions whose owners the report names (None: run's)
+    decisions_where: str = ""  # what those decisions were
+    simplified: dict[str, Any] | None = None  # the simplified rule base: rules_data, record, which one is explained
+    eval_label: str | None = None  # the explained controller's label in ``evaluations`` (a run's table)
+    generations: dict[str, Any] | None = None  # its training.json "generations" record
 
 
 def rules_data(tsk: TSK) -> dict[str, Any]:
@@ -175,9 +181,15 @@ def _sections(inp: ReportInputs, res: Any, summary: EvaluationSummary, assets: d
         data = firing_data(inp.controller, longest.inputs, longest.steer, summary.get("interpretability"))
         firing = sections.firing_section(data, assets, tmp)
         timeline = _timeline(inp, longest, picks, frames, assets)
+    decisions, where = inp.decisions, inp.decisions_where
+    if decisions is None:
+        decisions = np.concatenate([res.inputs[: int(res.steps[0, k]), k] for k in range(res.steps.shape[1])])
+        where = f"every evaluation start in '{inp.world.name}'"
+    ownership = sections.ownership_block(rule_ownership(inp.controller, decisions), where)
+    simplified = sections.simplified_block(inp.simplified) if inp.simplified else None
     return {
         "world": sections.world_section(inp.world, inp.sim, figs, int(summary["max_steps"])),
-        "rules": sections.rules_section(rules_data(inp.controller), assets, tmp),
+        "rules": sections.rules_section(rules_data(inp.controller), assets, tmp, ownership, simplified),
         "firing": firing,
         "evaluation": eval_section.evaluation_section(inp.evaluations, inp.evaluation_figures, assets),
         "timeline": timeline,
@@ -194,7 +206,13 @@ def build_report(inp: ReportInputs, out: str | Path) -> Path:
     with tempfile.TemporaryDirectory() as tmpdir:
         parts = _sections(inp, res, summary, assets, Path(tmpdir))
         lines = sections.summary_lines(inp.label, inp.world.name, summary, inp.summary_lines)
+        lines += sections.verdict_lines(inp.eval_label, inp.evaluations) if inp.eval_label else []
+        gen_lines, gen_warnings = sections.generations_line(inp.generations)
+        lines += gen_lines
+        if inp.simplified:
+            lines.append(f"The page explains the {inp.simplified['explained']} rule base (Fuzzy rules).")
         warnings = [w for w in [parts["firing"].get("warning"), *(parts["evaluation"] or {}).get("warnings", [])] if w]
+        warnings += gen_warnings
         data = {
             "title": inp.title,
             "summary": {

@@ -85,6 +85,7 @@ class StageLayout(_Folder):
     folder: Path
 
     bundle = _Below("bundle")
+    simplified = _Below("simplified")  # the simplified controller (xfuzzy simplify), a bundle of the same kind
     history = _Below("history.json")
     archive = _Below("archive.npz")
     checkpoint = _Below("checkpoint.npz")

@@ -27,12 +27,14 @@ def test_demo_writes_every_stage_and_the_report(demo):
     assert not load_bundle(out / "hybrid_regression" / "bundle", kind="hybrid").cnn.cfg.multitask
     table = json.loads((out / "eval" / "table.json").read_text())
     assert {(m["label"], m["world"]) for m in table} == {
-        (c, w)
+        (c + simplified, w)
         for c in ["lidar FNN", "hybrid FNN (multitask)", "hybrid FNN (regression)"]
+        for simplified in ("", ", simplified")
         for w in ["train", "train_cross", "unseen_l", "unseen_hex", "unseen_hex_green"]
     }
     assert all(m["trained_in"] == ["train", "train_cross"] for m in table)
     assert all(m["inputs"].startswith("cnn") for m in table if m["label"].startswith("hybrid"))
+    table = [m for m in table if not m["label"].endswith(", simplified")]  # the full controllers' own rows
     assert all("input_mae_vs_lidar" in m for m in table if m["label"].startswith("hybrid"))
     for m in table:  # the CNN measured on the frames its own controller produced
         if m["label"].startswith("hybrid"):
@@ -97,6 +99,60 @@ def test_the_rules_fire_on_what_the_quick_baseline_visits(demo):
     assert x.max() <= 3.0 and coverage(tsk, x, 0.1) == base["interpretability"]["coverage"]["0.1"]
 
 
+def test_every_controller_is_simplified_and_checked_in_the_closed_loop(demo):
+    out, _ = demo
+    table = json.loads((out / "eval" / "table.json").read_text())
+    for stage, label in [("baseline", "lidar FNN"), ("hybrid_multitask", "hybrid FNN (multitask)")]:
+        simplified = load_bundle(out / stage / "simplified")
+        full = load_bundle(out / stage / "bundle")
+        assert type(simplified) is type(full)
+        fnn = out / stage / "simplified" / ("fnn" if stage != "baseline" else "")
+        record = json.loads((fnn / "model.json").read_text())["metadata"]["simplification"]
+        rows = {m["world"]: m for m in table if m["label"] == f"{label}, simplified"}
+        full_rows = {m["world"]: m for m in table if m["label"] == label}
+        assert set(rows) == set(full_rows) == set(record["closed_loop"])
+        for w, m in rows.items():  # the same starts, and the record holds what the table says
+            assert [r["start"] for r in m["runs"]] == [r["start"] for r in full_rows[w]["runs"]]
+            assert record["closed_loop"][w]["after"]["survived"] == m["survived"]
+            assert record["closed_loop"][w]["before"]["survived"] == full_rows[w]["survived"]
+        assert record["drives_as_well"] == all(rows[w]["survived"] >= full_rows[w]["survived"] for w in rows)
+    html = (out / "report" / "index.html").read_text()
+    assert "Who decides" in html and 'id="simplified"' in html and "rule base (Fuzzy rules)" in html
+
+
+def test_the_quick_controllers_rules_each_own_decisions(demo):
+    """A regression to one catch-all rule fails here: pooled over the evaluation steps in the training worlds,
+    more than one rule decides, and the strongest rule fires at 0.5 or more on a share of the steps."""
+    out, _ = demo
+    from xfuzzy.seeds import seeds_summary
+
+    rules = seeds_summary([out])["rules"]
+    for label in ("lidar FNN", "hybrid FNN (multitask)"):
+        assert rules[label]["rules_owning"]["min"] >= 2, (label, rules[label])
+        assert rules[label]["strongest_fires_0.5"]["min"] >= 0.05, (label, rules[label])
+
+
+def test_xfuzzy_evaluate_in_a_fresh_process_drives_the_demos_hybrid_bit_for_bit(demo, tmp_path):
+    """The bundle's CNN arithmetic is the bundle's (model.json inference.precision), whichever command runs it:
+    the trajectory, the rules' inputs and the steering of every start equal the demo's own evaluation."""
+    import subprocess
+    import sys
+
+    out, _ = demo
+    quick = PRESETS["quick"]
+    cmd = [sys.executable, "-m", "xfuzzy.cli", "evaluate", str(out / "hybrid_multitask" / "bundle"), "--world", "train"]
+    cmd += ["--steps", str(quick.eval_steps), "--held-out", str(quick.held_out_starts), "--out", str(tmp_path / "e")]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
+    assert res.returncode == 0, res.stderr
+    mine = json.loads((tmp_path / "e" / "trajectory.json").read_text())["runs"]
+    demos = json.loads((out / "eval" / "hybrid_FNN_multitask" / "train" / "trajectory.json").read_text())["runs"]
+    assert len(mine) == len(demos) > 1
+    for a, b in zip(mine, demos, strict=True):
+        assert a["inputs"] == b["inputs"] and a["steer"] == b["steer"] and a["poses"] == b["poses"]
+    cnn_model = json.loads((out / "hybrid_multitask" / "bundle" / "cnn" / "model.json").read_text())
+    assert cnn_model["inference"]["precision"] in ("fp32", "bf16")
+
+
 def test_the_hybrids_are_trained_from_scratch_and_differ_from_the_baseline(demo):
     out, _ = demo
     base = load_bundle(out / "baseline" / "bundle", kind="tsk")
@@ -106,7 +162,7 @@ def test_the_hybrids_are_trained_from_scratch_and_differ_from_the_baseline(demo)
         meta = json.loads((out / f"hybrid_{kind}" / "bundle" / "model.json").read_text())["metadata"]
         assert meta["initialised_from"] is None
     table = json.loads((out / "eval" / "table.json").read_text())
-    assert not any(m["identical_rules_to"] for m in table)
+    assert not any(m["identical_rules_to"] for m in table if not m["label"].endswith(", simplified"))
     html = (out / "report" / "index.html").read_text()
     assert "raw firing" in html and 'id="interpretability"' in html
 
@@ -149,7 +205,8 @@ def test_the_full_preset_is_the_default_with_the_baselines_budget_for_the_hybrid
     assert full.hybrid == full.baseline == default.baseline
     assert full.cnn_epochs > default.cnn_epochs and full.aggregate_epochs > default.aggregate_epochs
     changed = {k for k, v in asdict(full).items() if asdict(default)[k] != v}
-    assert changed == {"name", "hybrid", "cnn_epochs", "aggregate_epochs"}  # what README's "full" row says
+    assert changed == {"name", "images", "hybrid", "cnn_epochs", "aggregate_epochs", "kinds"}  # the README's words
+    assert default.kinds == ("multitask",) and full.kinds == ("multitask", "regression")
     assert build_parser().parse_args(["demo", "--full"]).preset == "full"
 
 

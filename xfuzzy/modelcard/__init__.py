@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from xfuzzy.bundle import read_model_json, write_json_atomic, write_text_atomic
+from xfuzzy.modelcard.controller import simplification_section
 from xfuzzy.modelcard.limitations import _deviations, _limitations, failure_place
 from xfuzzy.modelcard.sections import (
     _cite,
@@ -121,6 +122,7 @@ def render_model_card(
     lines += _intended_use(kind)
     lines += _training_data(model, training, dataset)
     lines += _training(training, history, cnn)
+    lines += simplification_section((fnn or {}).get("metadata"))
     lines += _evaluation(evals, cnn, test_only)
     lines += _limitations(evals, cnn, test_only)
     lines += _deviations(model, training, cnn, camera)

@@ -9,6 +9,7 @@ from typing import Any, Final
 
 import xfuzzy
 from xfuzzy.fsio import OPTIONAL_CAMERA_FIELDS
+from xfuzzy.modelcard.controller import generations_lines
 from xfuzzy.modelcard.sources import EVALUATIONS
 from xfuzzy.modelcard.text import SECTORS, _href, _meta, _num, _table, md
 
@@ -208,6 +209,7 @@ def _training(training: Mapping[str, Any] | None, history: Any, cnn: Mapping[str
         )
         if training.get("selection_rule"):
             lines.append(f"- **Selection**: {md(training['selection_rule'])}.")
+        lines += generations_lines(training.get("generations"))
     if isinstance(history, dict) and history.get("budget"):
         lines.append(f"- **Budget**: {md(history['budget'])}.")
     if cnn:
