@@ -7,7 +7,7 @@ Pages staged into ``runs/docs/src`` (the ``docs_dir`` of ``mkdocs.yml``):
 - ``tutorials/tN_*.ipynb``: the executed notebooks of ``tools/notebooks.py`` (``--notebooks FOLDER``,
   default ``runs/notebooks`` when it holds all of them), else the tutorials converted without outputs;
 - ``formats.md``: the file formats, from the docstrings of the modules that write them;
-- ``benchmarks.md``: the README's benchmark table;
+- ``benchmarks.md``: ``benchmarks/README.md`` (what each benchmark measures, and the figures);
 - ``api/*.md``: the API reference of every module, from its docstrings (mkdocstrings).
 
     python tools/build_docs.py [--notebooks runs/notebooks] [--no-strict]
@@ -96,10 +96,8 @@ def stage(notebooks: Path | None = None, src: Path = SRC) -> Path:
             "the README's Layout section lists the packages.\n",
             encoding="utf-8",
         )
-    bench = section(readme, "Benchmarks")
     (src / "benchmarks.md").write_text(
-        "# Benchmarks\n\nFrom the README; `make bench` runs every script in `benchmarks/`.\n\n" + bench,
-        encoding="utf-8",
+        (ROOT / "benchmarks" / "README.md").read_text(encoding="utf-8"), encoding="utf-8"
     )
     lines = [
         "# File formats",
