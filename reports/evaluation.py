@@ -131,12 +131,17 @@ def evaluation_section(
     """The table of every evaluation summary, their warnings and the comparison figures (png, caption)."""
     if not evaluations:
         return None
-    warnings = []
+    low: dict[str, list[tuple[str, float]]] = {}  # controller -> (world, coverage 0.1) where it extrapolates
     for m in evaluations:
         cov = (m.get("interpretability") or {}).get("coverage", {})
-        warn = extrapolation_warning(cov["0.1"], f"{m.get('label', m['inputs'])} in {m['world']}") if cov else None
-        if warn:
-            warnings.append(warn)
+        if cov and extrapolation_warning(cov["0.1"], "") is not None:
+            low.setdefault(str(m.get("label", m["inputs"])), []).append((str(m["world"]), float(cov["0.1"])))
+    warnings = []
+    for label, worlds in low.items():  # one warning per controller, its worlds together
+        worst = min(c for _, c in worlds)
+        where = f"{label}: " + ", ".join(f"{1 - c:.0%} in {w}" for w, c in worlds)
+        warnings.append(str(extrapolation_warning(worst, where)).replace(f"on {1 - worst:.0%} of steps", "on up to "
+                        f"{1 - worst:.0%} of steps", 1))  # fmt: skip
     figs = []
     for k, (png, caption) in enumerate(figures):
         assets[f"eval{k}.png"] = png
