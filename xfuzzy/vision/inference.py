@@ -38,6 +38,7 @@ import ctypes
 import ctypes.util
 import os
 import platform
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -299,6 +300,7 @@ class DistanceEstimator:
         if channels_last:
             self.model.channels_last()
         self._input: torch.Tensor | None = None  # the reused input buffer of _tensor
+        self._lock = threading.Lock()  # one pass at a time: the buffer is shared (xfuzzy explore serves threads)
         self.threads = ThreadPolicy.from_env() if threads is None else ThreadPolicy(threads)
 
     @property
@@ -342,13 +344,13 @@ class DistanceEstimator:
 
     def heads(self, images: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Both heads as float32 numpy: regression (N, 4) m, in-range probability (N, 4) or None."""
-        with self._mode(len(images)):
+        with self._lock, self._mode(len(images)):
             reg, logits = self.model(self._tensor(images))
         prob = torch.sigmoid(logits.float()).numpy() if logits is not None else None
         return reg.float().numpy(), prob
 
     def __call__(self, images: np.ndarray) -> np.ndarray:
         """Eq. 9 distances (N, 4) float32, m; the sentinel where a sector is out of range."""
-        with self._mode(len(images)):
+        with self._lock, self._mode(len(images)):
             reg, logits = self.model(self._tensor(images))
         return combine_eq9(reg.float(), logits.float() if logits is not None else None, self.cfg).numpy()
