@@ -3,7 +3,9 @@
 :func:`xfuzzy.fuzzy.simplify.simplify` works on a rule base and the inputs it visited; this module
 supplies those inputs (the controller's own evaluation steps in its training worlds), builds the
 simplified controller of the same kind (a TSK, or a hybrid with the same CNN), and drives both in
-every world from the same starts. What Xfuzzy 3's xfsp and pyFUME's GRABS never check, here is the
+every world from the same starts. Where the boldest simplification (dead rules removed, terms merged,
+consequents refitted) loses starts in a training world, gentler ones are tried (:data:`LADDER`).
+What Xfuzzy 3's xfsp and pyFUME's GRABS never check, here is the
 verdict: the simplified controller **drives as well** when it survives as many starts as the full
 one in every world.
 
@@ -15,8 +17,8 @@ worlds, not that the simplified rules generalise better than the full ones.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, Final
 
 import numpy as np
 
@@ -59,6 +61,7 @@ class ClosedLoopCheck:
     before: dict[str, dict[str, Any]]  # world -> survival_row of the full controller
     after: dict[str, dict[str, Any]]  # world -> survival_row of the simplified one
     evaluations: dict[str, tuple[EvaluationSummary, RolloutResult]]  # world -> the simplified one's evaluation
+    tried: list[dict[str, Any]] = field(default_factory=list)  # the ladder's steps, in order (check_simplified)
 
     @property
     def drives_as_well(self) -> bool:
@@ -71,8 +74,18 @@ class ClosedLoopCheck:
             **self.simplification.to_dict(),
             "closed_loop": {w: {"before": self.before[w], "after": self.after[w]} for w in self.before},
             "drives_as_well": self.drives_as_well,
+            "tried": self.tried,
             "verdict_rule": "the simplified controller survives at least as many starts as the full one in every world",
         }
+
+
+#: The simplifications tried in turn, boldest first: (what is done, remove dead rules, merge terms).
+LADDER: Final = (
+    ("dead rules removed, terms merged", True, True),
+    ("dead rules removed", True, False),
+    ("terms merged", False, True),
+)
+_NO_MERGE = 2.0  # a Jaccard threshold no pair of terms reaches
 
 
 def check_simplified(
@@ -85,22 +98,59 @@ def check_simplified(
     min_share: float = 0.0,
     jaccard: float = MERGE_JACCARD,
     refit: bool = True,
+    ladder: bool = True,
 ) -> ClosedLoopCheck:
     """Simplify ``tsk`` on its evaluation steps in the worlds ``trained_in`` and drive the result in
-    every world of ``full`` (world name -> (world, the full controller's summary and recorded
-    rollout under ``config``)) from the same starts."""
+    every world of ``full`` from the same starts.
+
+    The simplifications of :data:`LADDER` are tried in turn, boldest first, and the first that
+    survives as many starts as the full controller in every training world is kept (the training
+    worlds' evaluation starts choose it; the other worlds then test it). Where none does, the boldest
+    is kept and the check says it does not drive as well. ``ladder=False`` tries the boldest alone.
+
+    Args:
+        tsk: the trained controller's rule base.
+        source: its input source (lidar, or the hybrid's CNN).
+        full: world name -> (world, the full controller's summary, its recorded rollout under ``config``).
+        trained_in: the training worlds (their evaluation steps are the visited inputs).
+        config: the evaluation settings both controllers are driven with.
+        min_share: rules the strongest on at most this share of the visited inputs are dead.
+        jaccard: terms of one input at least this similar are merged.
+        refit: refit the consequents (kept where they fit the full controller's commands better).
+        ladder: try the gentler simplifications where the boldest loses starts.
+
+    Returns:
+        The kept simplification, both controllers' rows per world, and every step tried.
+    """
     missing = [w for w in trained_in if w not in full]
     if missing:
         raise ValueError(f"check_simplified: no evaluation of the full controller in the training worlds {missing}")
-    simple = simplify(
-        tsk, visited_inputs([full[w][2] for w in trained_in]), min_share=min_share, jaccard=jaccard, refit=refit
-    )
-    before, after, evaluations = {}, {}, {}
+    inputs = visited_inputs([full[w][2] for w in trained_in])
+    tried: list[dict[str, Any]] = []
+    first: tuple[Simplification, dict[str, tuple[EvaluationSummary, RolloutResult]]] | None = None
+    chosen = None
+    for step, remove, merge in LADDER if ladder else LADDER[:1]:
+        simple = simplify(
+            tsk, inputs, min_share=min_share, jaccard=jaccard if merge else _NO_MERGE, refit=refit, remove=remove
+        )
+        if first is not None and not simple.removed_rules and not any(simple.merged_terms.values()):
+            continue  # nothing simplified at this step
+        runs = {w: evaluate(simple.tsk, full[w][0], source, config) for w in trained_in}
+        kept = all(runs[w][0]["survived"] >= full[w][1]["survived"] for w in trained_in)
+        tried.append({"step": step, "rules_after": len(simple.kept_rules), "keeps_survival_in_training_worlds": kept})
+        first = first or (simple, runs)
+        if kept:
+            chosen = (simple, runs)
+            break
+    picked = chosen or first
+    assert picked is not None  # the ladder's first step is always driven
+    simple, evaluations = picked
+    before, after = {}, {}
     for name, (world, summary, _) in full.items():
-        new_summary, roll = evaluate(simple.tsk, world, source, config)
-        before[name], after[name] = survival_row(summary), survival_row(new_summary)
-        evaluations[name] = (new_summary, roll)
-    return ClosedLoopCheck(simple, before, after, evaluations)
+        if name not in evaluations:
+            evaluations[name] = evaluate(simple.tsk, world, source, config)
+        before[name], after[name] = survival_row(summary), survival_row(evaluations[name][0])
+    return ClosedLoopCheck(simple, before, after, dict(evaluations), tried)
 
 
 def trained_worlds(metadata: Mapping[str, Any]) -> list[str]:

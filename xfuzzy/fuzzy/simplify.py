@@ -148,6 +148,7 @@ def simplify(
     min_share: float = 0.0,
     jaccard: float = MERGE_JACCARD,
     refit: bool = True,
+    remove: bool = True,
 ) -> Simplification:
     """Simplify a single rule base on the inputs it visited (B, n), as the rules read them (module doc).
 
@@ -158,6 +159,7 @@ def simplify(
             (0: only those that never are). At least one rule is always kept.
         jaccard: terms of one input at least this similar are merged (above 1: none are).
         refit: refit the consequents (kept only where they fit the original commands better).
+        remove: remove the dead rules (False: keep every rule, merge terms only).
     """
     if tsk.is_swarm:
         raise ValueError("simplify: expected one controller, got a swarm")
@@ -168,7 +170,7 @@ def simplify(
     shares = strongest_rule_shares(tsk, x)
     if not 0.0 <= min_share < 1.0:
         raise ValueError(f"min_share: expected a share in [0, 1), got {min_share}")
-    keep = [i for i in range(tsk.n_rules) if shares[i] > min_share]
+    keep = [i for i in range(tsk.n_rules) if shares[i] > min_share or not remove]
     if not keep:
         keep = [int(np.argmax(shares))]
     kept = _with(tsk, tsk.centres[keep], tsk.widths[keep], tsk.consequents[keep])

@@ -28,6 +28,18 @@ def generations_lines(generations: Mapping[str, Any] | None) -> list[str]:
     return lines
 
 
+def _ladder_lines(tried: Any) -> list[str]:
+    """One line on the simplifications tried before the kept one (``check_simplified``'s ladder)."""
+    if not isinstance(tried, list) or len(tried) < 2:
+        return []
+    steps = "; ".join(
+        f"{md(t.get('step'))}: {'kept survival' if t.get('keeps_survival_in_training_worlds') else 'lost starts'}"
+        for t in tried
+        if isinstance(t, Mapping)
+    )
+    return [f"- **Tried in turn** (boldest first, on the training worlds' starts): {steps}."]
+
+
 def simplification_section(metadata: Mapping[str, Any] | None) -> list[str]:
     """``## Simplified`` for a bundle written by ``xfuzzy simplify`` (or the demo), else nothing."""
     s = (metadata or {}).get("simplification")
@@ -50,6 +62,7 @@ def simplification_section(metadata: Mapping[str, Any] | None) -> list[str]:
         + ".",
         f"- **Consequents**: {'refitted by bounded least squares' if s.get('refitted') else 'kept'}; RMS "
         f"{_num(s.get('rms_after'), '.3f')} rad/s against the full controller's commands on its visited inputs.",
+        *_ladder_lines(s.get("tried")),
         "",
         "| world | survived, full | survived, simplified | followed, full | followed, simplified |",
         "| --- | --- | --- | --- | --- |",
