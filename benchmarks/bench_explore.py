@@ -40,8 +40,9 @@ from sim2d import CameraConfig, load_world
 from xfuzzy.bundle import save_bundle
 from xfuzzy.control.hybrid import HybridController
 from xfuzzy.explain.chain import ChainOcclusion
+from xfuzzy.explain.load import load_controller
 from xfuzzy.explore.server import ExploreServer, running
-from xfuzzy.explore.state import Explorer, load
+from xfuzzy.explore.state import Explorer
 from xfuzzy.fuzzy.tsk import TSK
 from xfuzzy.vision.models import CNNConfig, DistanceCNN
 
@@ -167,7 +168,7 @@ def main() -> None:
     print(f"load average before: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; torch threads {args.threads}")
     with tempfile.TemporaryDirectory() as tmp:
         for name, folder in bundles(Path(tmp), args.scale).items():
-            explorer = Explorer(load(folder), world)
+            explorer = Explorer(load_controller(folder), world)
             with running(explorer) as server:
                 get(server, "/api/state", x=1.0, y=1.0, theta=0.0)  # warm: numba, torch first passes
                 if explorer.is_hybrid:

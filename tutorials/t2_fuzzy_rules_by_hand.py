@@ -25,8 +25,9 @@ from sim2d.plots import trajectory_figure
 from xfuzzy.bundle import save_bundle
 from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.rollout import LidarInput
+from xfuzzy.explain.load import load_controller
 from xfuzzy.explore.server import running
-from xfuzzy.explore.state import Explorer, load
+from xfuzzy.explore.state import Explorer
 from xfuzzy.fuzzy.export import to_fll
 from xfuzzy.fuzzy.labels import rule_table
 from xfuzzy.fuzzy.tsk import TSK
@@ -123,7 +124,7 @@ except ImportError:
 
 # %%
 save_bundle(hand, out / "hand_bundle", force=True)
-with running(Explorer(load(out / "hand_bundle"), world)) as server:  # a free port of 127.0.0.1
+with running(Explorer(load_controller(out / "hand_bundle"), world)) as server:  # a free port of 127.0.0.1
     with urllib.request.urlopen(server.url + "api/state?x=6.3&y=3.76&theta=1.5708", timeout=60) as res:
         state = json.load(res)
 rule, flip = state["dominant"], state["flip_delta"][0]

@@ -1,16 +1,17 @@
 """What the ``xfuzzy`` commands share: the user error, output-folder guards, argument types, and
-loading bundles named on the command line (with the one-line errors the CLI promises)."""
+the bundles named on the command line (loaded by :mod:`xfuzzy.explain.load`, whose errors are one line)."""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from sim2d import World, load_world
+from xfuzzy.explain.load import LoadedController, bundle_kind, controller_tsk, load_controller
 
 MARKER = ".xfuzzy"
 
@@ -158,13 +159,14 @@ def driver(path: str) -> Any:
 
     from xfuzzy.vision.driving import ControllerDriver
 
-    tsk, source, label, camera = load_controller(path)
+    loaded = loaded_controller(path)
     h = hashlib.sha256()
-    folder = bundle_folder(path)
+    folder = loaded.folder
     for f in sorted(p for p in folder.rglob("*") if p.is_file()):
         h.update(str(f.relative_to(folder)).encode())
         h.update(f.read_bytes())
-    return ControllerDriver(tsk, source, f"{label} ({folder})", identity=h.hexdigest(), camera=camera)
+    label = f"{loaded.label} ({folder})"
+    return ControllerDriver(loaded.controller, loaded.source, label, identity=h.hexdigest(), camera=loaded.camera)
 
 
 def share(name: str) -> Callable[[str], float]:
@@ -196,61 +198,13 @@ def dask_client(args: argparse.Namespace) -> Any:
         raise UsageError(f"--scheduler/--workers: {e}") from None
 
 
-def bundle_folder(path: str | Path) -> Path:
-    """A bundle folder, or a training folder that holds one in ``bundle/``."""
-    refuse_pickle(path)
-    p = Path(path)
-    if (p / "model.json").exists():
-        return p
-    if (p / "bundle" / "model.json").exists():
-        return p / "bundle"
-    raise UsageError(f"{p}: not a bundle (no model.json) and no bundle/ inside")
-
-
-def bundle_kind(path: str | Path, kinds: Sequence[str], otherwise: str, flag: str = "") -> tuple[Path, str]:
-    """(folder, kind) of the bundle at ``path``; a UsageError unless its kind is one of ``kinds``."""
-    from xfuzzy.bundle import read_model_json
-
-    folder = bundle_folder(path)
-    kind = str(read_model_json(folder)["kind"])
-    if kind not in kinds:
-        where = f"{flag} {folder}" if flag else str(folder)
-        raise UsageError(f"{where}: a '{kind}' bundle {otherwise} (give a {' or '.join(kinds)} bundle)")
-    return folder, kind
-
-
-def controller_tsk(folder: Path, kind: str) -> Any:
-    """The TSK of a controller bundle of kind "tsk" or "hybrid" (its fnn/ part)."""
-    from xfuzzy.bundle import load_bundle
-
-    if kind == "hybrid":
-        return load_bundle(folder, kind="hybrid").fnn
-    return load_bundle(folder, kind="tsk")
-
-
-def load_controller(path: str | Path, precision: str | None = None) -> tuple[Any, Any, str, Any]:
-    """(controller, input source, label, camera) of a saved controller bundle; a hybrid's CNN runs in
-    its bundle's own arithmetic unless ``precision`` overrides it (the note is printed)."""
-    from sim2d import CameraConfig
-    from xfuzzy.bundle import load_bundle, read_model_json
-    from xfuzzy.control.rollout import LidarInput
-
-    folder, kind = bundle_kind(path, ("tsk", "hybrid"), "is not a controller")
-    if kind == "tsk":
-        tsk = load_bundle(folder, kind="tsk")
-        metadata = read_model_json(folder).get("metadata")
-        inputs = metadata.get("inputs", "lidar") if isinstance(metadata, dict) else "lidar"
-        if inputs != "lidar":
-            raise UsageError(f"{folder}: a TSK trained on '{inputs}' inputs needs its hybrid bundle")
-        return tsk, LidarInput(), "lidar FNN", CameraConfig()
-    from xfuzzy.vision.inference import bundle_precision, estimator_for
-
-    hybrid = load_bundle(folder, kind="hybrid")
-    note = bundle_precision(hybrid.cnn, precision)[1]
-    if note:
-        print(f"note: {note}")
-    source = hybrid.source(estimator_for(hybrid.cnn, precision))
-    return hybrid.fnn, source, f"hybrid FNN ({source.name})", hybrid.camera
+def loaded_controller(path: str | Path, precision: str | None = None) -> LoadedController:
+    """The controller bundle at ``path`` (:func:`xfuzzy.explain.load.load_controller`); where its CNN does
+    not run in the bundle's own arithmetic (``--precision``, or no native bf16) the note is printed."""
+    loaded = load_controller(path, precision=precision)
+    if loaded.precision_note:
+        print(f"note: {loaded.precision_note}")
+    return loaded
 
 
 def load_init(path: str | Path) -> Any:
@@ -294,18 +248,3 @@ def input_source(args: argparse.Namespace) -> tuple[Any, Any, Any]:
         return HybridController(cnn=cnn, fnn=tsk, camera=camera, selection=SELECTION_RULE)
 
     return source, package, camera
-
-
-PICKLE_SUFFIXES = {".pt", ".pth", ".pkl", ".pickle", ".ckpt", ".bin", ".joblib"}
-
-
-def refuse_pickle(path: str | Path) -> None:
-    """Refuse a pickle (or torch.save zip) handed where a bundle or data folder is expected; it is never opened
-    as anything but bytes."""
-    p = Path(path)
-    if not p.is_file():
-        return
-    with p.open("rb") as f:
-        head = f.read(4)
-    if p.suffix.lower() in PICKLE_SUFFIXES or head[:1] == b"\x80" or head == b"PK\x03\x04":
-        raise UsageError(f"{p}: pickle files are never loaded (they can run code); give a bundle folder")

@@ -11,20 +11,17 @@ from typing import Any
 from xfuzzy.cli_support import (
     UsageError,
     bars,
-    bundle_folder,
-    bundle_kind,
-    controller_tsk,
     dask_client,
     driver,
     guard_out,
     input_source,
     load_cnn,
-    load_controller,
     load_init,
+    loaded_controller,
     prepare_out,
-    refuse_pickle,
     world_arg,
 )
+from xfuzzy.explain.load import bundle_folder, bundle_kind, controller_tsk, refuse_pickle
 
 
 def cmd_train_fnn(args: argparse.Namespace) -> int:
@@ -100,14 +97,14 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from sim2d import SimConfig
     from xfuzzy.control.evaluate import HELD_OUT_SEED_OFFSET, EvalConfig, evaluate, write_evaluation
     from xfuzzy.control.rollout import RolloutConfig
 
     world = world_arg(args.world)
-    controller, source, label, camera = load_controller(args.bundle, args.precision)
+    loaded = loaded_controller(args.bundle, args.precision)
+    controller, source, label = loaded.controller, loaded.source, loaded.label
     out = prepare_out(args.out, args.force)
-    rollout = RolloutConfig(sim=SimConfig(camera=camera))  # a hybrid's images come from its own camera
+    rollout = RolloutConfig(sim=loaded.sim)  # a hybrid's images come from its own camera
     config = EvalConfig(
         max_steps=args.steps,
         n_starts=args.starts,
@@ -407,7 +404,6 @@ def cmd_explore(args: argparse.Namespace) -> int:
 
 
 def cmd_simplify(args: argparse.Namespace) -> int:
-    from sim2d import SimConfig
     from xfuzzy.bundle import load_bundle, read_model_json
     from xfuzzy.control.evaluate import HELD_OUT_SEED_OFFSET, EvalConfig, evaluate
     from xfuzzy.control.rollout import RolloutConfig
@@ -417,7 +413,8 @@ def cmd_simplify(args: argparse.Namespace) -> int:
     from xfuzzy.presets import UNSEEN
 
     folder, kind = bundle_kind(args.bundle, ("tsk", "hybrid"), "has no fuzzy rules to simplify")
-    tsk, source, label, camera = load_controller(folder)
+    loaded = loaded_controller(folder)
+    tsk, source, label = loaded.controller, loaded.source, loaded.label
     meta_json = read_model_json(folder / "fnn" if kind == "hybrid" else folder)
     found = meta_json.get("metadata")
     metadata: dict[str, Any] = found if isinstance(found, dict) else {}
@@ -431,7 +428,7 @@ def cmd_simplify(args: argparse.Namespace) -> int:
         max_steps=args.steps,
         held_out=args.held_out,
         held_out_seed=args.seed + HELD_OUT_SEED_OFFSET,
-        rollout=RolloutConfig(sim=SimConfig(camera=camera)),
+        rollout=RolloutConfig(sim=loaded.sim),
     )
     full = {}
     for name, world in worlds.items():

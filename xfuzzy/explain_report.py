@@ -23,12 +23,10 @@ import numpy as np
 import torch
 
 from reports.vision import chain_figures, cnn_section, saliency_sections, truth_section
-from sim2d import Camera, CameraConfig, SimConfig, World, load_world
+from sim2d import Camera, SimConfig, World, load_world
 from xfuzzy.bundle import load_bundle, read_model_json
 from xfuzzy.control.evaluate import EvalConfig, evaluate
-from xfuzzy.control.hybrid import HybridController
-from xfuzzy.control.rollout import InputSource, LidarInput, RolloutConfig
-from xfuzzy.control.simplify import trained_worlds
+from xfuzzy.control.rollout import RolloutConfig
 from xfuzzy.explain.attribution import (
     DEFAULT_METHODS,
     METHODS,
@@ -39,6 +37,7 @@ from xfuzzy.explain.attribution import (
 )
 from xfuzzy.explain.chain import ChainGradient, ChainOcclusion
 from xfuzzy.explain.faithfulness import evaluate_faithfulness
+from xfuzzy.explain.load import LoadedController, controller_tsk, load_controller
 from xfuzzy.explain.saliency import CNNOcclusion, CNNSmoothGrad, sky_rows_from_camera
 from xfuzzy.explain.timeline import chain_saliency
 from xfuzzy.explain.trust import TRUTH_FRAMES, truth_data
@@ -52,13 +51,7 @@ from xfuzzy.vision.models import DistanceCNN
 class ExplainTarget:
     """What a bundle or a run folder holds for the report: the controller and the run's own data."""
 
-    bundle: Path
-    kind: str  # "tsk" or "hybrid"
-    controller: TSK
-    camera: CameraConfig
-    source: InputSource
-    label: str
-    hybrid: HybridController | None = None
+    loaded: LoadedController  # the controller, as every command loads it
     nets: dict[str, DistanceCNN] = field(default_factory=dict)  # CNNs to explain, by kind
     cnn_folders: dict[str, Path] = field(default_factory=dict)  # their bundles (with metrics.json)
     history: dict[str, list[float]] = field(default_factory=dict)
@@ -87,18 +80,9 @@ def _explained_of_pair(full: Path) -> tuple[Path, dict[str, Any] | None]:
     if record is None:
         return full, None
     explained, other = (simplified, full) if record.get("drives_as_well") else (full, simplified)
-    other_kind = read_model_json(other)["kind"]
-    other_tsk = load_bundle(other, kind="hybrid").fnn if other_kind == "hybrid" else load_bundle(other, kind="tsk")
+    other_tsk = controller_tsk(other, read_model_json(other)["kind"])
     names = ("simplified", "full") if explained == simplified else ("full", "simplified")
     return explained, {"tsk": other_tsk, "record": record, "explained": names[0], "other": names[1]}
-
-
-def _trained_in(metadata: dict[str, Any]) -> str:
-    """The (first) world a bundle was trained in, by its metadata."""
-    worlds = metadata.get("trained_in_worlds")
-    if isinstance(worlds, list) and worlds and isinstance(worlds[0], str):
-        return worlds[0]
-    return str(metadata.get("trained_in", "train"))
 
 
 def _read_run(run: RunLayout, target: ExplainTarget) -> None:
@@ -118,18 +102,14 @@ def _read_run(run: RunLayout, target: ExplainTarget) -> None:
 
 
 def _controller(bundle: Path) -> ExplainTarget:
-    kind = read_model_json(bundle)["kind"]
-    if kind == "hybrid":
-        hybrid: HybridController = load_bundle(bundle, kind="hybrid")
-        source: InputSource = hybrid.source()
-        name = "multitask" if hybrid.cnn.cfg.multitask else "regression"
-        target = ExplainTarget(bundle, kind, hybrid.fnn, hybrid.camera, source, f"hybrid FNN ({source.name})", hybrid)
-        target.nets[name] = hybrid.cnn
-        target.cnn_folders[name] = bundle / "cnn"
-        return target
-    if kind == "tsk":
-        return ExplainTarget(bundle, kind, load_bundle(bundle, kind="tsk"), CameraConfig(), LidarInput(), "lidar FNN")
-    raise ValueError(f"{bundle}: a '{kind}' bundle is not a controller")
+    """The controller of a bundle (:func:`xfuzzy.explain.load.load_controller`) and a hybrid's CNN."""
+    loaded = load_controller(bundle)
+    target = ExplainTarget(loaded)
+    if loaded.hybrid is not None:
+        name = "multitask" if loaded.hybrid.cnn.cfg.multitask else "regression"
+        target.nets[name] = loaded.hybrid.cnn
+        target.cnn_folders[name] = loaded.folder / "cnn"
+    return target
 
 
 def load_target(target: str | Path) -> ExplainTarget:
@@ -146,20 +126,20 @@ def load_target(target: str | Path) -> ExplainTarget:
         bundle = target if (target / "model.json").exists() else target / "bundle"
         if not (bundle / "model.json").exists():
             raise ValueError(f"{target}: neither a run folder (config.json) nor a bundle (model.json)")
-    loaded = _controller(bundle)
+    explained = _controller(bundle)
     if run.is_run():
-        loaded.simplified = simplified
+        explained.simplified = simplified
         stage = bundle.parent.name
         base = "lidar FNN" if stage == "baseline" else f"hybrid FNN ({stage.removeprefix('hybrid_')})"
-        loaded.eval_label = base + (", simplified" if bundle.name == "simplified" else "")
-        own, loaded.cnn_folders = loaded.cnn_folders, {}
-        _read_run(run, loaded)
+        explained.eval_label = base + (", simplified" if bundle.name == "simplified" else "")
+        own, explained.cnn_folders = explained.cnn_folders, {}
+        _read_run(run, explained)
         for name, folder in own.items():  # the run's CNN bundle (with its metrics) wins over the hybrid's copy
-            loaded.cnn_folders.setdefault(name, folder)
-    for name, folder in loaded.cnn_folders.items():
-        if name not in loaded.nets:
-            loaded.nets[name] = load_bundle(folder, kind="cnn")
-    return loaded
+            explained.cnn_folders.setdefault(name, folder)
+    for name, folder in explained.cnn_folders.items():
+        if name not in explained.nets:
+            explained.nets[name] = load_bundle(folder, kind="cnn")
+    return explained
 
 
 def cnn_metrics(cnn_folders: dict[str, Path]) -> dict[str, tuple[dict[str, Any], Path | None]]:
@@ -295,8 +275,8 @@ def _cnn_sections(
         poses = res.poses[at, 0]
         truth = truth_data(loaded.nets, camera.render(poses), poses, camera.world, camera.cfg, sky, methods, seed=seed)
         saliency["truth"] = truth_section(truth, int(sky.sum()), assets, tmp)
-    if loaded.hybrid is not None:
-        chain = chain_data(loaded.hybrid.cnn, loaded.controller, images, sky, stride)
+    if loaded.loaded.hybrid is not None:
+        chain = chain_data(loaded.loaded.hybrid.cnn, loaded.loaded.controller, images, sky, stride)
         saliency["figures"] += chain_figures(
             images, chain["occlusion"], chain["gradient"], chain["flows"], LEFT_SECTORS, int(sky.sum()), assets, tmp
         )
@@ -341,20 +321,20 @@ def explain(
         raise ValueError(f"truth_frames: expected 0 or more frames, got {truth_frames}")
     with torch.random.fork_rng(devices=[]), tempfile.TemporaryDirectory() as tmpdir:
         torch.manual_seed(seed)
-        loaded = load_target(target)
-        loaded.history.update(extra_history or {})
-        loaded.budgets.update(extra_budgets or {})
-        metadata = json.loads((loaded.bundle / "model.json").read_text()).get("metadata", {})
-        w: World = load_world(world) if world else load_world(_trained_in(metadata))
-        camera = Camera(w, loaded.camera)
-        sim = SimConfig(camera=loaded.camera)  # a hybrid renders its own camera's frames
+        explained = load_target(target)
+        explained.history.update(extra_history or {})
+        explained.budgets.update(extra_budgets or {})
+        loaded = explained.loaded
+        w: World = load_world(world or loaded.trained_world)
+        sim = loaded.sim  # a hybrid renders its own camera's frames
+        camera = Camera(w, sim.camera)
         run_metrics, res = evaluate(loaded.controller, w, loaded.source, EvalConfig(rollout=RolloutConfig(sim=sim)))
         assert res.poses is not None
-        decisions, where = _decisions(loaded, w, res, trained_worlds(metadata), sim)
+        decisions, where = _decisions(loaded, w, res, list(loaded.trained_worlds), sim)
         saliency, faith, assets = _cnn_sections(
-            loaded, res, camera, n_images, stride, seed, Path(tmpdir), chosen, truth_frames
+            explained, res, camera, n_images, stride, seed, Path(tmpdir), chosen, truth_frames
         )
-        cnn = cnn_section(cnn_metrics(loaded.cnn_folders), LEFT_SECTORS, assets)
+        cnn = cnn_section(cnn_metrics(explained.cnn_folders), LEFT_SECTORS, assets)
         hybrid = loaded.hybrid
         inp = ReportInputs(
             title="xfuzzy explanation report",
@@ -363,10 +343,10 @@ def explain(
             world=w,
             sim=sim,
             label=loaded.label,
-            history=loaded.history,
-            history_budgets=loaded.budgets,
-            evaluations=loaded.evaluations,
-            evaluation_figures=list(comparison_figures or []) or loaded.comparison_figures,
+            history=explained.history,
+            history_budgets=explained.budgets,
+            evaluations=explained.evaluations,
+            evaluation_figures=list(comparison_figures or []) or explained.comparison_figures,
             cnn_section=cnn,
             saliency_section=saliency,
             faithfulness_section=faith,
@@ -376,11 +356,11 @@ def explain(
             run=(run_metrics, res),
             decisions=decisions,
             decisions_where=where,
-            eval_label=loaded.eval_label,
-            generations=_generations(loaded.bundle),
+            eval_label=explained.eval_label,
+            generations=_generations(loaded.folder),
             simplified=None
-            if loaded.simplified is None
-            else {**loaded.simplified, "rules": rules_data(loaded.simplified["tsk"])},
+            if explained.simplified is None
+            else {**explained.simplified, "rules": rules_data(explained.simplified["tsk"])},
         )
         return build_report(inp, out)
 
@@ -394,7 +374,7 @@ def _generations(bundle: Path) -> dict[str, Any] | None:
     return record if isinstance(record, dict) else None
 
 
-def _decisions(loaded: ExplainTarget, world: World, res: Any, trained: list[str], sim: SimConfig) -> tuple[Any, str]:
+def _decisions(loaded: LoadedController, world: World, res: Any, trained: list[str], sim: SimConfig) -> tuple[Any, str]:
     """The decisions whose owners the report names: every step from the world file's starts in each
     training world (the explained world's run reused), else in the explained world alone."""
     names = trained if world.name in trained else [world.name]

@@ -18,8 +18,9 @@ import torch
 from sim2d import Camera, CameraConfig, load_world
 from xfuzzy.bundle import save_bundle
 from xfuzzy.control.hybrid import HybridController
+from xfuzzy.explain.load import load_controller
 from xfuzzy.explore.server import ExploreServer, running
-from xfuzzy.explore.state import Explorer, load
+from xfuzzy.explore.state import Explorer
 from xfuzzy.fuzzy.tsk import TSK
 from xfuzzy.vision.models import CNNConfig, DistanceCNN
 
@@ -63,7 +64,7 @@ def bundles(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def explorers(bundles: Path) -> dict[str, Explorer]:
     world = load_world("train")
-    return {kind: Explorer(load(bundles / kind), world) for kind in ("tsk", "hybrid")}
+    return {kind: Explorer(load_controller(bundles / kind), world) for kind in ("tsk", "hybrid")}
 
 
 @pytest.fixture(scope="module")

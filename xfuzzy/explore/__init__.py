@@ -45,11 +45,12 @@ def serve(bundle: str | Path, world: str | Path | None = None, port: int = 0, *,
     import torch
 
     from sim2d import load_world
+    from xfuzzy.explain.load import load_controller
     from xfuzzy.explore.server import ExploreServer
-    from xfuzzy.explore.state import Explorer, load, trained_world
+    from xfuzzy.explore.state import Explorer
 
-    loaded = load(bundle)
-    w = load_world(world if world is not None else trained_world(bundle))
+    loaded = load_controller(bundle)
+    w = load_world(world if world is not None else loaded.trained_world)
     torch.set_num_threads(threads)
     explorer = Explorer(loaded, w)
     server = ExploreServer(explorer, port)  # binds now: a taken port fails before the warm-up

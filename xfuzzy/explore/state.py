@@ -1,7 +1,8 @@
 """What the explorer computes for a pose: everything the page shows, as JSON-ready data.
 
 :class:`Explorer` holds the one controller and the one world the app was started with (nothing a
-request says can change them). For a pose it gives what the robot senses there and why it steers as
+request says can change them): the controller as :func:`xfuzzy.explain.load.load_controller` loads it
+for every command. For a pose it gives what the robot senses there and why it steers as
 it does (:meth:`Explorer.state`), the chain occlusion map of the steering for a hybrid
 (:meth:`Explorer.occlusion`), and the trajectory the controller drives from there
 (:meth:`Explorer.play`). Every number comes from the library's own functions, the ones the rollouts,
@@ -29,7 +30,6 @@ import dataclasses
 import math
 import threading
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -38,7 +38,8 @@ from sim2d import Camera, SimConfig, World
 from sim2d.sensors import Sensors, check_failure
 from sim2d.world import Pose
 from xfuzzy.explain.jsonable import jsonable
-from xfuzzy.fuzzy.tsk import TSK, input_universe
+from xfuzzy.explain.load import LoadedController
+from xfuzzy.fuzzy.tsk import input_universe
 
 #: Longest trajectory one play request may ask for, control steps.
 MAX_PLAY_STEPS = 2000
@@ -52,53 +53,13 @@ FLIP_TOLERANCE = 1e-6
 CURVE_POINTS = 121
 
 
-@dataclasses.dataclass
-class Loaded:
-    """A controller bundle, loaded the way ``xfuzzy evaluate`` loads it."""
-
-    kind: str  # "tsk" or "hybrid"
-    controller: TSK
-    label: str
-    camera: Any  # sim2d.CameraConfig
-    hybrid: Any = None  # xfuzzy.control.hybrid.HybridController for a hybrid bundle
-    estimator: Any = None  # images (N, H, W, 3) uint8 -> eq. 9 distances (N, 4)
-
-
-def load(bundle: str | Path) -> Loaded:
-    """Load a tsk or hybrid bundle (or a training folder with bundle/) as ``xfuzzy evaluate`` does."""
-    from xfuzzy.bundle import load_bundle
-    from xfuzzy.cli_support import bundle_kind, estimator, load_controller
-
-    folder, kind = bundle_kind(bundle, ("tsk", "hybrid"), "is not a controller")
-    if kind == "tsk":
-        tsk, _, label, camera = load_controller(folder)
-        return Loaded(kind, tsk, label, camera)
-    hybrid = load_bundle(folder, kind="hybrid")
-    est = estimator(hybrid.cnn)
-    return Loaded(kind, hybrid.fnn, f"hybrid FNN ({hybrid.source(est).name})", hybrid.camera, hybrid, est)
-
-
-def trained_world(bundle: str | Path) -> str:
-    """The (first) world a bundle was trained in, by its model.json metadata ("train" if it says none)."""
-    from xfuzzy.bundle import read_model_json
-    from xfuzzy.cli_support import bundle_folder
-
-    metadata = read_model_json(bundle_folder(bundle)).get("metadata")
-    metadata = metadata if isinstance(metadata, dict) else {}
-    worlds = metadata.get("trained_in_worlds")
-    if isinstance(worlds, list) and worlds and isinstance(worlds[0], str):
-        return worlds[0]
-    trained = metadata.get("trained_in")
-    return trained if isinstance(trained, str) else "train"
-
-
 class Explorer:
     """One controller in one world: the data behind every panel of the page, for any valid pose."""
 
-    def __init__(self, loaded: Loaded, world: World, sim: SimConfig | None = None) -> None:
+    def __init__(self, loaded: LoadedController, world: World, sim: SimConfig | None = None) -> None:
         self.loaded = loaded
         self.world = world
-        self.sim = sim or SimConfig(camera=loaded.camera)
+        self.sim = sim or loaded.sim
         self.sensors = Sensors(world.segments, self.sim.lidar, self.sim.aux)
         self.camera = Camera(world, self.sim.camera) if loaded.hybrid is not None else None
         self._play = threading.Lock()  # one rollout at a time: the two cores serve the drags meanwhile
@@ -232,14 +193,16 @@ class Explorer:
         """(eq. 9 inputs (1, 4), the CNN panel, the frame) at a pose, for a hybrid."""
         from xfuzzy.explain.chain import chain_trace
 
+        hybrid = self.loaded.hybrid
+        assert hybrid is not None
         frame = self.frame(p)
         inputs = np.asarray(self.loaded.estimator(frame), dtype=np.float64)  # what the rollout's source gives
-        trace = chain_trace(self.loaded.hybrid.cnn, self.loaded.controller, frame)
+        trace = chain_trace(hybrid.cnn, self.loaded.controller, frame)
         cnn = {
             "distances": inputs[0],
             "regression": trace.regression[0],
             "probability": trace.in_range_probability[0],
-            "in_range": inputs[0] != self.loaded.hybrid.cnn.cfg.sentinel,
+            "in_range": inputs[0] != hybrid.cnn.cfg.sentinel,
         }
         h, w = frame.shape[1:3]
         picture = {"width": w, "height": h, "rgb": base64.b64encode(frame[0].tobytes()).decode("ascii")}
@@ -268,11 +231,7 @@ class Explorer:
 
     def source(self) -> Any:
         """A fresh input source, as ``xfuzzy evaluate`` builds it (its frame buffer is not shared)."""
-        from xfuzzy.control.rollout import LidarInput
-
-        if self.loaded.hybrid is None:
-            return LidarInput()
-        return self.loaded.hybrid.source(self.loaded.estimator)
+        return self.loaded.fresh_source()
 
     def play(self, pose: np.ndarray, steps: int) -> dict[str, Any]:
         """The controller driven from a pose for up to ``steps`` steps: :func:`xfuzzy.control.evaluate.evaluate`
