@@ -33,8 +33,9 @@ KINDS = ("tsk", "cnn", "hybrid")
 EXPLAIN = ["--images", "1", "--timeline-steps", "5"]
 SWEEP = ["--seeds", "0", "--particles", "2", "--generations", "1", "--steps", "5", "--eval-steps", "5"]
 TRAIN = ["--particles", "2", "--generations", "1", "--steps", "5", "--verify-steps", "5", "--starts", "1"]
-#: Verbs that read no bundle (they make data sets, CNN bundles or a whole run from scratch).
-NO_BUNDLE_VERBS = {"demo"}
+#: Verbs that read no bundle (they make data sets, CNN bundles or a whole run from scratch, or a world file:
+#: tests/sim2d/test_generate.py runs ``xfuzzy world`` in a fresh process).
+NO_BUNDLE_VERBS = {"demo", "world"}
 #: Verbs that serve until stopped: tests/explore/test_cli.py runs them on every kind of bundle in a fresh process.
 SERVING_VERBS = {"explore"}
 #: A tiny collection (60 frames: enough episodes for the three splits).

@@ -28,6 +28,7 @@ from xfuzzy.cli_support import (
     supersample,
     vertical_zoom,
 )
+from xfuzzy.cli_world import world_parser
 from xfuzzy.commands import (
     cmd_collect,
     cmd_demo,
@@ -65,6 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     _export_parser(sub)
     _simplify_parser(sub)
     _explore_parser(sub)
+    world_parser(sub)
     return ap
 
 
