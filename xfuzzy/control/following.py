@@ -46,16 +46,21 @@ def following_share(s1: np.ndarray, band: tuple[float, float] = FOLLOWING_BAND) 
     return float(np.mean((s >= lo) & (s <= hi)))
 
 
-def perimeter_points(world: World, spacing: float = CONTOUR_SPACING) -> np.ndarray:
-    """Points every ``spacing`` m along every obstacle's polygon, (M, 2) (each edge's own samples,
-    the first at its start vertex)."""
+def polygon_points(polygon: np.ndarray, spacing: float = CONTOUR_SPACING) -> np.ndarray:
+    """Points every ``spacing`` m along a closed polygon's edges (V, 2) -> (M, 2) (each edge's own
+    samples, the first at its start vertex)."""
+    poly = np.asarray(polygon, dtype=np.float64)
     pts = []
-    for ob in world.obstacles:
-        poly = np.asarray(ob.polygon, dtype=np.float64)
-        for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
-            n = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing)))
-            t = np.arange(n)[:, None] / n
-            pts.append(a + t * (b - a))
+    for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing)))
+        t = np.arange(n)[:, None] / n
+        pts.append(a + t * (b - a))
+    return np.concatenate(pts) if pts else np.zeros((0, 2))
+
+
+def perimeter_points(world: World, spacing: float = CONTOUR_SPACING) -> np.ndarray:
+    """Points every ``spacing`` m along every obstacle's polygon, (M, 2) (:func:`polygon_points`)."""
+    pts = [polygon_points(np.asarray(ob.polygon), spacing) for ob in world.obstacles]
     return np.concatenate(pts) if pts else np.zeros((0, 2))
 
 
