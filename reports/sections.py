@@ -1,7 +1,7 @@
 """The controller's sections of the report, from explanation data: numbers, prose, captions, figures.
 
 Each function takes plain data (dicts of numbers, strings, lists and numpy arrays, as
-``xfuzzy.report`` produces them; the world and its settings as the ``sim2d`` objects) and returns the
+``xfuzzy.explain.report_data`` produces them; the world and its settings as the ``sim2d`` objects) and returns the
 dict the template reads for one section; figures are written to ``tmp`` and registered in
 ``assets`` (file name in the report -> path or bytes). Nothing here computes an explanation.
 """
@@ -111,7 +111,7 @@ def simplified_block(simplified: Mapping[str, Any]) -> dict[str, Any]:
     """The other rule base of a simplified pair (the full one where the page explains the simplified one,
     else the simplified one): its table and the closed-loop result of both.
 
-    ``simplified``: ``rules`` (the other rule base's :func:`xfuzzy.report.rules_data`), ``record``
+    ``simplified``: ``rules`` (the other rule base's :func:`xfuzzy.explain.report_data.rules_data`), ``record``
     (:meth:`xfuzzy.control.simplify.ClosedLoopCheck.to_dict`), ``explained`` and ``other`` ("full" or
     "simplified").
     """
@@ -343,7 +343,7 @@ def timeline_section(
 
 
 # ----------------------------------------------------------------------------------------------
-# The world, its figures and the summary
+# The world and its figures
 # ----------------------------------------------------------------------------------------------
 
 
@@ -419,51 +419,3 @@ def world_section(world: Any, sim: Any, figures: list[dict[str, str]], episode_s
         ],
         "figures": figures,
     }
-
-
-def verdict_lines(label: str, evaluations: Sequence[Mapping[str, Any]]) -> list[str]:
-    """Per world, whether the controller evaluated as ``label`` survived and followed the wall, or failed:
-    failing worlds first, then those it survived without following, then those it followed in."""
-    rows = [e for e in evaluations if e.get("label") == label]
-    verdicts = []
-    for e in rows:
-        starts, survived, followed = int(e["starts"]), int(e["survived"]), int(e.get("followed", 0))
-        if survived < starts:
-            rank, text = 0, f"failed {starts - survived} of {starts} starts"
-        elif followed < starts:
-            rank, text = 1, f"survived all {starts} starts, followed the wall on {followed}"
-        else:
-            rank, text = 2, f"survived and followed the wall from all {starts} starts"
-        verdicts.append((rank, f"'{e['world']}': {text}"))
-    if not verdicts:
-        return []
-    verdicts.sort(key=lambda v: v[0])
-    return [f"{label}, world by world (failing worlds first): " + "; ".join(t for _, t in verdicts) + "."]
-
-
-def generations_line(generations: Mapping[str, Any] | None) -> tuple[list[str], list[str]]:
-    """(summary lines, warnings) of the explained controller's training length and verification."""
-    if not generations:
-        return [], []
-    line = (
-        f"Its rules trained for {generations['used']} generations ({generations['planned']} planned, cap "
-        f"{generations['cap']}); the chosen candidate: {generations['status']}."
-    )
-    warn = (
-        [f"Training reached its cap of {generations['cap']} generations without a verified candidate: the "
-         "controller explained did not pass every check of the verification."]
-        if generations.get("cap_hit_unverified")
-        else []
-    )  # fmt: skip
-    return [line], warn
-
-
-def summary_lines(label: str, world_name: str, summary: Mapping[str, Any], extra: Sequence[str]) -> list[str]:
-    """The report's opening lines: how the explained controller did in the explained world."""
-    mean = summary["mean"]
-    return [
-        f"{label} in '{world_name}': survived {summary['survived']} of {summary['starts']} starts, "
-        f"{mean['distance_along_wall']:.1f} m along the wall on average, wall distance "
-        f"{mean['wall_distance_mean']:.2f} m.",
-        *extra,
-    ]

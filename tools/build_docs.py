@@ -36,12 +36,12 @@ SITE = ROOT / "runs" / "docs" / "site"
 #: API pages: (page, packages whose modules it documents, or single modules).
 API = {
     "sim2d": ["sim2d"],
-    "xfuzzy": ["xfuzzy.bundle", "xfuzzy.modelcard", "xfuzzy.cli", "xfuzzy.pipeline", "xfuzzy.report", "xfuzzy.explore"],
+    "xfuzzy": ["xfuzzy.bundle", "xfuzzy.modelcard", "xfuzzy.cli", "xfuzzy.pipeline", "xfuzzy.explore"],
     "xfuzzy.fuzzy": ["xfuzzy.fuzzy"],
     "xfuzzy.optim": ["xfuzzy.optim"],
     "xfuzzy.vision": ["xfuzzy.vision"],
     "xfuzzy.control": ["xfuzzy.control"],
-    "xfuzzy.explain": ["xfuzzy.explain", "xfuzzy.explain_report"],
+    "xfuzzy.explain": ["xfuzzy.explain"],
     "reports": ["reports"],
 }
 

@@ -238,7 +238,7 @@ def cmd_train_cnn(args: argparse.Namespace) -> int:
 
 def cmd_explain(args: argparse.Namespace) -> int:
     from xfuzzy.explain.attribution import parse_methods
-    from xfuzzy.explain_report import explain
+    from xfuzzy.explain.run import explain
     from xfuzzy.runlayout import RunLayout
     from xfuzzy.vision.inference import configure_allocator
 

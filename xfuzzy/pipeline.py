@@ -107,7 +107,7 @@ def run_demo(
     curves, budgets = _generalisation(run, controllers)
 
     done = run.stage("explain")
-    from xfuzzy.explain_report import explain as explain_run
+    from xfuzzy.explain.run import explain as explain_run
 
     report = explain_run(
         out,

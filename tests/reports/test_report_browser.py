@@ -7,8 +7,9 @@ import pytest
 from sim2d import World
 from sim2d.world import WORLDS_DIR
 from xfuzzy.control.rollout import LidarInput
+from xfuzzy.explain.report_data import ReportInputs
+from xfuzzy.explain.run import build_report
 from xfuzzy.fuzzy.tsk import TSK
-from xfuzzy.report import ReportInputs, build_report
 
 
 def _hand_controller() -> TSK:

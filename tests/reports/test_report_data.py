@@ -8,9 +8,10 @@ import numpy as np
 from sim2d import load_world
 from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.rollout import LidarInput
+from xfuzzy.explain.report_data import TIMELINE_FLIP_RESOLUTION, LongestRun, ReportInputs
+from xfuzzy.explain.run import build_report
 from xfuzzy.explain.timeline import rule_timeline
 from xfuzzy.fuzzy.tsk import TSK
-from xfuzzy.report import TIMELINE_FLIP_RESOLUTION, LongestRun, ReportInputs, build_report
 
 
 def test_report_timeline_is_the_rule_timeline(tmp_path):

@@ -23,8 +23,11 @@ excluded (NaN).
 - ``occlusion`` and ``smoothgrad``: the paper's, :class:`CNNOcclusion` (4 x 4 black patch, all
   outputs of both heads in one pass) and :class:`CNNSmoothGrad` (10 samples).
 
-:func:`explain_methods` is what ``xfuzzy explain --methods`` calls; :func:`parse_methods` checks the
-flag's value. It runs every method on a channels-last copy of the network and of the images
+:data:`METHODS` is the one registry of methods: :func:`explainer_for` turns a name into its explainer
+and :func:`method_maps` runs it, for :func:`explain_methods` (every method and head at once) and for
+the report (:func:`xfuzzy.explain.report_data.saliency_data`, which keeps each explainer for the
+faithfulness checks); :func:`parse_methods` checks the value of ``xfuzzy explain --methods``.
+:func:`explain_methods` runs every method on a channels-last copy of the network and of the images
 (:func:`channels_last_copy`): oneDNN's CPU convolutions run 2-3 times faster on that layout (forward
 and backward), and the numbers are the same to float rounding.
 
@@ -188,35 +191,18 @@ class CNNAttribution(CNNExplainer):
             n_outputs = forward(x[:1]).shape[1]
         chosen = _targets(targets, n_outputs)
         params: dict[str, Any] = {"targets": tuple(chosen)}
-        compute: Callable[[int], torch.Tensor]
         if method == "saliency":
-            sal = Saliency(forward)
-
-            def compute(k: int) -> torch.Tensor:
-                return reduce_channels(sal.attribute(x, target=k, abs=True), "max")
-
+            compute = _saliency(forward, x)
             params["channels"] = "max"
         elif method == "ig":
-            ig = IntegratedGradients(forward)
-            batch = max(internal_batch_size or IG_BATCH, len(x))
-
-            def compute(k: int) -> torch.Tensor:
-                a = ig.attribute(x, baselines=0.0, target=k, n_steps=ig_steps, internal_batch_size=batch)
-                return a.sum(dim=1)
-
+            compute = _integrated_gradients(forward, x, ig_steps, max(internal_batch_size or IG_BATCH, len(x)))
             params.update(n_steps=ig_steps, baseline="black", channels="sum")
         elif method == "gradientshap":
             compute = _gradientshap(forward, x, seed, shap_samples, shap_baselines)
             params.update(n_samples=shap_samples, baselines=shap_baselines, stdevs=SHAP_STDEV, seed=seed)
             params["channels"] = "sum"
         else:
-            cam = LayerGradCam(smoothgrad_forward(self.model, head, in_range=True), last_conv_layer(self.model))
-            size = (x.shape[2], x.shape[3])
-
-            def compute(k: int) -> torch.Tensor:
-                a = cam.attribute(x, target=k, relu_attributions=True)  # (N, 1, h, w)
-                return LayerAttribution.interpolate(a, size, interpolate_mode="bilinear")[:, 0]
-
+            compute = _gradcam(self.model, head, x)
             params.update(layer="ReLU after the last conv", upsample="bilinear")
         raw = torch.stack([compute(k).detach() for k in chosen], dim=1)  # (N, K, H, W)
         names = tuple(default_input_names(n_outputs)[k] for k in chosen)
@@ -232,6 +218,40 @@ class CNNAttribution(CNNExplainer):
             params=params,
             quantity=QUANTITIES[(method, head)],
         )
+
+
+def _saliency(forward: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor) -> Callable[[int], torch.Tensor]:
+    """|gradient| of one target, channels by maximum."""
+    sal = Saliency(forward)
+
+    def compute(k: int) -> torch.Tensor:
+        return reduce_channels(sal.attribute(x, target=k, abs=True), "max")
+
+    return compute
+
+
+def _integrated_gradients(
+    forward: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, steps: int, batch: int
+) -> Callable[[int], torch.Tensor]:
+    """Integrated Gradients of one target from the black image (channels summed), ``batch`` points per pass."""
+    ig = IntegratedGradients(forward)
+
+    def compute(k: int) -> torch.Tensor:
+        return ig.attribute(x, baselines=0.0, target=k, n_steps=steps, internal_batch_size=batch).sum(dim=1)
+
+    return compute
+
+
+def _gradcam(model: DistanceCNN, head: str, x: torch.Tensor) -> Callable[[int], torch.Tensor]:
+    """Grad-CAM of one target's in-range probability (or distance) on the last conv, upsampled to the image."""
+    cam = LayerGradCam(smoothgrad_forward(model, head, in_range=True), last_conv_layer(model))
+    size = (x.shape[2], x.shape[3])
+
+    def compute(k: int) -> torch.Tensor:
+        a = cam.attribute(x, target=k, relu_attributions=True)  # (N, 1, h, w)
+        return LayerAttribution.interpolate(a, size, interpolate_mode="bilinear")[:, 0]
+
+    return compute
 
 
 def _gradientshap(
@@ -294,7 +314,9 @@ def explain_methods(
 ) -> dict[str, dict[str, SaliencyMaps]]:
     """Maps of every chosen method and head: ``{method: {head: SaliencyMaps}}`` (what ``--methods`` runs).
 
-    Arguments:
+    The occlusion maps of the regression head carry a fifth ``mean`` map (see :class:`CNNOcclusion`).
+
+    Args:
         model: the CNN (left as it is).
         images: uint8 frames (N, H, W, 3) or float (N, 3, H, W) in [0, 1].
         methods: names of :data:`METHODS` (a comma-separated string or a list); default the paper's two.
@@ -306,7 +328,8 @@ def explain_methods(
             maps to float rounding, 2-3 times faster on a CPU); False runs on ``model`` as it is.
         ig_batch: images per pass of Integrated Gradients (default :data:`IG_BATCH`).
 
-    The occlusion maps of the regression head carry a fifth ``mean`` map (see :class:`CNNOcclusion`).
+    Returns:
+        method -> head -> :class:`SaliencyMaps`, in the order of ``methods`` and ``heads``.
     """
     chosen = parse_methods(methods)
     have = model_heads(model)
@@ -317,14 +340,62 @@ def explain_methods(
         model = channels_last_copy(model)
         images = channels_last_images(images, model)
     out: dict[str, dict[str, SaliencyMaps]] = {}
-    attr = CNNAttribution(model, sky_rows)
     for name in chosen:
-        if name == "occlusion":
-            maps = CNNOcclusion(model, sky_rows).attribute_all(images, stride=stride)
-            out[name] = {h: maps[h] for h in use}
-        elif name == "smoothgrad":
-            sg = CNNSmoothGrad(model, sky_rows)
-            out[name] = {h: sg.attribute(images, head=h, seed=seed) for h in use}
-        else:
-            out[name] = {h: attr.attribute(images, name, head=h, seed=seed, internal_batch_size=ig_batch) for h in use}
+        explainer = explainer_for(model, name, sky_rows=sky_rows)
+        out[name] = method_maps(explainer, name, images, use, stride=stride, seed=seed, ig_batch=ig_batch)
     return out
+
+
+Explainer = CNNOcclusion | CNNSmoothGrad | CNNAttribution
+
+
+def explainer_for(model: DistanceCNN, method: str, *, sky_rows: ArrayLike | int | None = None) -> Explainer:
+    """The explainer behind one method of :data:`METHODS` (the one place a method name becomes a class).
+
+    Args:
+        model: the CNN (the explainer holds it as it is).
+        method: a name of :data:`METHODS`.
+        sky_rows: rows excluded from every map (mask, number of top rows, or None).
+
+    Returns:
+        :class:`CNNOcclusion`, :class:`CNNSmoothGrad` or :class:`CNNAttribution`.
+    """
+    if method not in METHODS:
+        raise ValueError(f"methods: unknown method {method!r}; expected one of {', '.join(METHODS)}")
+    if method == "occlusion":
+        return CNNOcclusion(model, sky_rows)
+    if method == "smoothgrad":
+        return CNNSmoothGrad(model, sky_rows)
+    return CNNAttribution(model, sky_rows)
+
+
+def method_maps(
+    explainer: Explainer,
+    method: str,
+    images: Any,
+    heads: Sequence[str],
+    *,
+    stride: int = OCCLUSION_WINDOW,
+    seed: int = 0,
+    ig_batch: int | None = None,
+) -> dict[str, SaliencyMaps]:
+    """The maps of one method for each of ``heads``, from the explainer :func:`explainer_for` made.
+
+    Args:
+        explainer: the method's explainer.
+        method: its name in :data:`METHODS`.
+        images: uint8 frames (N, H, W, 3) or float (N, 3, H, W) in [0, 1].
+        heads: the heads to explain.
+        stride: occlusion stride.
+        seed: seed of SmoothGrad's and GradientShap's noise.
+        ig_batch: images per pass of Integrated Gradients (default :data:`IG_BATCH`).
+
+    Returns:
+        head -> :class:`SaliencyMaps`, in the order of ``heads``.
+    """
+    if isinstance(explainer, CNNOcclusion):  # every head from one pass over the patches (the incremental engine)
+        maps = explainer.attribute_all(images, stride=stride)
+        return {h: maps[h] for h in heads}
+    if isinstance(explainer, CNNSmoothGrad):
+        return {h: explainer.attribute(images, head=h, seed=seed) for h in heads}
+    return {h: explainer.attribute(images, method, head=h, seed=seed, internal_batch_size=ig_batch) for h in heads}

@@ -24,7 +24,7 @@ from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.hybrid import HybridController
 from xfuzzy.control.rollout import LidarInput, RolloutConfig
 from xfuzzy.explain.load import LoadedController, load_controller
-from xfuzzy.explain_report import load_target
+from xfuzzy.explain.run import load_target
 from xfuzzy.explore.state import Explorer
 from xfuzzy.fuzzy.tsk import TSK
 from xfuzzy.vision.inference import cpu_supports_bf16
