@@ -1,5 +1,5 @@
-"""The demo's result tables as Markdown, from the plain data the evaluation writes (``eval/table.json``,
-``generalisation/final_s_metric.json``)."""
+"""The demo's result tables as Markdown, and the lines the commands print, from the plain data the
+evaluation writes (``metrics.json``, ``eval/table.json``, ``generalisation/final_s_metric.json``)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,19 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+
+
+def interpretability_line(i: Mapping[str, Any]) -> str:
+    """One line of the interpretability measures of an evaluation (its ``metrics.json`` ``interpretability``)."""
+    cov = i["coverage"]
+    d = i["distinguishability"]
+    return (
+        f"interpretability: coverage {cov['0.1']:.3f} (eps 0.1) / {cov['0.5']:.3f} (eps 0.5) of "
+        f"{i['steps']} visited inputs; {i['rules_used']} rules used (>= 1% of decisions); steering swings "
+        f"across +-0.1 rad/s on {i['swing_rate_mean']:.1%} of steps (worst run {i['swing_rate_max']:.1%}), "
+        f"mean |change| {i['mean_abs_change_mean']:.3f} rad/s per step (worst {i['mean_abs_change_max']:.3f}); "
+        f"distinguishability (max Jaccard) {d['max']:.2f}"
+    )
 
 
 def evaluation_markdown(evaluations: Sequence[Mapping[str, Any]]) -> str:

@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from reports.tables import interpretability_line
 from xfuzzy.cli_support import (
     UsageError,
     bars,
@@ -24,20 +25,15 @@ from xfuzzy.cli_support import (
 from xfuzzy.explain.load import bundle_folder, bundle_kind, controller_tsk, refuse_pickle
 
 
-def cmd_train_fnn(args: argparse.Namespace) -> int:
+def _train_config(args: argparse.Namespace, camera: Any) -> Any:
+    """The ``FNNTrainConfig`` of ``xfuzzy train-fnn``'s flags (``camera``: the one its images come from)."""
     from sim2d import SimConfig
     from xfuzzy.control.objectives import InterpretabilityPressure
     from xfuzzy.control.rollout import RolloutConfig
-    from xfuzzy.control.train import FNNTrainConfig, train_fnn
+    from xfuzzy.control.train import FNNTrainConfig
     from xfuzzy.optim.movbpso import PSOConfig
 
-    worlds = [world_arg(w) for w in (args.world or ["train"])]
-    if len(worlds) > 1 and (args.scheduler or args.workers):
-        raise UsageError("--world: training on a Dask cluster takes one world; give --world once")
-    source, package, camera = input_source(args)
-    initial = load_init(args.init) if args.init else None
-    out = prepare_out(args.out, args.force)
-    cfg = FNNTrainConfig(
+    return FNNTrainConfig(
         pso=PSOConfig(n_particles=args.particles, n_generations=args.generations),
         rollout=RolloutConfig(
             max_steps=args.steps,
@@ -53,6 +49,18 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
         max_generations=args.max_generations,
         extend_by=args.extend_by,
     )
+
+
+def cmd_train_fnn(args: argparse.Namespace) -> int:
+    from xfuzzy.control.train import train_fnn
+
+    worlds = [world_arg(w) for w in (args.world or ["train"])]
+    if len(worlds) > 1 and (args.scheduler or args.workers):
+        raise UsageError("--world: training on a Dask cluster takes one world; give --world once")
+    source, package, camera = input_source(args)
+    initial = load_init(args.init) if args.init else None
+    out = prepare_out(args.out, args.force)
+    cfg = _train_config(args, camera)
     problem = None
     client = dask_client(args)
     if client is not None:
@@ -102,17 +110,16 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     world = world_arg(args.world)
     loaded = loaded_controller(args.bundle, args.precision)
-    controller, source, label = loaded.controller, loaded.source, loaded.label
+    label = loaded.label
     out = prepare_out(args.out, args.force)
-    rollout = RolloutConfig(sim=loaded.sim)  # a hybrid's images come from its own camera
     config = EvalConfig(
         max_steps=args.steps,
         n_starts=args.starts,
         held_out=args.held_out,
         held_out_seed=args.seed + HELD_OUT_SEED_OFFSET,
-        rollout=rollout,
+        rollout=RolloutConfig(sim=loaded.sim),  # a hybrid's images come from its own camera
     )
-    summary, res = evaluate(controller, world, source, config)
+    summary, res = evaluate(loaded.controller, world, loaded.source, config)
     write_evaluation(summary, res, world, out, label)
     m = summary["mean"]
     held = f", {summary['survived_held_out']}/{summary['held_out_starts']} held out" if args.held_out else ""
@@ -129,19 +136,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     cards, problem = refresh_quietly(args.bundle, evaluation=out)  # the bundle's README.md gains this evaluation
     print(f"updated the model card {cards[0]}" if cards else f"model card not updated: {problem}")
     return 0
-
-
-def interpretability_line(i: dict[str, Any]) -> str:
-    """One line of the interpretability measures of an evaluation (``xfuzzy.fuzzy.interpretability``)."""
-    cov = i["coverage"]
-    d = i["distinguishability"]
-    return (
-        f"interpretability: coverage {cov['0.1']:.3f} (eps 0.1) / {cov['0.5']:.3f} (eps 0.5) of "
-        f"{i['steps']} visited inputs; {i['rules_used']} rules used (>= 1% of decisions); steering swings "
-        f"across +-0.1 rad/s on {i['swing_rate_mean']:.1%} of steps (worst run {i['swing_rate_max']:.1%}), "
-        f"mean |change| {i['mean_abs_change_mean']:.3f} rad/s per step (worst {i['mean_abs_change_max']:.3f}); "
-        f"distinguishability (max Jaccard) {d['max']:.2f}"
-    )
 
 
 def cmd_collect(args: argparse.Namespace) -> int:
