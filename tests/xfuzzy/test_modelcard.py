@@ -276,6 +276,9 @@ def test_card_says_which_worlds_looks_drivers_and_augmentation_the_cnn_saw(run):
     assert "The camera is yawed 45.0 degrees left with a 100.0-degree field of view" in card
     hybrid_card = write_model_card(run / "hybrid_multitask" / "bundle").read_text(encoding="utf-8")
     assert "The camera is yawed 45.0 degrees left with a 100.0-degree field of view" in hybrid_card
+    recorded = json.loads((run / "cnn_multitask" / "model.json").read_text(encoding="utf-8"))["inference"]["precision"]
+    assert f"**Inference arithmetic**: {recorded} (`inference.precision` in model.json)" in card
+    assert f"**Inference arithmetic**: {recorded} (`inference.precision` in cnn/model.json)" in hybrid_card
     manifest = json.loads((run / "dataset" / "manifest.json").read_text(encoding="utf-8"))
     two = {
         **manifest,

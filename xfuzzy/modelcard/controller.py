@@ -1,12 +1,14 @@
 """Model-card sections of a controller's own choices: how many generations its training took, whether
-a verified candidate was found, and what a simplification removed and how it drove before and after."""
+a verified candidate was found, what a simplification removed and how it drove before and after, and
+the arithmetic its CNN runs in."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
-from xfuzzy.modelcard.text import _num, md
+from xfuzzy.modelcard.text import _num, _read_json, md
 
 
 def generations_lines(generations: Mapping[str, Any] | None) -> list[str]:
@@ -80,3 +82,26 @@ def simplification_section(metadata: Mapping[str, Any] | None) -> list[str]:
         else "does **not** drive as well as the full one: it loses starts the full one survives"
     )
     return [*lines, "", f"The simplified controller {verdict}.", ""]
+
+
+def inference_lines(folder: Path, model: Mapping[str, Any]) -> list[str]:
+    """The arithmetic a CNN-bearing bundle's CNN runs in, as its model.json records it (what every command runs).
+
+    Args:
+        folder: the bundle folder.
+        model: its model.json.
+
+    Returns:
+        One Markdown line for a cnn or hybrid bundle; none for a tsk bundle.
+    """
+    where = {"cnn": "model.json", "hybrid": "cnn/model.json"}.get(str(model.get("kind")))
+    if where is None:
+        return []
+    cnn = model if where == "model.json" else _read_json(folder / where)
+    inference = cnn.get("inference") if isinstance(cnn, Mapping) else None
+    # a CNN saved before the arithmetic was recorded runs in fp32
+    precision = inference.get("precision", "fp32") if isinstance(inference, Mapping) else "fp32"
+    return [
+        f"- **Inference arithmetic**: {md(precision)} (`inference.precision` in {where}): every command runs the "
+        "CNN in it; `xfuzzy evaluate --precision` overrides it and says so."
+    ]

@@ -9,7 +9,7 @@ from typing import Any, Final
 
 import xfuzzy
 from xfuzzy.fsio import OPTIONAL_CAMERA_FIELDS
-from xfuzzy.modelcard.controller import generations_lines
+from xfuzzy.modelcard.controller import generations_lines, inference_lines
 from xfuzzy.modelcard.sources import EVALUATIONS
 from xfuzzy.modelcard.text import SECTORS, _href, _meta, _num, _table, md
 
@@ -62,6 +62,7 @@ def _details(folder: Path, model: Mapping[str, Any], fnn: Mapping[str, Any] | No
             f"**output**: S1..S4 distances (m) by eq. 9, sentinel {md(cfg.get('sentinel'))} out of range "
             f"(max range {md(cfg.get('max_range'))} m)."
         )
+    lines += inference_lines(folder, model)
     if fnn is not None:
         cfg = fnn.get("config", {})
         rng = cfg.get("input_range")
