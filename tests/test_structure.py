@@ -3,6 +3,7 @@
 - No package file over 500 lines and no function over 80 lines (docstring and decorators included)
   in xfuzzy/, sim2d/ and reports/.
 - reports/ presents plain data and imports nothing from xfuzzy; sim2d imports neither.
+- Only the command line (xfuzzy/cli*.py, xfuzzy/commands.py) imports the command line.
 
 The allow-lists hold today's offenders, all in files other engineers are changing right now (the
 CLI, the pipeline, the vision package, the saliency explainer, the learning code) or not yet split.
@@ -80,17 +81,35 @@ def stale_entries() -> list[str]:
     return sorted((set(FILE_ALLOW) - set(long_files())) | (set(FUNCTION_ALLOW) - set(long_functions())))
 
 
-def _imported_packages(path: Path) -> set[str]:
+def _imported_modules(path: Path) -> set[str]:
+    """Every absolute module a file imports (at the top or inside a function)."""
     found = set()
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
         if isinstance(node, ast.Import):
-            found |= {alias.name.split(".")[0] for alias in node.names}
+            found |= {alias.name for alias in node.names}
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            found.add(node.module.split(".")[0])
+            found |= {node.module, *(f"{node.module}.{alias.name}" for alias in node.names)}  # a module or a name
     return found
+
+
+def _imported_packages(path: Path) -> set[str]:
+    return {module.split(".")[0] for module in _imported_modules(path)}
 
 
 @pytest.mark.parametrize("package, forbidden", [("reports", {"xfuzzy"}), ("sim2d", {"xfuzzy", "reports"})])
 def test_layers_point_one_way(package, forbidden):
     bad = {_rel(p): sorted(_imported_packages(p) & forbidden) for p in (ROOT / package).rglob("*.py")}
     assert not {k: v for k, v in bad.items() if v}, f"{package} must not import {sorted(forbidden)}"
+
+
+def _is_cli(module: str) -> bool:
+    parts = module.split(".")
+    return parts[0] == "xfuzzy" and len(parts) > 1 and (parts[1].startswith("cli") or parts[1] == "commands")
+
+
+def test_only_the_cli_imports_the_cli():
+    """The library never imports the command line (xfuzzy/cli*.py, xfuzzy/commands.py): loaders and helpers
+    that the library needs live in the library."""
+    cli = {p for p in (ROOT / "xfuzzy").glob("*.py") if p.name.startswith("cli") or p.name == "commands.py"}
+    bad = {_rel(p): sorted(m for m in _imported_modules(p) if _is_cli(m)) for p in _sources() if p not in cli}
+    assert not {k: v for k, v in bad.items() if v}, "only the CLI imports xfuzzy.cli*"
