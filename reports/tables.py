@@ -114,6 +114,29 @@ def _pct(s: Mapping[str, float]) -> str:
     return f"{s['mean']:.0%} +- {s['std']:.0%}"
 
 
+def _generated_lines(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The seeds table's rows of the generated evaluation worlds, one per controller."""
+    if not rows:
+        return []
+    lines = [
+        "",
+        f"In {rows[0]['worlds']} generated worlds no training saw (two starts each; block coverage: the share of "
+        "the perimeter of the block a run started beside that it passed within 1.2 m of):",
+        "",
+        "| controller | survived | worst seed | survived and followed the wall | following share of survivors "
+        "| block coverage | worst world |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in rows:
+        w = r["worst_world"]
+        lines.append(
+            f"| {r['controller']} | {_pct(r['survived'])} | {r['survived']['min']:.0%} (seed {r['worst_seed']}) | "
+            f"{_pct(r['followed'])} | {r['following_share']['mean']:.0%} | {r['block_coverage']['mean']:.2f} | "
+            f"{w['world']} (seed {w['seed']}): {w['survived']}/{w['starts']} |"
+        )
+    return lines
+
+
 def seeds_markdown(summary: Mapping[str, Any]) -> str:
     """The seeds table (:func:`xfuzzy.seeds.seeds_summary`) as Markdown: one row per controller and world,
     then the rule figures per controller and the time per seed."""
@@ -138,15 +161,19 @@ def seeds_markdown(summary: Mapping[str, Any]) -> str:
         f"Rules, pooled over each seed's evaluation steps in the training worlds (rules owning: the strongest on at "
         f"least {summary['owning_share']:.0%} of the steps):",
         "",
-        "| controller | rules owning (fewest) | strongest rule fires >= 0.5 (lowest) | distinguishability (max) |",
-        "| --- | --- | --- | --- |",
+        "| controller | rules owning (fewest) | strongest rule fires >= 0.5 (lowest) "
+        "| strongest rule fires >= 0.1 (lowest) | distinguishability (max) |",
+        "| --- | --- | --- | --- | --- |",
     ]
     for label, r in summary["rules"].items():
+        c01 = r.get("strongest_fires_0.1")
         lines.append(
             f"| {label} | {r['rules_owning']['mean']:.1f} ({r['rules_owning']['min']:.0f}) | "
             f"{r['strongest_fires_0.5']['mean']:.0%} ({r['strongest_fires_0.5']['min']:.0%}) | "
-            f"{r['distinguishability']['mean']:.2f} ({r['distinguishability']['max']:.2f}) |"
+            + (f"{c01['mean']:.0%} ({c01['min']:.0%})" if c01 else "n/a")
+            + f" | {r['distinguishability']['mean']:.2f} ({r['distinguishability']['max']:.2f}) |"
         )
+    lines += _generated_lines(summary.get("generated") or [])
     times = [t for t in summary["total_s"] if t is not None]
     if times:
         lines += ["", f"`xfuzzy demo` time per seed: {np.mean(times):.0f} s on average, at most {max(times):.0f} s."]

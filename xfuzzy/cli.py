@@ -218,9 +218,9 @@ def _demo_parser(sub: Any) -> None:
         "OUT/seeds.json: mean, spread and worst seed of every figure (instead of --seed)",
     )
     p.add_argument(
-        "--hybrid-from-baseline",
-        action="store_true",
-        help="seed the hybrid swarms with the lidar baseline's rules (not the paper's method; said in every output)",
+        "--hybrid-init",
+        choices=("baseline", "scratch"),
+        help="hybrid swarms start from the lidar baseline's rules or from scratch (the paper's; default: preset's)",
     )
     p.add_argument(
         "--camera-size",

@@ -291,8 +291,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         "cnn_precision",
     )
     overrides: dict[str, Any] = {f: getattr(args, f) for f in fields if getattr(args, f) is not None}
-    if args.hybrid_from_baseline:
-        overrides["hybrid_from_baseline"] = True
+    if args.hybrid_init:
+        overrides["hybrid_from_baseline"] = args.hybrid_init == "baseline"
     try:
         preset = preset_by_name(args.preset, **overrides)
     except ValueError as e:
@@ -441,6 +441,9 @@ def cmd_simplify(args: argparse.Namespace) -> int:
         f"(RMS {s.rms_after:.3f} rad/s against the full controller on its visited inputs); "
         f"distinguishability {d0:.2f} -> {d1:.2f}"
     )
+    for t in check.tried:
+        kept = "kept" if t["keeps_survival_in_training_worlds"] else "loses starts in a training world"
+        print(f"  tried {t['step']} ({t['rules_after']} rules): {kept}")
     for name in check.before:
         b, a = check.before[name], check.after[name]
         print(f"  {name}: survived {b['survived']}/{b['starts']} -> {a['survived']}/{a['starts']}")

@@ -104,6 +104,7 @@ def run_demo(
     controllers = _train_hybrids(run, baseline, cnns)
     evaluations, figures, rolls = _evaluate_all(run, controllers, cnns, cnns0)
     evaluations += _simplify_all(run, controllers, rolls)
+    generated = _evaluate_generated(run, controllers)
     curves, budgets = _generalisation(run, controllers)
 
     done = run.stage("explain")
@@ -134,6 +135,7 @@ def run_demo(
         "total_s": round(sum(run.timings.values()), 1),
         "report": str(report),
         "evaluation": evaluations,
+        "generated": generated,
     }
     write_json_atomic(run.layout.summary, summary)
     return summary
@@ -314,6 +316,29 @@ def _evaluate_all(
     run.layout.eval_markdown.write_text(evaluation_markdown(evaluations) + "\n" + on_policy_markdown(evaluations))
     done()
     return evaluations, figures, rolls
+
+
+def _evaluate_generated(run: _Run, controllers: dict[str, tuple[Any, Any]]) -> dict[str, Any]:
+    """Each trained controller in the generated evaluation worlds (``xfuzzy.control.generated``), one
+    row per controller, written to ``eval/generated.json``."""
+    from xfuzzy.control.generated import evaluate_generated, evaluation_worlds
+
+    if not run.preset.generated_worlds:
+        return {}
+    done = run.stage("evaluate generated worlds")
+    worlds = evaluation_worlds(run.preset.generated_worlds)
+    rows = {}
+    for label, (tsk, source) in controllers.items():
+        camera = getattr(load_bundle(run.layout.stage(_stage_of(label)).bundle), "camera", run.preset.camera)
+        rows[label] = evaluate_generated(tsk, source, _eval_config(run, camera), worlds)
+        r = rows[label]
+        run.log(
+            f"  {label}: survived {r['survived']}/{r['starts']} starts in {r['worlds']} generated worlds, "
+            f"followed {r['followed']}, block coverage {r['block_coverage']:.2f}"
+        )
+    write_json_atomic(run.layout.eval_generated, rows)
+    done()
+    return rows
 
 
 def _simplify_all(run: _Run, controllers: dict[str, tuple[Any, Any]], rolls: Rolls) -> list[EvaluationSummary]:

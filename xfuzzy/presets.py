@@ -90,7 +90,9 @@ class Preset:
     occlusion_stride: int
     timeline_steps: int
     held_out_starts: int = 4  # random start poses per world in the evaluation, drawn from another seed
-    hybrid_from_baseline: bool = False  # seed the hybrid swarm with the baseline (not the paper's method)
+    hybrid_from_baseline: bool = (
+        False  # seed the hybrid swarm with the baseline's rules (the paper starts from scratch)
+    )
     train_worlds: tuple[str, ...] = TRAIN_WORLDS  # the CNN's data and both FNNs' training
     appearance: float = 0.5  # share of data set episodes in a random look (sim2d.appearance)
     aggregate_images: int = 0  # frames collected along the baseline's trajectories (0: no aggregation)
@@ -105,6 +107,7 @@ class Preset:
     camera_yaw_deg: float = 45.0  # aim, degrees left of the heading (sim2d.CameraConfig.yaw_deg)
     cnn_precision: str = "auto"  # the CNNs' training arithmetic: bf16 autocast where the CPU has it (CNNTrainConfig)
     kinds: tuple[str, ...] = KINDS  # the CNN kinds trained, each giving a hybrid (the default: multi-task alone)
+    generated_worlds: int = 20  # generated evaluation worlds (xfuzzy.control.generated), 0: none
 
     @property
     def camera(self) -> CameraConfig:
@@ -121,6 +124,9 @@ class Preset:
     def __post_init__(self) -> None:
         if not self.kinds or any(k not in KINDS for k in self.kinds) or len(set(self.kinds)) != len(self.kinds):
             raise ValueError(f"kinds: expected distinct CNN kinds from {KINDS}, got {self.kinds!r}")
+        g = self.generated_worlds
+        if isinstance(g, bool) or not isinstance(g, int) or g < 0:
+            raise ValueError(f"generated_worlds: expected a count of worlds >= 0, got {g!r}")
         if self.cnn_precision not in PRECISIONS:
             raise ValueError(f"cnn_precision: expected one of {PRECISIONS}, got {self.cnn_precision!r}")
         size = self.camera_size
@@ -163,6 +169,7 @@ PRESETS = {
         aggregate_images=400,
         aggregate_epochs=1,
         fig5_seeds=2,
+        generated_worlds=4,
     ),
     "default": Preset(
         "default",
@@ -170,17 +177,18 @@ PRESETS = {
         cnn_epochs=6,
         cnn_lr=1e-3,
         baseline=FNNStage(24, 24, 1000, 1, 2000, random_starts=2, validation_starts=2, max_generations=36),
-        # the CNN in the loop sets the demo's time: fewer candidates verified, less often
+        # the CNN in the loop sets the demo's time: fewer candidates verified, less often; the swarm
+        # starts from the baseline's rules (hybrid_from_baseline), so fewer generations reach a verified one
         hybrid=FNNStage(
             24,
-            16,
+            12,
             600,
             1,
             2000,
             random_starts=1,
             validation_starts=2,
-            max_generations=28,
-            extend_by=6,
+            max_generations=24,
+            extend_by=4,
             verify_candidates=6,
         ),
         unseen=FNNStage(10, 4, 400, 1, 400),
@@ -191,6 +199,9 @@ PRESETS = {
         aggregate_images=4000,
         aggregate_epochs=2,
         kinds=("multitask",),  # the paper's recommended hybrid; --full and --paper train the regression one too
+        # trained from scratch (the paper's way) at this budget, one seed in two hit the cap without a
+        # verified candidate and orbited 1.3-2.5 m off the wall (docs/method.md, "Seeded hybrid")
+        hybrid_from_baseline=True,
     ),
     "paper": Preset(
         "paper",

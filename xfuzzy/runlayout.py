@@ -12,7 +12,8 @@
       baseline/                lidar FNN: bundle/, archive.npz, checkpoint.npz, history.json, training.json
       hybrid_multitask/        hybrid controller: bundle/ (CNN + FNN), archive.npz, history.json
       hybrid_regression/       the same with the regression-only CNN
-      eval/                    <controller>/<world>/ metrics + trajectory, table.json, table.md, compare_<world>.png
+      eval/                    <controller>/<world>/ metrics + trajectory, table.json, table.md, compare_<world>.png,
+                               generated.json (each controller in the generated worlds)
       generalisation/          trained in the unseen world: <controller>/seed<S>/, s_metric.json,
                                final_s_metric.json, table.md
       report/                  index.html + assets/
@@ -108,6 +109,7 @@ class RunLayout(_Folder):
     eval = _Below("eval")
     eval_table = _Below("eval", "table.json")
     eval_markdown = _Below("eval", "table.md")
+    eval_generated = _Below("eval", "generated.json")
     generalisation = _Below("generalisation")
     generalisation_curves = _Below("generalisation", "s_metric.json")
     generalisation_finals = _Below("generalisation", "final_s_metric.json")

@@ -58,10 +58,12 @@ def _pooled_rules(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
     steps = np.array([r["interpretability"]["steps"] for r in rows], dtype=np.float64)
     shares = np.array([r["interpretability"]["strongest_rule_shares"] for r in rows], dtype=np.float64)
     cov05 = np.array([r["interpretability"]["coverage"]["0.5"] for r in rows], dtype=np.float64)
+    cov01 = np.array([r["interpretability"]["coverage"]["0.1"] for r in rows], dtype=np.float64)
     pooled = (shares * steps[:, None]).sum(0) / max(steps.sum(), 1.0)
     return {
         "rules_owning": int(np.sum(pooled >= OWNING_SHARE)),
         "strongest_fires_0.5": float((cov05 * steps).sum() / max(steps.sum(), 1.0)),
+        "strongest_fires_0.1": float((cov01 * steps).sum() / max(steps.sum(), 1.0)),
         "distinguishability": float(rows[0]["interpretability"]["distinguishability"]["max"]),
     }
 
@@ -74,7 +76,16 @@ def seeds_summary(folders: Sequence[str | Path]) -> dict[str, Any]:
         config = json.loads(layout.config.read_text())
         table = json.loads(layout.eval_table.read_text())
         total = json.loads(layout.summary.read_text())["total_s"] if layout.summary.exists() else None
-        runs.append({"seed": config["seed"], "preset": config["preset"]["name"], "table": table, "total_s": total})
+        generated = json.loads(layout.eval_generated.read_text()) if layout.eval_generated.exists() else {}
+        runs.append(
+            {
+                "seed": config["seed"],
+                "preset": config["preset"]["name"],
+                "table": table,
+                "total_s": total,
+                "generated": generated,
+            }
+        )
     presets = sorted({r["preset"] for r in runs})
     rows: dict[tuple[str, str], list[dict[str, Any]]] = {}
     rules: dict[str, list[dict[str, float]]] = {}
@@ -115,9 +126,40 @@ def seeds_summary(folders: Sequence[str | Path]) -> dict[str, Any]:
             label: {
                 "rules_owning": _stats([v["rules_owning"] for v in vs]),
                 "strongest_fires_0.5": _stats([v["strongest_fires_0.5"] for v in vs]),
+                "strongest_fires_0.1": _stats([v["strongest_fires_0.1"] for v in vs]),
                 "distinguishability": _stats([v["distinguishability"] for v in vs]),
             }
             for label, vs in rules.items()
         },
         "owning_share": OWNING_SHARE,
+        "generated": _generated_rows(runs),
     }
+
+
+def _generated_rows(runs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per controller, over the seeds whose run has ``eval/generated.json``: starts survived and
+    followed, the surviving runs' following share, block coverage, and the worst world of any seed."""
+    by_label: dict[str, list[tuple[int, dict[str, Any]]]] = {}
+    for r in runs:
+        for label, row in r["generated"].items():
+            by_label.setdefault(label, []).append((r["seed"], row))
+    out = []
+    for label, rows in by_label.items():
+        survived = [g["survived"] / g["starts"] for _, g in rows]
+        worst = min(
+            ((seed, w) for seed, g in rows for w in g["per_world"]), key=lambda sw: sw[1]["survived"] / sw[1]["starts"]
+        )
+        out.append(
+            {
+                "controller": label,
+                "seeds": [seed for seed, _ in rows],
+                "worlds": rows[0][1]["worlds"],
+                "survived": _stats(survived),
+                "worst_seed": rows[int(np.argmin(survived))][0],
+                "followed": _stats([g["followed"] / g["starts"] for _, g in rows]),
+                "following_share": _stats([g["following_share"] or 0.0 for _, g in rows]),
+                "block_coverage": _stats([g["block_coverage"] for _, g in rows]),
+                "worst_world": {"seed": worst[0], **{k: worst[1][k] for k in ("world", "starts", "survived")}},
+            }
+        )
+    return out

@@ -81,6 +81,12 @@ def test_demo_writes_every_stage_and_the_report(demo):
     for b in bundles:
         assert (b / "README.md").is_file() and verify_model_card(b) == [], b
     assert set(summary["timings_s"]) >= {"collect", "train-cnn multitask", "evaluate", "explain"}
+    generated = json.loads((out / "eval" / "generated.json").read_text())
+    assert generated == summary["generated"] and set(generated) == {
+        r["label"] for r in table if "simplified" not in r["label"]
+    }
+    for row in generated.values():  # the preset's generated worlds, the first starts of each
+        assert row["worlds"] == quick.generated_worlds == len(row["per_world"]) and row["starts"] == 2 * row["worlds"]
 
 
 def test_the_rules_fire_on_what_the_quick_baseline_visits(demo):
@@ -207,6 +213,7 @@ def test_the_full_preset_is_the_default_with_the_baselines_budget_for_the_hybrid
     changed = {k for k, v in asdict(full).items() if asdict(default)[k] != v}
     assert changed == {"name", "images", "hybrid", "cnn_epochs", "aggregate_epochs", "kinds"}  # the README's words
     assert default.kinds == ("multitask",) and full.kinds == ("multitask", "regression")
+    assert default.hybrid_from_baseline and full.hybrid_from_baseline and not PRESETS["paper"].hybrid_from_baseline
     assert build_parser().parse_args(["demo", "--full"]).preset == "full"
 
 
@@ -227,11 +234,19 @@ def test_demo_flags_resize_the_data_sets(monkeypatch, tmp_path, capsys) -> None:
 
     monkeypatch.setattr(pipeline, "run_demo", fake)
     argv = ["--images", "36000", "--aggregate-images", "0", "--camera-fov", "100", "--camera-yaw", "44"]
-    argv += ["--cnn-precision", "fp32"]
+    argv += ["--cnn-precision", "fp32", "--hybrid-init", "scratch"]
     assert main(["demo", *argv, "--out", str(tmp_path / "a")]) == 0
     (preset,) = seen
     changed = {k for k, v in asdict(preset).items() if asdict(PRESETS["default"])[k] != v}
-    assert changed == {"images", "aggregate_images", "camera_fov_deg", "camera_yaw_deg", "cnn_precision"}
+    assert changed == {
+        "images",
+        "aggregate_images",
+        "camera_fov_deg",
+        "camera_yaw_deg",
+        "cnn_precision",
+        "hybrid_from_baseline",
+    }
+    assert PRESETS["default"].hybrid_from_baseline and not preset.hybrid_from_baseline
     assert (preset.images, preset.aggregate_images, preset.cnn_precision) == (36000, 0, "fp32")
     assert preset.camera.view_deg == (-6.0, 94.0)
     for flag, value, said in [

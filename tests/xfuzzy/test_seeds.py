@@ -63,6 +63,33 @@ def test_seeds_summary_by_hand(tmp_path: Path) -> None:
     assert "at most 503 s" in text
 
 
+def test_the_generated_worlds_rows_by_hand(tmp_path: Path) -> None:
+    a, b = _run(tmp_path, 0, 10, [1.0, 0, 0, 0]), _run(tmp_path, 1, 10, [1.0, 0, 0, 0])
+    for folder, per in ((a, [(2, 2, 0.9), (2, 1, 0.6)]), (b, [(1, 1, 0.5), (2, 2, 0.8)])):
+        worlds = [
+            {"world": f"random_{900000 + i}", "starts": 2, "survived": s, "followed": f, "block_coverage": c}
+            for i, (s, f, c) in enumerate(per)
+        ]
+        row = {
+            "worlds": 2,
+            "starts": 4,
+            "survived": sum(w["survived"] for w in worlds),
+            "followed": sum(w["followed"] for w in worlds),
+            "following_share": 0.95,
+            "block_coverage": sum(w["block_coverage"] for w in worlds) / 2,
+            "per_world": worlds,
+        }
+        (folder / "eval" / "generated.json").write_text(json.dumps({"lidar FNN": row}))
+    (g,) = seeds_summary([a, b])["generated"]
+    assert g["controller"] == "lidar FNN" and g["seeds"] == [0, 1]
+    assert g["survived"]["mean"] == pytest.approx((4 / 4 + 3 / 4) / 2) and g["worst_seed"] == 1
+    assert g["followed"]["mean"] == pytest.approx((3 / 4 + 3 / 4) / 2)
+    assert g["block_coverage"]["mean"] == pytest.approx((0.75 + 0.65) / 2)
+    assert g["worst_world"] == {"seed": 1, "world": "random_900000", "starts": 2, "survived": 1}
+    text = seeds_markdown(seeds_summary([a, b]))
+    assert "| lidar FNN | 88% +- 12% | 75% (seed 1) | 75% +- 0% | 95% | 0.70 | random_900000 (seed 1): 1/2 |" in text
+
+
 def test_parse_seeds_refuses_what_is_not_a_seed_list() -> None:
     assert parse_seeds("0-2,5") == [0, 1, 2, 5]
     for bad in ("", "a", "3-1", "1,1", "-2"):

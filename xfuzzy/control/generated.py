@@ -115,7 +115,6 @@ def evaluate_generated(
     worst = min(per_world, key=lambda w: (w["survived"] / w["starts"], w["block_coverage"]))
     return {
         "worlds": len(per_world),
-        "first_seed": EVALUATION_SEED if worlds is None else None,
         "starts": sum(w["starts"] for w in per_world),
         "survived": sum(w["survived"] for w in per_world),
         "followed": sum(w["followed"] for w in per_world),
