@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -170,20 +171,35 @@ def available_worlds() -> list[str]:
     return sorted(p.stem for p in WORLDS_DIR.glob("*.json"))
 
 
+#: A name that stands for a generated world: ``random_<seed>`` (:func:`sim2d.generate.random_world`).
+GENERATED_NAME = re.compile(r"random_(\d{1,18})")
+
+
 def load_world(name_or_path: str | Path) -> World:
-    """Load a shipped world by name (``"train"``) or any world file by path.
+    """Load a shipped world by name (``"train"``), a generated one by ``"random_<seed>"`` (the world
+    :func:`sim2d.generate.random_world` draws from that seed, with its default options), or any world
+    file by path.
 
     >>> w = load_world("train")
     >>> w.name, len(w.start_poses) > 0
     ('train', True)
+    >>> load_world("random_7").name
+    'random_7'
     """
     text = str(name_or_path)
     path = Path(text)
+    generated = GENERATED_NAME.fullmatch(text)
+    if generated and not path.exists():
+        from sim2d.generate import random_world
+
+        return random_world(int(generated.group(1)))
     if not (text.endswith(".json") or path.exists()):
         shipped = WORLDS_DIR / f"{text}.json"
         if not shipped.exists():
             shipped_names = ", ".join(available_worlds())
-            raise WorldError(f"{text}: no such world file, and not a shipped world (shipped: {shipped_names})")
+            raise WorldError(
+                f"{text}: no such world file, not a shipped world (shipped: {shipped_names}) and not random_<seed>"
+            )
         path = shipped
     if not path.is_file():
         raise WorldError(f"{path}: no such world file")

@@ -21,7 +21,7 @@ from sim2d.config import CameraConfig
 from sim2d.generate import CORRIDOR, GeneratedWorld, generate_world, random_world, write_world
 from sim2d.raycast import cast_rays
 from sim2d.starts import AHEAD_CLEARANCE
-from sim2d.world import World, load_world
+from sim2d.world import World, WorldError, load_world
 
 SEEDS = range(200)
 ROUND_TRIP = SEEDS[::10]  # 20 of them through a world file
@@ -263,3 +263,9 @@ def test_cli_world_refuses_bad_input_in_one_line(tmp_path: Path, argv: list[str]
     assert res.returncode == 2 and len(lines) == 1, res.stderr
     assert lines[0].startswith("xfuzzy world: error: ") and said in lines[0], lines[0]
     assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_load_world_draws_a_generated_world_by_its_name() -> None:
+    assert load_world("random_12").to_dict() == random_world(12).to_dict()
+    with pytest.raises(WorldError, match="random_<seed>"):
+        load_world("random_twelve")
