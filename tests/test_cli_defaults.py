@@ -6,6 +6,7 @@ import dataclasses
 import pytest
 
 from xfuzzy.cli import build_parser
+from xfuzzy.cli.evaluate import SweepSettings
 from xfuzzy.control.evaluate import EvalConfig
 from xfuzzy.control.rollout import RolloutConfig
 from xfuzzy.control.train import FNNTrainConfig
@@ -22,6 +23,10 @@ FLAGS = [
     ("train-fnn", "random_starts", RolloutConfig, "random_starts"),
     ("train-fnn", "verify_steps", FNNTrainConfig, "verify_steps"),
     ("train-fnn", "input_mode", FNNTrainConfig, "input_mode"),
+    ("sweep", "particles", SweepSettings, "particles"),
+    ("sweep", "generations", SweepSettings, "generations"),
+    ("sweep", "steps", SweepSettings, "steps"),
+    ("sweep", "starts", SweepSettings, "starts"),
     ("sweep", "eval_steps", EvalConfig, "max_steps"),
     ("evaluate", "steps", EvalConfig, "max_steps"),
     ("evaluate", "starts", EvalConfig, "n_starts"),

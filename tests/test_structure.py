@@ -3,7 +3,7 @@
 - No package file over 500 lines and no function over 80 lines (docstring and decorators included)
   in xfuzzy/, sim2d/ and reports/.
 - reports/ presents plain data and imports nothing from xfuzzy; sim2d imports neither.
-- Only the command line (xfuzzy/cli*.py, xfuzzy/commands.py) imports the command line.
+- Only the command line (the package xfuzzy/cli/) imports the command line.
 
 The allow-lists hold today's offenders, all in files other engineers are changing right now (the
 CLI, the pipeline, the vision package, the saliency explainer, the learning code) or not yet split.
@@ -104,12 +104,12 @@ def test_layers_point_one_way(package, forbidden):
 
 def _is_cli(module: str) -> bool:
     parts = module.split(".")
-    return parts[0] == "xfuzzy" and len(parts) > 1 and (parts[1].startswith("cli") or parts[1] == "commands")
+    return parts[0] == "xfuzzy" and len(parts) > 1 and parts[1] == "cli"
 
 
 def test_only_the_cli_imports_the_cli():
-    """The library never imports the command line (xfuzzy/cli*.py, xfuzzy/commands.py): loaders and helpers
-    that the library needs live in the library."""
-    cli = {p for p in (ROOT / "xfuzzy").glob("*.py") if p.name.startswith("cli") or p.name == "commands.py"}
+    """The library never imports the command line (the package xfuzzy/cli/): loaders and helpers that the
+    library needs live in the library."""
+    cli = set((ROOT / "xfuzzy" / "cli").rglob("*.py"))
     bad = {_rel(p): sorted(m for m in _imported_modules(p) if _is_cli(m)) for p in _sources() if p not in cli}
-    assert not {k: v for k, v in bad.items() if v}, "only the CLI imports xfuzzy.cli*"
+    assert not {k: v for k, v in bad.items() if v}, "only the CLI imports xfuzzy.cli"

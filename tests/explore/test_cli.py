@@ -43,9 +43,12 @@ def test_explore_prints_its_url_serves_and_stops_on_sigterm(bundles, kind):
 
 
 def _one_line_error(res: subprocess.CompletedProcess[str], *said: str, usage: bool = False) -> None:
-    """Exit 2 and one error line (after argparse's usage line for a bad argument) that says ``said``."""
+    """Exit 2 and one error line (after argparse's usage, wrapped over lines, for a bad argument) that says
+    ``said``."""
     lines = res.stderr.strip().splitlines()
-    assert res.returncode == 2 and len(lines) == 1 + usage, res.stderr
+    usage_lines = lines[:-1]
+    assert res.returncode == 2 and bool(usage_lines) == usage, res.stderr
+    assert not usage_lines or (lines[0].startswith("usage: ") and all(line[:1] == " " for line in lines[1:-1]))
     assert "Traceback" not in res.stderr and all(s in lines[-1] for s in said), lines[-1]
 
 

@@ -32,7 +32,14 @@ from typing import Any
 __all__ = ["serve"]
 
 
-def serve(bundle: str | Path, world: str | Path | None = None, port: int = 0, *, threads: int = 1) -> int:
+def serve(
+    bundle: str | Path,
+    world: str | Path | None = None,
+    port: int = 0,
+    *,
+    threads: int = 1,
+    precision: str | None = None,
+) -> int:
     """Load a bundle and a world, serve the explorer on 127.0.0.1 until Ctrl-C or SIGTERM; return 0.
 
     Arguments:
@@ -41,6 +48,8 @@ def serve(bundle: str | Path, world: str | Path | None = None, port: int = 0, *,
         port: the port (0: any free one; the URL printed says which).
         threads: torch threads (default 1: one-frame CNN passes run fastest on one thread, and the
             second core serves the next request).
+        precision: run a hybrid's CNN in this arithmetic ("fp32" or "bf16") instead of its bundle's own
+            (``xfuzzy explore --precision``); the line after the URL says so.
     """
     import torch
 
@@ -49,13 +58,15 @@ def serve(bundle: str | Path, world: str | Path | None = None, port: int = 0, *,
     from xfuzzy.explore.server import ExploreServer
     from xfuzzy.explore.state import Explorer
 
-    loaded = load_controller(bundle)
+    loaded = load_controller(bundle, precision=precision)
     w = load_world(world if world is not None else loaded.trained_world)
     torch.set_num_threads(threads)
     explorer = Explorer(loaded, w)
     server = ExploreServer(explorer, port)  # binds now: a taken port fails before the warm-up
     explorer.warm()
     print(f"xfuzzy explore: {loaded.label} in '{w.name}' at {server.url}  (Ctrl-C to stop)", flush=True)
+    if loaded.precision_note:  # after the URL line, which callers read first
+        print(f"note: {loaded.precision_note}", flush=True)
 
     def stop(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt

@@ -16,7 +16,7 @@ What Xfuzzy 3's xfsp and pyFUME's GRABS do to a rule base, in three steps, each 
    strengths (eq. 3 is linear in them), kept only where that fits better than the old consequents.
 
 This module works on a rule base and inputs; it never drives a robot. Whether the simplified
-controller still drives as well is a closed-loop question: :mod:`xfuzzy.commands` (``xfuzzy
+controller still drives as well is a closed-loop question: :mod:`xfuzzy.control.simplify` (``xfuzzy
 simplify``) evaluates both in every world with the same starts.
 """
 

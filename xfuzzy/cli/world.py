@@ -1,8 +1,8 @@
 """``xfuzzy world``: draw a seeded random world (:mod:`sim2d.generate`) and write it as a world file.
 
-Its parser and its handler live here together; ``xfuzzy.cli`` only registers the verb. Every flag is
-read as text and checked here, so that a bad value is one line on stderr (exit code 2), as every
-other user error of the CLI, and nothing is written.
+Its parser and its handler live here together, as every verb's do; :func:`xfuzzy.cli.build_parser`
+registers the verb. Every flag is read as text and checked here, so that a bad value is one line on
+stderr (exit code 2), as every other user error of the CLI, and nothing is written.
 """
 
 from __future__ import annotations
@@ -12,17 +12,17 @@ from pathlib import Path
 from typing import Any
 
 from sim2d.generate import CORRIDOR, MAX_BLOCKS, generate_world, write_world
-from xfuzzy.cli_support import UsageError
+from xfuzzy.cli.common import UsageError
 
 #: The generator's argument each flag sets (its ValueError names the argument; the CLI names the flag).
 _FLAGS = {"seed": "--random", "blocks": "--blocks", "corridor": "--corridor", "starts": "--starts"}
 
 
-def world_parser(sub: Any) -> None:
+def add_world(sub: Any) -> None:
     """Add the ``world`` verb to the CLI.
 
     Args:
-        sub: the subparsers action of ``xfuzzy.cli.build_parser``.
+        sub: the subparsers action of :func:`xfuzzy.cli.build_parser`.
     """
     p = sub.add_parser(
         "world",
