@@ -38,7 +38,7 @@ def main() -> None:
     args = ap.parse_args()
     config = json.loads((args.run / "config.json").read_text())
     seed = int(config["seed"])
-    from xfuzzy.presets import PRESETS
+    from xfuzzy.pipeline import PRESETS
 
     stage = PRESETS["default"].hybrid
     changes = {"generations": args.generations, "max_generations": args.max_generations}

@@ -138,7 +138,7 @@ def _generated_lines(rows: Sequence[Mapping[str, Any]]) -> list[str]:
 
 
 def seeds_markdown(summary: Mapping[str, Any]) -> str:
-    """The seeds table (:func:`xfuzzy.seeds.seeds_summary`) as Markdown: one row per controller and world,
+    """The seeds table (:func:`xfuzzy.pipeline.seeds_summary`) as Markdown: one row per controller and world,
     then the rule figures per controller and the time per seed."""
     seeds = ", ".join(map(str, summary["seeds"]))
     lines = [

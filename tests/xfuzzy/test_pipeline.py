@@ -130,7 +130,7 @@ def test_the_quick_controllers_rules_each_own_decisions(demo):
     """A regression to one catch-all rule fails here: pooled over the evaluation steps in the training worlds,
     more than one rule decides, and the strongest rule fires at 0.5 or more on a share of the steps."""
     out, _ = demo
-    from xfuzzy.seeds import seeds_summary
+    from xfuzzy.pipeline import seeds_summary
 
     rules = seeds_summary([out])["rules"]
     for label in ("lidar FNN", "hybrid FNN (multitask)"):

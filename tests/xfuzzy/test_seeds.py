@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from reports.tables import seeds_markdown
-from xfuzzy.seeds import parse_seeds, seeds_summary
+from xfuzzy.pipeline import parse_seeds, seeds_summary
 
 
 def _row(label: str, world: str, survived: int, followed: int, shares: list[float], cov05: float) -> dict:

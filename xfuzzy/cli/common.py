@@ -111,7 +111,7 @@ def camera_size(name: str) -> Callable[[str], int]:
 
 def supersample(name: str) -> Callable[[str], int]:
     """An argparse type for a camera supersample: 1 (none) to the presets' maximum rays per pixel side."""
-    from xfuzzy.presets import MAX_SUPERSAMPLE
+    from xfuzzy.pipeline.presets import MAX_SUPERSAMPLE
 
     parse_int = integer(name, 1, "a positive integer")
 
@@ -126,14 +126,14 @@ def supersample(name: str) -> Callable[[str], int]:
 
 def vertical_zoom(name: str) -> Callable[[str], float]:
     """An argparse type for a camera's vertical zoom: a number from 1 (square pixels) to the presets' maximum."""
-    from xfuzzy.presets import MAX_VERTICAL_ZOOM
+    from xfuzzy.pipeline.presets import MAX_VERTICAL_ZOOM
 
     return number_between(name, 1.0, MAX_VERTICAL_ZOOM)
 
 
 def camera_fov(name: str) -> Callable[[str], float]:
     """An argparse type for a camera's horizontal field of view: degrees, up to the presets' maximum."""
-    from xfuzzy.presets import MAX_FOV_DEG
+    from xfuzzy.pipeline.presets import MAX_FOV_DEG
 
     return number_between(name, 1.0, MAX_FOV_DEG)
 

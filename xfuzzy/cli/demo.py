@@ -113,8 +113,7 @@ def _demo_seeds(args: argparse.Namespace, preset: Any, out: Path) -> int:
     """``xfuzzy demo --seeds``: one run per seed (a finished one is kept), then the seeds table."""
     from reports.tables import seeds_markdown
     from xfuzzy.fsio import write_json_atomic
-    from xfuzzy.pipeline import run_demo
-    from xfuzzy.seeds import parse_seeds, seeds_summary
+    from xfuzzy.pipeline import parse_seeds, run_demo, seeds_summary
 
     try:
         seeds = parse_seeds(args.seeds)

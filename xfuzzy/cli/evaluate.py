@@ -151,7 +151,7 @@ def cmd_simplify(args: argparse.Namespace) -> int:
     from xfuzzy.control.evaluate import evaluate
     from xfuzzy.control.simplify import check_simplified, save_simplified, trained_worlds
     from xfuzzy.modelcard import write_model_card
-    from xfuzzy.presets import UNSEEN
+    from xfuzzy.pipeline import UNSEEN
 
     folder, kind = bundle_kind(args.bundle, ("tsk", "hybrid"), "has no fuzzy rules to simplify")
     loaded = loaded_controller(folder)

@@ -40,7 +40,7 @@ def add_explain(sub: Any) -> None:
 def _report_folder(target: Path, out: str, force: bool) -> Path:
     """Where the report goes: ``--out``, else next to the model (RUN/report for a run folder, BUNDLE/report
     for a bundle, so that it travels with it); a foreign non-empty folder is refused without ``force``."""
-    from xfuzzy.runlayout import RunLayout
+    from xfuzzy.pipeline import RunLayout
 
     folder = Path(out) if out else (target if RunLayout(target).is_run() else bundle_folder(target)) / "report"
     if folder.exists() and any(folder.iterdir()) and not (folder / "index.html").exists() and not force:

@@ -1,6 +1,6 @@
 """``xfuzzy explain``: a saved controller bundle or a whole run folder explained, as data and as a report.
 
-From a run folder (``xfuzzy demo``, its names in :class:`xfuzzy.runlayout.RunLayout`) the explanation
+From a run folder (``xfuzzy demo``, its names in :class:`xfuzzy.pipeline.RunLayout`) the explanation
 covers the hybrid multi-task controller, both CNNs, the lidar baseline's and the hybrid's training
 histories and every evaluation; from a single bundle it covers that controller. Either way the images
 explained are camera frames along the controller's own evaluation run in the chosen world.
@@ -35,7 +35,7 @@ from xfuzzy.explain.timeline import chain_saliency
 from xfuzzy.explain.trust import TRUTH_FRAMES
 from xfuzzy.fsio import atomic_folder
 from xfuzzy.fuzzy.tsk import TSK
-from xfuzzy.runlayout import CONTROLLER_STAGES, RunLayout
+from xfuzzy.pipeline.layout import CONTROLLER_STAGES, RunLayout
 from xfuzzy.vision.models import DistanceCNN
 
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from xfuzzy.bundle import read_model_json
 from xfuzzy.modelcard.text import _meta, _read_json
-from xfuzzy.runlayout import RunLayout
+from xfuzzy.pipeline.layout import RunLayout
 
 CARD: Final = "README.md"
 

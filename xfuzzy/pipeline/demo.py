@@ -3,11 +3,12 @@
 world file -> collect a data set -> train the CNN (multi-task and regression) -> train the lidar FNN
 baseline -> train the hybrid FNN from scratch with each CNN in the loop (``hybrid_from_baseline``
 seeds its swarm with the baseline instead, and the bundle, the table and the report say so) ->
-evaluate all three controllers in the
-training world and the two unseen worlds -> s-metric of baseline vs hybrid trained on in an unseen
-world (the paper's Fig. 5) -> explain -> ``RUN/report/index.html``.
+evaluate all three controllers in the training world and the two unseen worlds -> s-metric of
+baseline vs hybrid trained on in an unseen world (the paper's Fig. 5) -> explain ->
+``RUN/report/index.html``.
 
-The presets (their sizes) are in :mod:`xfuzzy.presets`.
+The presets (their sizes) are in :mod:`xfuzzy.pipeline.presets`, the run folder's names in
+:mod:`xfuzzy.pipeline.layout`.
 """
 
 from __future__ import annotations
@@ -34,11 +35,11 @@ from xfuzzy.control.evaluate import (
 )
 from xfuzzy.control.hybrid import HybridController
 from xfuzzy.control.rollout import LidarInput, RolloutConfig
-from xfuzzy.control.selection import unverified_warning
+from xfuzzy.control.selection import SELECTION_RULE, unverified_warning
 from xfuzzy.control.train import OBJECTIVE_NAMES, train_fnn
-from xfuzzy.presets import PRESETS, TRAIN_WORLDS, UNSEEN, FNNStage, Preset, preset_by_name
+from xfuzzy.pipeline.layout import RunLayout
+from xfuzzy.pipeline.presets import UNSEEN, Preset
 from xfuzzy.progress import Progress
-from xfuzzy.runlayout import RunLayout
 
 #: Seed offset of the aggregated data set's collection (other episodes than the scripted set's).
 AGGREGATE_SEED_OFFSET = 7919
@@ -232,7 +233,7 @@ def _train_hybrids(run: _Run, baseline: Any, cnns: dict[str, Any]) -> dict[str, 
         probe = HybridController(cnn=net, fnn=baseline, camera=net.camera)
 
         def package(tsk: Any, net: Any = net) -> HybridController:
-            return HybridController(cnn=net, fnn=tsk, camera=net.camera, selection="see training.json")
+            return HybridController(cnn=net, fnn=tsk, camera=net.camera, selection=SELECTION_RULE)
 
         trained_fnn = train_fnn(
             run.worlds,
@@ -437,16 +438,4 @@ def offline_accuracy(metrics: dict[str, Any]) -> dict[str, list[float | None]]:
     }
 
 
-__all__ = [
-    "PRESETS",
-    "TRAIN_WORLDS",
-    "UNSEEN",
-    "FNNStage",
-    "Preset",
-    "evaluation_markdown",
-    "generalisation_markdown",
-    "offline_accuracy",
-    "on_policy_markdown",
-    "preset_by_name",
-    "run_demo",
-]
+__all__ = ["AGGREGATE_SEED_OFFSET", "offline_accuracy", "run_demo", "warn_unverified"]

@@ -1,4 +1,4 @@
-"""The demo's presets: the size of every stage of ``xfuzzy demo`` (:mod:`xfuzzy.pipeline` runs them).
+"""The demo's presets: the size of every stage of ``xfuzzy demo`` (:func:`xfuzzy.pipeline.run_demo` runs them).
 
 Presets (measured on a 2-core machine; see the README):
 

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from xfuzzy.fuzzy.interpretability import OWNING_SHARE
-from xfuzzy.runlayout import RunLayout
+from xfuzzy.pipeline.layout import RunLayout
 
 
 def parse_seeds(text: str) -> list[int]:
