@@ -177,18 +177,19 @@ PRESETS = {
         cnn_epochs=6,
         cnn_lr=1e-3,
         baseline=FNNStage(24, 24, 1000, 1, 2000, random_starts=2, validation_starts=2, max_generations=36),
-        # the CNN in the loop sets the demo's time: fewer candidates verified, less often; the swarm
-        # starts from the baseline's rules (hybrid_from_baseline), so fewer generations reach a verified one
+        # the CNN in the loop sets the demo's time: fewer candidates verified, less often. The swarm
+        # starts from the baseline's rules (hybrid_from_baseline); planned for 8 generations its
+        # schedule stays near them (seed 0 verified at 14), planned for 12 it drifted off and hit the cap
         hybrid=FNNStage(
             24,
-            12,
+            8,
             600,
             1,
             2000,
             random_starts=1,
             validation_starts=2,
-            max_generations=24,
-            extend_by=4,
+            max_generations=20,
+            extend_by=6,
             verify_candidates=6,
         ),
         unseen=FNNStage(10, 4, 400, 1, 400),
