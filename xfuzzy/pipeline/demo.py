@@ -107,23 +107,7 @@ def run_demo(
     evaluations += _simplify_all(run, controllers, rolls)
     generated = _evaluate_generated(run, controllers)
     curves, budgets = _generalisation(run, controllers)
-
-    done = run.stage("explain")
-    from xfuzzy.explain.run import explain as explain_run
-
-    report = explain_run(
-        out,
-        run.layout.report,
-        world=names[0],
-        n_images=preset.explain_images,
-        stride=preset.occlusion_stride,
-        timeline_steps=preset.timeline_steps,
-        seed=seed,
-        extra_history=curves,
-        extra_budgets=budgets,
-        comparison_figures=figures,
-    )
-    done()
+    report = _explain(run, names[0], curves, budgets, figures)
     from xfuzzy.modelcard import write_run_cards
 
     cards = write_run_cards(out, report=report)
@@ -140,6 +124,30 @@ def run_demo(
     }
     write_json_atomic(run.layout.summary, summary)
     return summary
+
+
+def _explain(
+    run: _Run, world: str, curves: dict[str, list[float]], budgets: dict[str, str], figures: list[tuple[str, str]]
+) -> Path:
+    """The run's report (``RUN/report/index.html``) in ``world``, with the Fig. 5 curves and the comparison figures."""
+    from xfuzzy.explain.run import explain as explain_run
+
+    done = run.stage("explain")
+    p = run.preset
+    report = explain_run(
+        run.out,
+        run.layout.report,
+        world=world,
+        n_images=p.explain_images,
+        stride=p.occlusion_stride,
+        timeline_steps=p.timeline_steps,
+        seed=run.seed,
+        extra_history=curves,
+        extra_budgets=budgets,
+        comparison_figures=figures,
+    )
+    done()
+    return report
 
 
 def _collect_and_train_cnns(run: _Run) -> dict[str, Any]:

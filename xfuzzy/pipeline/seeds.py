@@ -68,25 +68,49 @@ def _pooled_rules(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
     }
 
 
+def _read_run(folder: str | Path) -> dict[str, Any]:
+    """One run folder's seed, preset, evaluation table, total time and generated-worlds rows."""
+    layout = RunLayout(Path(folder))
+    config = json.loads(layout.config.read_text())
+    return {
+        "seed": config["seed"],
+        "preset": config["preset"]["name"],
+        "table": json.loads(layout.eval_table.read_text()),
+        "total_s": json.loads(layout.summary.read_text())["total_s"] if layout.summary.exists() else None,
+        "generated": json.loads(layout.eval_generated.read_text()) if layout.eval_generated.exists() else {},
+    }
+
+
+def _world_row(label: str, world: str, ms: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """A controller in a world over the seeds (``ms``: its evaluation summaries, each with its seed)."""
+    survived = [m["survived"] / m["starts"] for m in ms]
+    followed = [m.get("followed", 0) / m["starts"] for m in ms]
+    return {
+        "controller": label,
+        "world": world,
+        "seeds": [m["seed"] for m in ms],
+        "starts": [m["starts"] for m in ms],
+        "survived": _stats(survived),
+        "worst_seed": ms[int(np.argmin(survived))]["seed"],
+        "followed": _stats(followed),
+        "contour_coverage": _stats([m["mean"].get("contour_coverage", float("nan")) for m in ms]),
+        "wall_distance": _stats([m["mean"]["wall_distance_mean"] for m in ms]),
+        "swing_rate_worst_run": max(m["interpretability"]["swing_rate_max"] for m in ms),
+        "mean_abs_change_worst_run": max(m["interpretability"]["mean_abs_change_max"] for m in ms),
+    }
+
+
 def seeds_summary(folders: Sequence[str | Path]) -> dict[str, Any]:
-    """The summary of several run folders of one preset (module docstring), as plain data."""
-    runs = []
-    for f in folders:
-        layout = RunLayout(Path(f))
-        config = json.loads(layout.config.read_text())
-        table = json.loads(layout.eval_table.read_text())
-        total = json.loads(layout.summary.read_text())["total_s"] if layout.summary.exists() else None
-        generated = json.loads(layout.eval_generated.read_text()) if layout.eval_generated.exists() else {}
-        runs.append(
-            {
-                "seed": config["seed"],
-                "preset": config["preset"]["name"],
-                "table": table,
-                "total_s": total,
-                "generated": generated,
-            }
-        )
-    presets = sorted({r["preset"] for r in runs})
+    """The summary of several run folders of one preset (module docstring), as plain data.
+
+    Args:
+        folders: the run folders, one per seed (``xfuzzy demo --seeds`` writes ``OUT/seed<S>/``).
+
+    Returns:
+        Presets, seeds, times, a row per controller and world, the rules pooled per controller, and
+        the rows of the generated worlds (what :func:`reports.tables.seeds_markdown` prints).
+    """
+    runs = [_read_run(f) for f in folders]
     rows: dict[tuple[str, str], list[dict[str, Any]]] = {}
     rules: dict[str, list[dict[str, float]]] = {}
     for r in runs:
@@ -97,40 +121,13 @@ def seeds_summary(folders: Sequence[str | Path]) -> dict[str, Any]:
                 trained.setdefault(m["label"], []).append(m)
         for label, ms in trained.items():
             rules.setdefault(label, []).append({**_pooled_rules(ms), "seed": r["seed"]})
-    out_rows = []
-    for (label, world), ms in rows.items():
-        survived = [m["survived"] / m["starts"] for m in ms]
-        followed = [m.get("followed", 0) / m["starts"] for m in ms]
-        worst = int(np.argmin(survived))
-        out_rows.append(
-            {
-                "controller": label,
-                "world": world,
-                "seeds": [m["seed"] for m in ms],
-                "starts": [m["starts"] for m in ms],
-                "survived": _stats(survived),
-                "worst_seed": ms[worst]["seed"],
-                "followed": _stats(followed),
-                "contour_coverage": _stats([m["mean"].get("contour_coverage", float("nan")) for m in ms]),
-                "wall_distance": _stats([m["mean"]["wall_distance_mean"] for m in ms]),
-                "swing_rate_worst_run": max(m["interpretability"]["swing_rate_max"] for m in ms),
-                "mean_abs_change_worst_run": max(m["interpretability"]["mean_abs_change_max"] for m in ms),
-            }
-        )
+    pooled = ("rules_owning", "strongest_fires_0.5", "strongest_fires_0.1", "distinguishability")
     return {
-        "presets": presets,
+        "presets": sorted({r["preset"] for r in runs}),
         "seeds": [r["seed"] for r in runs],
         "total_s": [r["total_s"] for r in runs],
-        "rows": out_rows,
-        "rules": {
-            label: {
-                "rules_owning": _stats([v["rules_owning"] for v in vs]),
-                "strongest_fires_0.5": _stats([v["strongest_fires_0.5"] for v in vs]),
-                "strongest_fires_0.1": _stats([v["strongest_fires_0.1"] for v in vs]),
-                "distinguishability": _stats([v["distinguishability"] for v in vs]),
-            }
-            for label, vs in rules.items()
-        },
+        "rows": [_world_row(label, world, ms) for (label, world), ms in rows.items()],
+        "rules": {label: {k: _stats([v[k] for v in vs]) for k in pooled} for label, vs in rules.items()},
         "owning_share": OWNING_SHARE,
         "generated": _generated_rows(runs),
     }
