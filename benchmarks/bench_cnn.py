@@ -33,9 +33,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from xfuzzy.vision import eq8_loss
 from xfuzzy.vision.inference import DistanceEstimator, configure_allocator, cpu_supports_bf16
 from xfuzzy.vision.models import CNNConfig, DistanceCNN, flops_per_image
-from xfuzzy.vision.train import batch_images, eq8_loss
+from xfuzzy.vision.train import batch_images
 
 
 def rate(fn: Callable[[], None], items: int, seconds: float) -> float:

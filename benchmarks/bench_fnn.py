@@ -24,10 +24,11 @@ from pymoo.optimize import minimize
 from sim2d import load_world
 from xfuzzy.control.rollout import RolloutConfig, WallFollowProblem, rollout
 from xfuzzy.control.train import UNIT_NORMALIZATION
-from xfuzzy.fuzzy.tsk import TSK, ParticleBounds
+from xfuzzy.fuzzy import ParticleBounds
+from xfuzzy.fuzzy.tsk import TSK
+from xfuzzy.optim import MOVBPSO, PSOConfig
 from xfuzzy.optim.archive import Archive
 from xfuzzy.optim.indicators import s_metric
-from xfuzzy.optim.movbpso import MOVBPSO, PSOConfig
 
 
 class _PymooWallFollow(Problem):

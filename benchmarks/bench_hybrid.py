@@ -42,8 +42,9 @@ from sim2d.camera import Camera
 from xfuzzy.bundle import load_bundle
 from xfuzzy.control.hybrid import CNNInput
 from xfuzzy.control.rollout import RolloutConfig, WallFollowProblem, rollout
-from xfuzzy.fuzzy.tsk import TSK, ParticleBounds
-from xfuzzy.optim.movbpso import MOVBPSO, PSOConfig
+from xfuzzy.fuzzy import ParticleBounds
+from xfuzzy.fuzzy.tsk import TSK
+from xfuzzy.optim import MOVBPSO, PSOConfig
 from xfuzzy.vision.inference import DistanceEstimator, configure_allocator
 from xfuzzy.vision.models import CNNConfig, DistanceCNN
 

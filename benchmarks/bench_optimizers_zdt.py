@@ -30,8 +30,8 @@ from pymoo.core.problem import Problem
 from pymoo.optimize import minimize
 from pymoo.problems import get_problem
 
+from xfuzzy.optim import MOVBPSO, PSOConfig, negated
 from xfuzzy.optim.indicators import Normalization, s_metric
-from xfuzzy.optim.movbpso import MOVBPSO, PSOConfig, negated
 
 
 @dataclass(frozen=True)

@@ -35,8 +35,9 @@ import torch
 
 import xfuzzy.vision.scores as scores
 import xfuzzy.vision.train as training
+from xfuzzy.vision import CollectSettings
 from xfuzzy.vision.augment import LUMA
-from xfuzzy.vision.dataset import CollectSettings, collect_dataset, load_dataset
+from xfuzzy.vision.dataset import collect_dataset, load_dataset
 from xfuzzy.vision.losses import batch_images
 
 VARIANTS = ("rgb", "augment", "luma")

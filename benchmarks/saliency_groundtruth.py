@@ -94,7 +94,8 @@ def read_test_frames(folder: Path, n: int, seed: int) -> Frames:
 
 def drive_frames(world: str, n: int, seed: int, camera: CameraConfig) -> Frames:
     """``n`` frames driven afresh in ``world`` (many short episodes, so the frames are varied)."""
-    from xfuzzy.vision.dataset import CollectSettings, collect_dataset
+    from xfuzzy.vision import CollectSettings
+    from xfuzzy.vision.dataset import collect_dataset
 
     robots = 50
     settings = CollectSettings(robots=robots, episode_steps=40, record_every=10)

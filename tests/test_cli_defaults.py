@@ -10,7 +10,7 @@ from xfuzzy.cli.evaluate import SweepSettings
 from xfuzzy.control.evaluate import EvalConfig
 from xfuzzy.control.rollout import RolloutConfig
 from xfuzzy.control.train import FNNTrainConfig
-from xfuzzy.optim.config import PSOConfig
+from xfuzzy.optim import PSOConfig
 from xfuzzy.vision.config import CNNTrainConfig
 from xfuzzy.vision.driving import CollectSettings
 

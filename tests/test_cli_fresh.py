@@ -63,7 +63,8 @@ def bundles(tmp_path_factory: pytest.TempPathFactory) -> Path:
         net = _tiny_net(camera)
         save_bundle(net, root / f"cnn{suffix}")
         save_bundle(HybridController(cnn=net, fnn=tsk, camera=camera), root / f"hybrid{suffix}")
-    from xfuzzy.vision.dataset import CollectSettings, collect_dataset
+    from xfuzzy.vision import CollectSettings
+    from xfuzzy.vision.dataset import collect_dataset
 
     collect_dataset("train", 60, root / "data", settings=CollectSettings(robots=8, episode_steps=40))
     return root

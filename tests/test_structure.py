@@ -4,6 +4,10 @@
   in xfuzzy/, sim2d/ and reports/.
 - reports/ presents plain data and imports nothing from xfuzzy; sim2d imports neither.
 - Only the command line (the package xfuzzy/cli/) imports the command line.
+- xfuzzy/ holds at most four modules of its own; the rest lives in subpackages.
+- A curated package (control, fuzzy, optim, pipeline, vision) names its API once (``_EXPORTS``, read by
+  ``xfuzzy.lazy_exports``), imports nothing heavy until a name is used, and each of its names has one
+  route: the package, or the module that defines it (``from xfuzzy.optim import PSOConfig``).
 
 The allow-lists hold today's offenders, all in files other engineers are changing right now (the
 CLI, the pipeline, the vision package, the saliency explainer, the learning code) or not yet split.
@@ -113,3 +117,94 @@ def test_only_the_cli_imports_the_cli():
     cli = set((ROOT / "xfuzzy" / "cli").rglob("*.py"))
     bad = {_rel(p): sorted(m for m in _imported_modules(p) if _is_cli(m)) for p in _sources() if p not in cli}
     assert not {k: v for k, v in bad.items() if v}, "only the CLI imports xfuzzy.cli"
+
+
+#: At most this many modules directly in xfuzzy/ (the rest lives in subpackages, one concept each).
+MAX_TOP_LEVEL_MODULES = 4
+
+
+def test_xfuzzy_has_at_most_four_top_level_modules():
+    top = sorted(p.name for p in (ROOT / "xfuzzy").glob("*.py"))
+    assert len(top) <= MAX_TOP_LEVEL_MODULES, f"xfuzzy/ holds {top}: move modules into a subpackage"
+
+
+#: The packages whose public names are listed once, in their ``_EXPORTS`` (``xfuzzy.lazy_exports``).
+CURATED = ("xfuzzy.control", "xfuzzy.fuzzy", "xfuzzy.optim", "xfuzzy.pipeline", "xfuzzy.vision")
+
+
+def _typed_imports(package: str) -> set[tuple[str, str]]:
+    """(module, name) of every import under the package's ``if TYPE_CHECKING:``."""
+    tree = ast.parse((ROOT / Path(*package.split(".")) / "__init__.py").read_text(encoding="utf-8"))
+    blocks = [n for n in tree.body if isinstance(n, ast.If) and getattr(n.test, "id", "") == "TYPE_CHECKING"]
+    return {
+        (node.module, alias.name)
+        for block in blocks
+        for node in ast.walk(block)
+        if isinstance(node, ast.ImportFrom) and node.module
+        for alias in node.names
+    }
+
+
+@pytest.mark.parametrize("package", CURATED)
+def test_a_curated_package_names_its_api_once(package):
+    """``__all__`` is ``_EXPORTS``'s names, the type checkers' imports name the same homes, each name is its
+    home's object, and no name is that of a module of the package (importing the module would replace it)."""
+    import importlib
+
+    pkg = importlib.import_module(package)
+    exports = pkg._EXPORTS
+    homes = {name: f"{package}.{module}" for module, names in exports.items() for name in names}
+    assert sorted(pkg.__all__) == sorted(homes) and len(homes) == sum(map(len, exports.values()))
+    assert _typed_imports(package) == {(home, name) for name, home in homes.items()}
+    folder = ROOT / Path(*package.split("."))
+    modules = {p.stem for p in folder.glob("*.py")} | {p.parent.name for p in folder.glob("*/__init__.py")}
+    assert not set(homes) & modules, "a name that is also a module of the package"
+    for name, home in homes.items():
+        assert getattr(pkg, name) is getattr(importlib.import_module(home), name)
+
+
+def test_the_curated_packages_import_nothing_heavy():
+    """Importing a package costs nothing until a name is used: no torch, no captum, no matplotlib."""
+    import subprocess
+    import sys
+
+    code = f"import sys, {', '.join(CURATED)}; print(sorted({{'torch', 'captum', 'matplotlib'}} & set(sys.modules)))"
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert res.stdout.strip() == "[]", res.stdout
+
+
+#: Imports of a curated name through a module other than its home, in files other engineers are changing
+#: right now (path -> names); take an entry out once the file imports them from the package.
+ROUTE_ALLOW: dict[str, set[str]] = {
+    "xfuzzy/control/train.py": {"ParticleBounds", "GenerationInfo", "PSOConfig"},
+    "xfuzzy/control/distributed.py": {"PSOConfig"},
+}
+
+
+def second_routes() -> dict[str, set[str]]:
+    """Per file, the curated names it imports through another module than the package or the name's home."""
+    import importlib
+
+    homes = {
+        (package, name): f"{package}.{module}"
+        for package in CURATED
+        for module, names in importlib.import_module(package)._EXPORTS.items()
+        for name in names
+    }
+    folders = (*PACKAGES, "tests", "tutorials", "benchmarks", "tools", "experiments")
+    found: dict[str, set[str]] = {}
+    for path in sorted(p for folder in folders for p in (ROOT / folder).rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                package = ".".join(node.module.split(".")[:2])
+                for alias in node.names:
+                    if node.module != package and homes.get((package, alias.name), node.module) != node.module:
+                        found.setdefault(_rel(path), set()).add(alias.name)
+    return found
+
+
+def test_a_curated_name_has_one_route():
+    """``from xfuzzy.optim import PSOConfig`` (the package) or its home module, never another module that
+    happens to import it (``xfuzzy.optim.movbpso``)."""
+    new = {k: v - ROUTE_ALLOW.get(k, set()) for k, v in second_routes().items()}
+    assert not {k: v for k, v in new.items() if v}, "import these names from their package"

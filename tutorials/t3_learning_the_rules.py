@@ -29,7 +29,7 @@ from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.rollout import LidarInput, RolloutConfig
 from xfuzzy.control.train import FNNTrainConfig, train_fnn
 from xfuzzy.fuzzy.labels import rule_table
-from xfuzzy.optim.movbpso import PSOConfig
+from xfuzzy.optim import PSOConfig
 
 out = out_dir("t3")
 world = sim2d.load_world("train")

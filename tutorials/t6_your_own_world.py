@@ -19,7 +19,7 @@ from xfuzzy.bundle import load_bundle
 from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.rollout import LidarInput, RolloutConfig
 from xfuzzy.control.train import FNNTrainConfig, train_fnn
-from xfuzzy.optim.movbpso import PSOConfig
+from xfuzzy.optim import PSOConfig
 
 out = out_dir("t6")
 

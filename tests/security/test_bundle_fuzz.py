@@ -15,7 +15,8 @@ from sim2d import CameraConfig
 from xfuzzy.bundle import BundleError, load_bundle, save_bundle
 from xfuzzy.control.hybrid import HybridController
 from xfuzzy.fuzzy.tsk import TSK
-from xfuzzy.vision.dataset import CollectSettings, DatasetError, collect_dataset, load_dataset
+from xfuzzy.vision import CollectSettings
+from xfuzzy.vision.dataset import DatasetError, collect_dataset, load_dataset
 from xfuzzy.vision.models import CNNConfig, DistanceCNN
 
 junk = st.one_of(

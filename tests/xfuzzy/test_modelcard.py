@@ -28,8 +28,9 @@ from xfuzzy.modelcard import (
     write_model_card,
     write_run_cards,
 )
-from xfuzzy.optim.movbpso import PSOConfig
-from xfuzzy.vision.dataset import CollectSettings, collect_dataset
+from xfuzzy.optim import PSOConfig
+from xfuzzy.vision import CollectSettings
+from xfuzzy.vision.dataset import collect_dataset
 from xfuzzy.vision.inference import DistanceEstimator
 from xfuzzy.vision.train import train_cnn
 

@@ -3,7 +3,7 @@
 from sim2d import load_world
 from xfuzzy.control.rollout import RolloutConfig
 from xfuzzy.control.train import FNNTrainConfig, train_fnn
-from xfuzzy.optim.config import PSOConfig
+from xfuzzy.optim import PSOConfig
 from xfuzzy.vision.dataset import collect_dataset
 from xfuzzy.vision.driving import CollectSettings
 

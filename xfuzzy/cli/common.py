@@ -155,7 +155,7 @@ def config_default(config: type, name: str, help: str = "") -> dict[str, Any]:
     Returns:
         The keyword arguments of ``add_argument``.
 
-    >>> from xfuzzy.optim.config import PSOConfig
+    >>> from xfuzzy.optim import PSOConfig
     >>> config_default(PSOConfig, "n_particles", "swarm size")
     {'default': 50, 'help': 'swarm size (default 50)'}
     """

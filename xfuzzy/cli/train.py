@@ -28,7 +28,7 @@ from xfuzzy.cli.common import (
 from xfuzzy.control.rollout import RolloutConfig
 from xfuzzy.control.train import INPUT_MODES, FNNTrainConfig
 from xfuzzy.explain.load import bundle_folder, bundle_kind, controller_tsk, refuse_pickle
-from xfuzzy.optim.config import PSOConfig
+from xfuzzy.optim import PSOConfig
 from xfuzzy.vision.config import KINDS, PRECISIONS, CNNTrainConfig
 from xfuzzy.vision.driving import CollectSettings
 

@@ -51,11 +51,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-# the settings, operators and state live in their own modules; importing them from here keeps working
+# the operators and state live in their own modules; importing them from here keeps working. The
+# settings are imported from xfuzzy.optim (``from xfuzzy.optim import PSOConfig``), by that route only.
 from xfuzzy.fsio import write_npz_atomic
 from xfuzzy.optim.archive import Archive, dominates
 from xfuzzy.optim.config import MODES as MODES
-from xfuzzy.optim.config import PSOConfig as PSOConfig
+from xfuzzy.optim.config import PSOConfig
 from xfuzzy.optim.config import constriction as constriction
 from xfuzzy.optim.indicators import Normalization, s_metric
 from xfuzzy.optim.operators import FloatArray as FloatArray

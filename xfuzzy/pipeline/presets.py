@@ -21,7 +21,7 @@ from typing import Any
 from sim2d import CameraConfig, SimConfig
 from xfuzzy.control.rollout import RolloutConfig
 from xfuzzy.control.train import FNNTrainConfig
-from xfuzzy.optim.movbpso import PSOConfig
+from xfuzzy.optim import PSOConfig
 from xfuzzy.vision.config import PRECISIONS
 
 #: The unseen worlds: no CNN and no evaluated controller was trained in them (Fig. 5 trains copies on in unseen_hex).

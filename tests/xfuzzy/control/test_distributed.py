@@ -12,8 +12,8 @@ from xfuzzy.cli import main  # noqa: E402
 from xfuzzy.control.distributed import DistributedProblem, SourceSpec, sweep  # noqa: E402
 from xfuzzy.control.rollout import RolloutConfig, WallFollowProblem  # noqa: E402
 from xfuzzy.control.train import UNIT_NORMALIZATION  # noqa: E402
-from xfuzzy.fuzzy.tsk import ParticleBounds  # noqa: E402
-from xfuzzy.optim.movbpso import MOVBPSO, PSOConfig  # noqa: E402
+from xfuzzy.fuzzy import ParticleBounds  # noqa: E402
+from xfuzzy.optim import MOVBPSO, PSOConfig  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,8 @@ import pytest
 
 from sim2d import BatchSim, load_world
 from xfuzzy.control.rollout import LidarInput, RolloutConfig, WallFollowProblem, rollout, start_set
-from xfuzzy.fuzzy.tsk import TSK, ParticleBounds
+from xfuzzy.fuzzy import ParticleBounds
+from xfuzzy.fuzzy.tsk import TSK
 
 
 def _swarm(seed, p=6):

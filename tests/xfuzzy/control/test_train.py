@@ -10,7 +10,7 @@ from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.rollout import LidarInput, RolloutConfig
 from xfuzzy.control.selection import rank_archive
 from xfuzzy.control.train import FNNTrainConfig, train_fnn
-from xfuzzy.optim.movbpso import PSOConfig
+from xfuzzy.optim import PSOConfig
 
 SMALL = FNNTrainConfig(
     pso=PSOConfig(n_particles=16, n_generations=6),

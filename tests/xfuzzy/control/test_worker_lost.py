@@ -20,8 +20,8 @@ from xfuzzy.cli import main  # noqa: E402
 from xfuzzy.control.distributed import DistributedProblem, sweep  # noqa: E402
 from xfuzzy.control.rollout import RolloutConfig, WallFollowProblem  # noqa: E402
 from xfuzzy.control.train import UNIT_NORMALIZATION  # noqa: E402
-from xfuzzy.fuzzy.tsk import ParticleBounds  # noqa: E402
-from xfuzzy.optim.movbpso import MOVBPSO, PSOConfig  # noqa: E402
+from xfuzzy.fuzzy import ParticleBounds  # noqa: E402
+from xfuzzy.optim import MOVBPSO, PSOConfig  # noqa: E402
 
 
 @pytest.fixture

@@ -180,7 +180,8 @@ def test_write_masks_stores_the_masks_of_the_stored_poses(
 def test_write_masks_on_a_collected_two_world_data_set(tmp_path: Path) -> None:
     """Each frame's masks come from its own world (a real format 2 data set of train and train_cross)."""
     from sim2d import load_world
-    from xfuzzy.vision.dataset import CollectSettings, collect_dataset, load_dataset
+    from xfuzzy.vision import CollectSettings
+    from xfuzzy.vision.dataset import collect_dataset, load_dataset
 
     camera = CameraConfig(width=32, height=32)
     settings = CollectSettings(robots=4, episode_steps=30, record_every=5)

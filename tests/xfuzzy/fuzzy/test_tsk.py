@@ -10,14 +10,8 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from xfuzzy.fuzzy.tsk import (
-    TSK,
-    ParticleBounds,
-    parameters_to_particles,
-    particle_length,
-    particles_to_parameters,
-    shoulder_masks,
-)
+from xfuzzy.fuzzy import ParticleBounds, particle_length
+from xfuzzy.fuzzy.tsk import TSK, parameters_to_particles, particles_to_parameters, shoulder_masks
 
 
 def two_rule_example(shoulders: bool = False) -> TSK:

@@ -9,18 +9,9 @@ import numpy as np
 import pytest
 from pymoo.problems import get_problem
 
+from xfuzzy.optim import GenerationInfo, PSOConfig, PSOResult, negated
 from xfuzzy.optim.indicators import Normalization, s_metric
-from xfuzzy.optim.movbpso import (
-    MOVBPSO,
-    GenerationInfo,
-    ObjectiveFn,
-    PSOConfig,
-    PSOResult,
-    negated,
-    reflect,
-    vibration_amplitude,
-    vibration_perturbation,
-)
+from xfuzzy.optim.movbpso import MOVBPSO, ObjectiveFn, reflect, vibration_amplitude, vibration_perturbation
 
 # phi = 4.6 gives chi = 0.469: on ZDT1/DTLZ2 this converges far faster than Clerc's phi = 4.1
 # (chi = 0.7298, the lab default), which needs many more generations on these problems.

@@ -11,9 +11,10 @@ import pytest
 import torch
 
 from sim2d.config import CameraConfig
+from xfuzzy.vision import CNNTrainConfig, CollectSettings
 from xfuzzy.vision.augment import LUMA, ColorAugment, color_augment
-from xfuzzy.vision.dataset import CollectSettings, collect_dataset
-from xfuzzy.vision.train import CNNTrainConfig, train_cnn
+from xfuzzy.vision.dataset import collect_dataset
+from xfuzzy.vision.train import train_cnn
 
 
 def frames(n: int = 6, seed: int = 0) -> torch.Tensor:

@@ -12,9 +12,10 @@ import torch
 
 from sim2d.config import CameraConfig
 from xfuzzy.bundle import load_bundle, load_tensors
-from xfuzzy.vision.dataset import CollectSettings, collect_dataset, load_dataset
+from xfuzzy.vision import CollectSettings, eq8_loss
+from xfuzzy.vision.dataset import collect_dataset, load_dataset
 from xfuzzy.vision.models import DistanceCNN
-from xfuzzy.vision.train import eq8_loss, train_cnn
+from xfuzzy.vision.train import train_cnn
 
 CAMERA = CameraConfig(width=32, height=32)
 
