@@ -36,7 +36,15 @@ SITE = ROOT / "runs" / "docs" / "site"
 #: API pages: (page, packages whose modules it documents, or single modules).
 API = {
     "sim2d": ["sim2d"],
-    "xfuzzy": ["xfuzzy.bundle", "xfuzzy.modelcard", "xfuzzy.cli", "xfuzzy.pipeline", "xfuzzy.explore"],
+    "xfuzzy": [
+        "xfuzzy.bundle",
+        "xfuzzy.fsio",
+        "xfuzzy.progress",
+        "xfuzzy.modelcard",
+        "xfuzzy.cli",
+        "xfuzzy.pipeline",
+        "xfuzzy.explore",
+    ],
     "xfuzzy.fuzzy": ["xfuzzy.fuzzy"],
     "xfuzzy.optim": ["xfuzzy.optim"],
     "xfuzzy.vision": ["xfuzzy.vision"],

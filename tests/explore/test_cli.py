@@ -42,6 +42,19 @@ def test_explore_prints_its_url_serves_and_stops_on_sigterm(bundles, kind):
     assert proc.returncode == 0 and "stopped" in err and "Traceback" not in err
 
 
+def test_explore_precision_runs_a_hybrids_cnn_in_another_arithmetic_and_says_so(bundles):
+    """``--precision bf16`` on an fp32 hybrid: the line after the URL is the note ``xfuzzy evaluate`` prints."""
+    proc = explore(bundles / "hybrid", "--port", "0", "--world", "train", "--precision", "bf16")
+    try:
+        assert proc.stdout is not None
+        url, note = proc.stdout.readline(), proc.stdout.readline()
+        assert url.startswith("xfuzzy explore: ") and note.startswith("note: ") and "bf16" in note, (url, note)
+    finally:
+        proc.terminate()
+        _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0 and "Traceback" not in err
+
+
 def _one_line_error(res: subprocess.CompletedProcess[str], *said: str, usage: bool = False) -> None:
     """Exit 2 and one error line (after argparse's usage, wrapped over lines, for a bad argument) that says
     ``said``."""
