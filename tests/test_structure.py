@@ -175,10 +175,7 @@ def test_the_curated_packages_import_nothing_heavy():
 
 #: Imports of a curated name through a module other than its home, in files other engineers are changing
 #: right now (path -> names); take an entry out once the file imports them from the package.
-ROUTE_ALLOW: dict[str, set[str]] = {
-    "xfuzzy/control/train.py": {"ParticleBounds", "GenerationInfo", "PSOConfig"},
-    "xfuzzy/control/distributed.py": {"PSOConfig"},
-}
+ROUTE_ALLOW: dict[str, set[str]] = {}
 
 
 def second_routes() -> dict[str, set[str]]:

@@ -130,7 +130,7 @@ def sweep_one(seed: int, world: str, kind: str, out: str, settings: Mapping[str,
     from xfuzzy.bundle import load_bundle
     from xfuzzy.control.evaluate import EvalConfig, evaluate
     from xfuzzy.control.train import FNNTrainConfig, train_fnn
-    from xfuzzy.optim.movbpso import PSOConfig
+    from xfuzzy.optim.config import PSOConfig
 
     w = load_world(world)
     spec = SourceSpec(kind, settings.get("cnn"))

@@ -50,9 +50,12 @@ from xfuzzy.control.selection import (
     SELECTION_RULE,
     Rounds,
 )
-from xfuzzy.fuzzy.tsk import SENTINEL_UNIVERSE, TSK, ParticleBounds
+from xfuzzy.fuzzy.particles import ParticleBounds
+from xfuzzy.fuzzy.tsk import SENTINEL_UNIVERSE, TSK
+from xfuzzy.optim.config import PSOConfig
 from xfuzzy.optim.indicators import Normalization
-from xfuzzy.optim.movbpso import MOVBPSO, GenerationInfo, PSOConfig, write_npz_atomically
+from xfuzzy.optim.movbpso import MOVBPSO, write_npz_atomically
+from xfuzzy.optim.state import GenerationInfo
 from xfuzzy.progress import Progress, notify, shows_bar
 
 OBJECTIVE_NAMES = ("f1n survival", "f2n smoothness", "f3n closeness")
