@@ -159,6 +159,26 @@ def test_xfuzzy_evaluate_in_a_fresh_process_drives_the_demos_hybrid_bit_for_bit(
     assert cnn_model["inference"]["precision"] in ("fp32", "bf16")
 
 
+def test_the_readmes_python_example_runs_on_the_demos_hybrid(demo, tmp_path):
+    """The README's example, as printed there, on the quick demo's hybrid bundle in a fresh process."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out, _ = demo
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    (code,) = re.findall(r"```python\n(.*?)```", readme, flags=re.S)
+    assert "runs/demo/hybrid_multitask/bundle" in code
+    script = tmp_path / "example.py"
+    script.write_text(code.replace("runs/demo/", f"{out.as_posix()}/"))
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    survived, followed, starts = map(int, done.stdout.split())
+    from sim2d import load_world
+
+    assert 0 <= followed <= survived <= starts == len(load_world("unseen_l").start_poses) + 4  # file + held out
+
+
 def test_the_hybrids_are_trained_from_scratch_and_differ_from_the_baseline(demo):
     out, _ = demo
     base = load_bundle(out / "baseline" / "bundle", kind="tsk")
