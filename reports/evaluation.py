@@ -125,10 +125,65 @@ def cnn_row(m: Mapping[str, Any]) -> list[str] | None:
     ]
 
 
+GENERATED_HEADER = [
+    "controller",
+    "worlds",
+    "survived",
+    "followed the wall",
+    "following share of survivors",
+    "block coverage",
+    "worst world",
+]
+GENERATED_NOTE = (
+    "Generated worlds no stage of the run saw (xfuzzy.control.generated: seeds from 900000, the first two "
+    "start poses of each). Block coverage: the share of the perimeter of the block a run started beside "
+    "that it passed within 1.2 m of."
+)
+
+
+def generated_rows(generated: Mapping[str, Mapping[str, Any]]) -> list[list[str]]:
+    """One row per controller of its evaluation in the generated worlds (``eval/generated.json``)."""
+    rows = []
+    for label, g in generated.items():
+        w = g["worst_world"]
+        share = g.get("following_share")
+        rows.append(
+            [
+                label,
+                str(g["worlds"]),
+                f"{g['survived']}/{g['starts']}",
+                f"{g['followed']}/{g['starts']}",
+                "n/a" if share is None else f"{share:.0%}",
+                f"{g['block_coverage']:.2f}",
+                f"{w['world']}: {w['survived']}/{w['starts']} survived",
+            ]
+        )
+    return rows
+
+
+def generated_lines(label: str | None, generated: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """The summary's line on the explained controller in the generated worlds (none without its row)."""
+    name = label or ""
+    full = name.removesuffix(", simplified")
+    g = generated.get(name) or generated.get(full)
+    if not g:
+        return []
+    who = "it" if name in generated else "its full rule base"  # the demo drives the trained controllers there
+    return [
+        f"In {g['worlds']} generated worlds {who} never saw: survived {g['survived']} of {g['starts']} starts, "
+        f"followed the wall on {g['followed']}; worst world {g['worst_world']['world']} "
+        f"({g['worst_world']['survived']}/{g['worst_world']['starts']})."
+    ]
+
+
 def evaluation_section(
-    evaluations: Sequence[Mapping[str, Any]], figures: Sequence[tuple[str | Path, str]], assets: dict[str, Any]
+    evaluations: Sequence[Mapping[str, Any]],
+    figures: Sequence[tuple[str | Path, str]],
+    assets: dict[str, Any],
+    generated: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> dict[str, Any] | None:
-    """The table of every evaluation summary, their warnings and the comparison figures (png, caption)."""
+    """The table of every evaluation summary, their warnings, the comparison figures (png, caption) and
+    the rows of the generated worlds."""
     if not evaluations:
         return None
     low: dict[str, list[tuple[str, float]]] = {}  # controller -> (world, coverage 0.1) where it extrapolates
@@ -154,5 +209,8 @@ def evaluation_section(
         "cnn_rows": [row for row in (cnn_row(m) for m in evaluations) if row is not None],
         "header": HEADER,
         "rows": [evaluation_row(m) for m in evaluations],
+        "generated_note": GENERATED_NOTE,
+        "generated_header": GENERATED_HEADER,
+        "generated_rows": generated_rows(generated or {}),
         "figures": figs,
     }

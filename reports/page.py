@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from reports import sections
-from reports.evaluation import evaluation_section
+from reports.evaluation import evaluation_section, generated_lines
 from reports.render import write_report
 from reports.vision import chain_figures, cnn_section, saliency_sections, truth_section
 
@@ -55,6 +55,7 @@ def page_data(data: Mapping[str, Any], assets: dict[str, Any], tmp: Path) -> dic
     summary = data["summary"]
     lines = summary_lines(data["label"], data["world"].name, summary, data.get("summary_lines", []))
     lines += verdict_lines(data["eval_label"], data["evaluations"]) if data.get("eval_label") else []
+    lines += generated_lines(data.get("eval_label"), data.get("generated") or {})
     gen_lines, gen_warnings = generations_line(data.get("generations"))
     lines += gen_lines
     if data.get("simplified"):
@@ -95,7 +96,9 @@ def _controller_sections(data: Mapping[str, Any], assets: dict[str, Any], tmp: P
         "world": sections.world_section(world, data["sim"], figs, int(data["summary"]["max_steps"])),
         "rules": sections.rules_section(data["rules"], assets, tmp, ownership, simplified),
         "firing": firing,
-        "evaluation": evaluation_section(data["evaluations"], data["evaluation_figures"], assets),
+        "evaluation": evaluation_section(
+            data["evaluations"], data["evaluation_figures"], assets, data.get("generated") or {}
+        ),
         "timeline": timeline,
     }
 

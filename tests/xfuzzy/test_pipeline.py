@@ -85,6 +85,7 @@ def test_demo_writes_every_stage_and_the_report(demo):
     assert generated == summary["generated"] and set(generated) == {
         r["label"] for r in table if "simplified" not in r["label"]
     }
+    assert 'id="generated"' in html and "never saw: survived" in html  # the report shows them
     for row in generated.values():  # the preset's generated worlds, the first starts of each
         assert row["worlds"] == quick.generated_worlds == len(row["per_world"]) and row["starts"] == 2 * row["worlds"]
 

@@ -61,6 +61,7 @@ class ReportInputs:
     history_budgets: dict[str, str] = field(default_factory=dict)  # curve name -> what it was measured on
     evaluations: list[dict[str, Any]] = field(default_factory=list)  # metrics.json dicts
     evaluation_figures: list[tuple[str, str]] = field(default_factory=list)  # (png path, caption)
+    generated: dict[str, Any] = field(default_factory=dict)  # label -> its row of eval/generated.json
     cnn: dict[str, Any] | None = None  # the CNNs' part (:func:`cnn_data`), None without a CNN
     chain: Callable[[np.ndarray], np.ndarray] | None = None  # frames (N,H,W,3) uint8 -> steering maps (N,H,W)
     timeline_steps: int = 60
@@ -226,6 +227,7 @@ def controller_data(inp: ReportInputs) -> dict[str, Any]:
         "generations": inp.generations,
         "evaluations": inp.evaluations,
         "evaluation_figures": inp.evaluation_figures,
+        "generated": inp.generated,
         "history": inp.history,
         "history_budgets": inp.history_budgets,
         "trajectories": {f"start {k}": res.poses[: int(res.steps[0, k]) + 1, k] for k in range(res.steps.shape[1])},

@@ -50,6 +50,7 @@ class ExplainTarget:
     budgets: dict[str, str] = field(default_factory=dict)
     evaluations: list[dict[str, Any]] = field(default_factory=list)
     comparison_figures: list[tuple[str, str]] = field(default_factory=list)
+    generated: dict[str, Any] = field(default_factory=dict)  # label -> its row in the generated worlds
     simplified: dict[str, Any] | None = None  # the other rule base of a simplified pair (tsk, record, names)
     eval_label: str | None = None  # the controller's label in the run's evaluation table
 
@@ -88,6 +89,8 @@ def _read_run(run: RunLayout, target: ExplainTarget) -> None:
             target.budgets[f"{label} (training world)"] = str(data.get("budget", "budget not recorded"))
     if run.eval_table.exists():
         target.evaluations = json.loads(run.eval_table.read_text())
+    if run.eval_generated.exists():
+        target.generated = json.loads(run.eval_generated.read_text())
     target.comparison_figures = [
         (str(p), f"controllers compared in '{p.stem.removeprefix('compare_')}'") for p in run.comparison_figures()
     ]
@@ -222,6 +225,7 @@ def _report_inputs(explained: ExplainTarget, w: World, timeline_steps: int, cnn:
         history_budgets=explained.budgets,
         evaluations=explained.evaluations,
         evaluation_figures=explained.comparison_figures,
+        generated=explained.generated,
         cnn=cnn_data(explained.nets, explained.cnn_folders, res, camera, hybrid=chain, **cnn),
         chain=None if chain is None else _chain_overlays(*chain, camera, cnn["stride"]),
         timeline_steps=timeline_steps,
