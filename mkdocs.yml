@@ -34,7 +34,7 @@ plugins:
             docstring_style: google
             docstring_options:
               # "Arguments:" entries that name two parameters at once ("a, b: ...") are read as prose
-              warn_unknown_params: false
+              warn_unknown_params: true
               warn_missing_types: false
             show_source: false
             show_root_heading: true

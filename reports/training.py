@@ -19,7 +19,7 @@ def training_figures(folder: str | Path, objective_names: Sequence[str]) -> list
     """Draw ``s_metric.png`` (the archive's hypervolume per generation) and ``pareto.png`` (the final
     archive, the chosen controller starred when it came from the archive) into a training folder.
 
-    Arguments:
+    Args:
         folder: a folder written by ``xfuzzy.control.train.train_fnn``.
         objective_names: the axis names of the three normalised objectives
             (``xfuzzy.control.train.OBJECTIVE_NAMES``).

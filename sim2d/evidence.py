@@ -173,7 +173,7 @@ def evidence_masks(
 ) -> EvidenceMasks:
     """Evidence masks of robots at ``poses`` (N, 3) for the first ``sectors`` lidar sectors.
 
-    Arguments:
+    Args:
         world: the world the frames were rendered in.
         poses: (N, 3) x, y (m), heading (rad).
         camera: the camera the frames came from (default :class:`CameraConfig`).

@@ -41,7 +41,7 @@ def wall_poses(
 ) -> np.ndarray:
     """Return ``n`` start poses (n, 3) beside the obstacles' walls, drawn from ``seed`` (module doc).
 
-    Arguments:
+    Args:
         world: a world with at least one obstacle.
         n: how many poses.
         seed: the seed of the draw.

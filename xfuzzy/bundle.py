@@ -262,7 +262,7 @@ def is_bundle(folder: Path | str) -> bool:
 def save_bundle(model: Any, folder: Path | str, *, force: bool = False, **options: Any) -> Path:
     """Save a model as a bundle folder, atomically; return the folder.
 
-    Arguments:
+    Args:
         model: a model of a registered kind (a single :class:`TSK` for kind "tsk").
         folder: the bundle folder; an existing bundle there is replaced.
         force: replace ``folder`` even if it is a non-empty folder that is not a bundle.

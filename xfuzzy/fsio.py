@@ -183,7 +183,7 @@ def refuse_foreign_folder(
     """Raise :class:`ForeignFolderError` unless ``folder`` may be written: it is missing, an empty folder,
     one of ours (``ours(folder)``), or ``force`` is set. A path that is not a folder is always refused.
 
-    Arguments:
+    Args:
         folder: the folder about to be written.
         ours: whether a non-empty folder is one this writer made (a marker file, a model.json ...).
         force: the user's ``--force`` / ``force=True``.

@@ -67,7 +67,7 @@ OCCLUSION_NOTE = (
 class SteeringChain(nn.Module):
     """The decision as one differentiable function: images (B, 3, H, W) -> steer (B,), rad/s.
 
-    Arguments:
+    Args:
         model: the distance network (eq. 9 combines its two heads; see ``combine_eq9``).
         tsk: one TSK controller reading the four eq. 9 distances.
 
@@ -168,7 +168,7 @@ class ChainExplanation:
 class ChainOcclusion:
     """Occlusion of the whole decision steer = TSK(eq9(CNN(image))), with Captum.
 
-    Arguments:
+    Args:
         model: the distance network.
         tsk: one controller.
         sky_rows: rows excluded from every map: a (H,) mask, a number of top rows, or None.
@@ -195,7 +195,7 @@ class ChainOcclusion:
     ) -> ChainExplanation:
         """Return the chain's occlusion map (N, 1, H, W) and trace.
 
-        Arguments:
+        Args:
             images: uint8 frames (N, H, W, 3) or float (N, 3, H, W) in [0, 1].
             stride: patch step in pixels, 1 <= stride <= window (default 4).
             window: patch side in pixels (default 4).
@@ -230,7 +230,7 @@ class ChainOcclusion:
 class ChainGradient:
     """Gradient of the decision steer = TSK(eq9(CNN(image))) w.r.t. the pixels (Captum ``Saliency``).
 
-    Arguments:
+    Args:
         model: the distance network.
         tsk: one controller.
         sky_rows: rows excluded from every map: a (H,) mask, a number of top rows, or None.
@@ -243,7 +243,7 @@ class ChainGradient:
     def attribute(self, images: Any, *, channels: str = "sum") -> ChainExplanation:
         """Return d steer / d pixel (N, 1, H, W), its split over the sectors (N, 4, H, W), and the trace.
 
-        Arguments:
+        Args:
             images: uint8 frames (N, H, W, 3) or float (N, 3, H, W) in [0, 1].
             channels: ``"sum"`` (default: the derivative for brightening a pixel in all channels),
                 ``"mean"`` or ``"max"``.
@@ -374,7 +374,7 @@ def decision_sensitivity(
     ``tol``. The returned change lands on the flipped side: ``steer(inputs + flip_delta e_k)`` has
     the opposite sign, and a change ``tol`` smaller does not.
 
-    Arguments:
+    Args:
         tsk: one controller.
         inputs: (T, n) or (n,) distances, m.
         search_range: interval the changed input stays in, m (default [0, 10]).
@@ -416,7 +416,7 @@ def decision_sensitivity(
 def smallest_flip(tsk: TSK, inputs: ArrayLike, input_index: int, **search: Any) -> float | None:
     """Return the smallest signed change of one input that flips the sign of steer, or None.
 
-    Arguments:
+    Args:
         tsk: one controller.
         inputs: (n,) distances, m.
         input_index: which input to change (0 for S1).

@@ -44,7 +44,7 @@ def chain_occlusion_maps(
 ) -> FloatArray:
     """Return the chain occlusion maps (N, H, W) of uint8 frames (N, H, W, 3), NaN on the excluded rows.
 
-    Arguments:
+    Args:
         model: the distance network; tsk: one controller reading its eq. 9 distances.
         images: uint8 frames (N, H, W, 3) or float (N, 3, H, W) in [0, 1].
         stride, window: patch step and side, pixels (1 <= stride <= window).

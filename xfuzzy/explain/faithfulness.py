@@ -69,7 +69,7 @@ ExplainedFunction = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 def explained_function(model: DistanceCNN, maps: SaliencyMaps, output: int) -> ExplainedFunction:
     """Return ``g(images, reference) -> (B,)``, the function Captum attributed for map ``output``.
 
-    Arguments:
+    Args:
         model: the network the maps were made from.
         maps: occlusion or SmoothGrad maps of the CNN.
         output: index into ``maps.outputs``.
@@ -176,7 +176,7 @@ def deletion_curves(
 ) -> DeletionCurves:
     """Delete pixels in order of decreasing |map| and at random; return the output-change curves.
 
-    Arguments:
+    Args:
         function: ``g(images, reference) -> (B,)`` the explained output, evaluated per image.
         images: (N, 3, H, W) the originals, in the function's dtype.
         maps: (N, H, W) saliency (NaN on excluded pixels, which are never deleted).
@@ -277,7 +277,7 @@ def infidelity_scores(
     """Return Captum's normalised infidelity (N,) of pixel maps (N, H, W), relative to a zero map and
     to a uniform map (each (N,); see the module docstring).
 
-    Arguments:
+    Args:
         function: ``g(images, reference) -> (B,)`` the explained function.
         images: (N, 3, H, W); reference: (N, 4) passed to ``g`` as an additional forward argument.
         maps: (N, H, W) attributions (Captum's sign convention; NaN counts as 0).
@@ -327,7 +327,7 @@ def sensitivity_scores(
 ) -> FloatArray:
     """Return Captum's sensitivity_max (N,) of an explanation function.
 
-    Arguments:
+    Args:
         explain: images (B, 3, H, W) -> maps (B, H, W) (no NaN).
         images: (N, 3, H, W).
         perturb_radius: L-infinity radius of Captum's uniform perturbations.
@@ -417,7 +417,7 @@ def evaluate_faithfulness(
 ) -> FaithfulnessReport:
     """Measure deletion curves, infidelity and (optionally) sensitivity_max of CNN maps.
 
-    Arguments:
+    Args:
         explainer: the explainer that made ``maps`` (sensitivity recomputes maps with it, with the
             same settings, on perturbed images; the paper's two methods only).
         images: the images the maps explain (uint8 (N, H, W, 3) or float (N, 3, H, W)).

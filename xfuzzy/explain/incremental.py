@@ -314,7 +314,7 @@ def patched_changes(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Outputs of every head on the images, and their changes with a black patch at every (row, col) start.
 
-    Arguments:
+    Args:
         convs, tail: the trunk, from :func:`conv_stack`.
         heads: linear modules applied to the trunk output; their outputs are concatenated.
         x: (N, C, H, W) images.

@@ -17,7 +17,7 @@ import numpy as np
 def jsonable(value: Any) -> Any:
     """Return ``value`` as nested dicts, lists, str, int, float, bool and None (NaN and inf -> None).
 
-    Arguments:
+    Args:
         value: numpy arrays and scalars, dataclass instances, mappings, sequences, plain scalars.
 
     >>> jsonable({"map": np.array([[0.5, np.nan]]), "rows": np.array([True, False]), "k": np.int64(3)})

@@ -65,7 +65,7 @@ def top_rows_mask(height: int, n_rows: int) -> BoolArray:
 def sky_rows_from_camera(camera: Camera, min_depth: float | None = None) -> BoolArray:
     """Return the (H,) mask of rows that show only sky for every pose a run can reach.
 
-    Arguments:
+    Args:
         camera: the renderer (its world gives the tallest wall, its config the geometry).
         min_depth: the smallest perpendicular depth of a visible wall, m. Default: the collision
             distance of :class:`sim2d.FailureConfig` times ``cos(fov / 2)`` (a live robot keeps every
@@ -85,7 +85,7 @@ def sky_rows_from_camera(camera: Camera, min_depth: float | None = None) -> Bool
 def sky_rows_from_images(images: ArrayLike) -> BoolArray:
     """Return the (H,) mask of rows whose every pixel is the same in every image of a data set.
 
-    Arguments:
+    Args:
         images: (N, H, W, 3) or (N, H, W) images, any dtype; N >= 2 for the answer to mean anything.
 
     >>> imgs = np.zeros((3, 4, 2, 3), np.uint8); imgs[1, 2:] = 9
@@ -130,7 +130,7 @@ def model_dtype(model: torch.nn.Module) -> tuple[torch.dtype, torch.device]:
 def as_image_batch(images: Any, model: torch.nn.Module | None = None) -> torch.Tensor:
     """Return images as the network's input: a float tensor (N, 3, H, W) in [0, 1].
 
-    Arguments:
+    Args:
         images: uint8 camera frames (N, H, W, 3) or one frame (H, W, 3) (divided by 255), or a
             float tensor / array (N, 3, H, W) already in [0, 1] (used as is).
         model: if given, the result gets its dtype and device.

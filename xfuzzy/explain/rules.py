@@ -60,7 +60,7 @@ class FiringTrace:
 def firing_trace(tsk: TSK, inputs: ArrayLike) -> FiringTrace:
     """Evaluate one controller at every step of a trajectory.
 
-    Arguments:
+    Args:
         tsk: one controller.
         inputs: (T, n) distances, m (the lidar's or the CNN's eq. 9 output).
 
@@ -156,7 +156,7 @@ class WeightedSumCheck:
 def check_weighted_sum(tsk: TSK, trace: FiringTrace, tol: float = 1e-9) -> WeightedSumCheck:
     """Check that a trace's outputs equal the normalised-strength-weighted sum of ``tsk``'s consequents.
 
-    Arguments:
+    Args:
         tsk: the controller whose consequents a_i are used.
         trace: a :class:`FiringTrace` (of ``tsk``, or one to be checked against it).
         tol: largest error that passes.
@@ -223,7 +223,7 @@ def membership_curves(
 ) -> MembershipCurves:
     """Return the membership curves of every rule on every input, with the Table II labels.
 
-    Arguments:
+    Args:
         tsk: one controller.
         x: (G,) distances to evaluate, m (default 201 points over [0, 10]).
         scale: where the labels change (default :class:`LabelScale`).

@@ -128,7 +128,7 @@ __all__ = [
 class CNNOcclusion(CNNExplainer):
     """Occlusion maps (black square patch) of every output of both heads of a :class:`DistanceCNN`.
 
-    Arguments:
+    Args:
         model: the network (left as it is: no mode change, no hooks).
         sky_rows: rows excluded from every map: a (H,) mask, a number of top rows, or None.
 
@@ -183,7 +183,7 @@ class CNNOcclusion(CNNExplainer):
     ) -> SaliencyMaps:
         """Return the occlusion maps of one head, one Captum call per output (the plain use).
 
-        Arguments:
+        Args:
             images: uint8 frames (N, H, W, 3) or float (N, 3, H, W) in [0, 1].
             head: ``"regression"`` (squared change; a ``mean`` map is appended) or
                 ``"classification"`` (in-range probability with the patch applied).
@@ -225,7 +225,7 @@ class CNNOcclusion(CNNExplainer):
     ) -> dict[str, SaliencyMaps]:
         """Return the maps of every output of both heads from one pass over the patches (the fast path).
 
-        Arguments:
+        Args:
             images, stride, window: as in :meth:`attribute`.
             perturbations_per_eval: patch positions per batch (default: about
                 :data:`FORWARD_BATCH` images per pass for ``"captum"``, :data:`incremental.CHUNK`
@@ -330,7 +330,7 @@ class CNNOcclusion(CNNExplainer):
 class CNNSmoothGrad(CNNExplainer):
     """SmoothGrad maps (Captum NoiseTunnel over Saliency) of the outputs of a :class:`DistanceCNN`.
 
-    Arguments:
+    Args:
         model: the network (left as it is).
         sky_rows: rows excluded from every map: a (H,) mask, a number of top rows, or None.
 
@@ -358,7 +358,7 @@ class CNNSmoothGrad(CNNExplainer):
     ) -> SaliencyMaps:
         """Return SmoothGrad maps of one head, one Captum call per output.
 
-        Arguments:
+        Args:
             images: uint8 frames (N, H, W, 3) or float (N, 3, H, W) in [0, 1].
             head: ``"classification"`` (out-of-range probability, the paper's) or ``"regression"``.
             targets: sector indices (default all four).

@@ -107,7 +107,7 @@ def rule_timeline(
 ) -> RuleTimeline:
     """Explain the rules' part of every decision of a trajectory.
 
-    Arguments:
+    Args:
         tsk: one controller.
         inputs: (T, n) distances the rules read, m (the lidar's or the CNN's eq. 9 output).
         lidar: (T, n) or (T, 8) lidar sectors (truth; the first n are kept), or None.
@@ -244,7 +244,7 @@ def decision_timeline(
 ) -> DecisionTimeline:
     """Explain every decision of a trajectory.
 
-    Arguments:
+    Args:
         model: the distance network of the hybrid controller.
         tsk: its fuzzy controller (one).
         frames: (T, H, W, 3) uint8 camera frames, one per control step.

@@ -152,7 +152,7 @@ def truth_data(
 ) -> dict[str, Any]:
     """Ground-truth localisation and randomisation test of every chosen method, head and CNN.
 
-    Arguments:
+    Args:
         nets: the CNNs by name (each is left as it is).
         images: (N, H, W, 3) uint8 frames rendered at ``poses`` (N, 3) in ``world`` by ``camera``.
         sky: (H,) rows excluded from every map.

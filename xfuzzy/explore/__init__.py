@@ -42,7 +42,7 @@ def serve(
 ) -> int:
     """Load a bundle and a world, serve the explorer on 127.0.0.1 until Ctrl-C or SIGTERM; return 0.
 
-    Arguments:
+    Args:
         bundle: a tsk or hybrid bundle (or a training folder with bundle/).
         world: a world name or file (default: the world the bundle was trained in).
         port: the port (0: any free one; the URL printed says which).

@@ -127,7 +127,7 @@ def _input_variables(
 def to_fll(tsk: TSK, *, name: str = "xfuzzy_tsk", input_range: tuple[float, float] | None = None) -> str:
     """Return one controller in the FuzzyLite language (loadable by pyfuzzylite's ``FllImporter``).
 
-    Arguments:
+    Args:
         tsk: one controller (not a swarm).
         name: the engine's name.
         input_range: the inputs' ``range`` (metres) of a controller without a universe of its own

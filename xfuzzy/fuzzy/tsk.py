@@ -125,7 +125,7 @@ class Inference:
 class TSK:
     """A zero-order TSK rule base with Gaussian memberships, or a swarm of P of them.
 
-    Arguments:
+    Args:
         centres: m, (R, n) for one controller or (P, R, n) for a swarm; metres.
         widths: s, same shape, strictly positive; metres.
         consequents: a, (R,) or (P, R); the steering command of each rule (rad/s, positive = left).

@@ -259,7 +259,7 @@ def collect_dataset(
 ) -> dict[str, Any]:
     """Drive robots, record ``n`` camera frames with S1..S4 and in-range labels; return the manifest.
 
-    Arguments:
+    Args:
         world: a :class:`sim2d.World` or a shipped world's name ("train", "unseen_l", ...), or several
             (part ``i`` is driven in world ``i mod W``).
         n: frames in the data set (at least 30: train, val and test each need whole episodes).
@@ -424,7 +424,7 @@ def _manifest(
 def load_dataset(folder: Path | str) -> Dataset:
     """Read a data set folder written by :func:`collect_dataset`, checking the arrays against the manifest.
 
-    Arguments:
+    Args:
         folder: the data set folder (holding ``manifest.json`` and ``data.safetensors``).
     """
     folder = Path(folder)

@@ -95,7 +95,7 @@ class ThreadPolicy:
     threads (the bf16 path gave identical outputs in the checks made), so a run whose thread count
     follows the load is not bit-reproducible on fp32: fix the count where that matters.
 
-    Arguments:
+    Args:
         threads: ``"auto"``, a positive integer, or ``None`` (leave torch's setting alone).
         probe_every, max_probe_every: passes between probes, at first and at most.
     """
@@ -191,7 +191,7 @@ def configure_allocator(mmap_threshold: int = MMAP_THRESHOLD_BYTES, trim_thresho
     Call once per process, before the heavy work (the CLI does; importing xfuzzy never does). A no-op
     returning False where the C library is not glibc (macOS, musl, Windows).
 
-    Arguments:
+    Args:
         mmap_threshold: bytes; allocations below this come from the reusable heap (default 32 MiB,
             glibc's maximum on 64-bit).
         trim_threshold: bytes of free heap top kept before memory is returned (default 1 GiB).
@@ -265,7 +265,7 @@ def _as_batch(images: np.ndarray, size: int) -> np.ndarray:
 class DistanceEstimator:
     """A trained distance CNN ready for the control loop: uint8 frames (N, H, W, 3) -> distances (N, 4).
 
-    Arguments:
+    Args:
         model: a :class:`DistanceCNN` (or a cnn bundle folder to load).
         precision: ``"auto"`` (bf16 where the CPU supports it, else fp32), ``"fp32"`` or ``"bf16"``
             (an error where unsupported).

@@ -78,7 +78,7 @@ def _write_cnn(
 ) -> dict[str, Any]:
     """Write weights.safetensors (+ attachments); return model.json's fields for a DistanceCNN.
 
-    Arguments:
+    Args:
         net: the network; ``net.camera`` (if set) is recorded as the input's camera settings.
         folder: the (temporary) bundle folder.
         metadata: JSON-able facts kept verbatim (training settings, data set, seed).

@@ -28,7 +28,7 @@ def eq8_loss(
 ) -> LossParts:
     """Eq. 8: regression error + alpha * sum of per-label binary cross-entropies.
 
-    Arguments:
+    Args:
         regression: (B, 4) regression head, m.
         logits: (B, 4) classifier logits, or None (regression-only: no classification term).
         distances: (B, 4) targets, m (the sentinel where out of range).

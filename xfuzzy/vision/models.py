@@ -73,7 +73,7 @@ class CNNConfig:
 class DistanceCNN(nn.Module):
     """Images (B, 3, H, W) in [0, 1] -> regression (B, 4) in metres and, if multitask, logits (B, 4).
 
-    Arguments:
+    Args:
         cfg: the network shape (default :class:`CNNConfig`).
         generator: the random source of the initial weights (default: a generator seeded with 0).
 
@@ -177,7 +177,7 @@ def combine_eq9(regression: torch.Tensor, logits: torch.Tensor | None, cfg: CNNC
     was trained to output the sentinel there). In-range values are clipped to [0, max_range], the
     range a real lidar reading has (a regression-only value of 4 m thus reads 3 m).
 
-    Arguments:
+    Args:
         regression: (B, 4) regression head, m.
         logits: (B, 4) classifier logits, or None for a regression-only net.
         cfg: gives ``sentinel`` and ``max_range``.

@@ -160,7 +160,7 @@ def train_cnn(
 ) -> TrainResult:
     """Train the Table I network on a data set and write a cnn bundle with metrics; return the result.
 
-    Arguments:
+    Args:
         dataset_dir: a folder written by :func:`xfuzzy.vision.dataset.collect_dataset`.
         kind, seed, epochs, batch_size, lr, alpha, target, patience, channels_last, color_augment, precision:
             the fields of :class:`CNNTrainConfig` (ignored when ``config`` is given).
