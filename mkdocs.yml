@@ -33,7 +33,8 @@ plugins:
               - tools/griffe_doctest.py:FenceDoctests
             docstring_style: google
             docstring_options:
-              # "Arguments:" entries that name two parameters at once ("a, b: ...") are read as prose
+              # on: an "Args:" entry naming a parameter the signature lacks (a typo, a renamed parameter, or
+              # "a, b: ..." naming two at once) fails the strict build; every entry names one parameter
               warn_unknown_params: true
               warn_missing_types: false
             show_source: false

@@ -47,11 +47,14 @@ def render_frames(
 
     Args:
         xy: (N, 2) lens positions, m.
-        cos_ray, sin_ray: (N, W) float64 direction of each column ray.
+        cos_ray: (N, W) float64 cosine of each column ray's direction.
+        sin_ray: (N, W) float64 sine of each column ray's direction.
         walls: the caster's wall table (:attr:`sim2d.raycast.Walls.table`).
         col_cos: (W,) cosine of each column's angle to the optical axis.
         wall_top: (S,) height of each wall's top above the lens, m.
-        f, cy, mount: focal length (px), horizon row, lens height (m).
+        f: focal length, px.
+        cy: horizon row, px.
+        mount: lens height above the floor, m.
         inv_tile: 1 / floor tile size, 1/m.
         reach: (H - n_upper, W) float32 ground distance of each floor pixel along its column ray, in tiles.
         rows: (H,) float64 row centres.

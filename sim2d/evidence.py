@@ -66,7 +66,8 @@ class EvidenceMasks:
         ranges: (N, B) beam ranges of the left sectors' beams (m, ``inf`` out of range).
         hit_columns: (N, B) continuous column coordinate of each beam's hit point in the image
             (``nan`` out of range or behind the lens).
-        hit_foot, hit_top: (N, B) continuous row of the hit point's foot and of its wall's top edge.
+        hit_foot: (N, B) continuous row of the hit point's foot (where its wall meets the floor).
+        hit_top: (N, B) continuous row of the top edge of the hit point's wall.
     """
 
     face: np.ndarray

@@ -64,10 +64,15 @@ class RolloutResult:
         raw: (P, K, 3) f1, f2, f3 of eqs. 10-12 (guarded unless the config says otherwise).
         normalised: (P, K, 3) in [0, 1].
         steps: (P, K) steps survived.
-        collision, lost_wall: (P, K) why each robot failed (both False: survived).
+        collision: (P, K) the robot failed by hitting a wall (too close to one, or touched it).
+        lost_wall: (P, K) the robot failed by losing the wall (S1 beyond the threshold or out of range);
+            both False: it survived.
         coverage: (P, K) share of each episode's decisions whose strongest rule fired at least
             ``config.pressure.coverage_eps``.
-        swing_rate, mean_abs_change: (P, K) chattering of each episode's command.
+        swing_rate: (P, K) chattering of each episode's command: its swings across the swing band
+            (from one side to the other) per step change.
+        mean_abs_change: (P, K) chattering of each episode's command: mean ``|u_t - u_{t-1}|`` per step
+            change, rad/s.
         following: (P, K) share of each episode's decisions taken with the lidar's S1 in the
             following band (``control/following``).
         rule_counts: (P, K, R) the decisions of each episode on which each rule was the strongest.

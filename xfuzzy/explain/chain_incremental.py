@@ -45,9 +45,11 @@ def chain_occlusion_maps(
     """Return the chain occlusion maps (N, H, W) of uint8 frames (N, H, W, 3), NaN on the excluded rows.
 
     Args:
-        model: the distance network; tsk: one controller reading its eq. 9 distances.
+        model: the distance network.
+        tsk: one controller reading its eq. 9 distances.
         images: uint8 frames (N, H, W, 3) or float (N, 3, H, W) in [0, 1].
-        stride, window: patch step and side, pixels (1 <= stride <= window).
+        stride: patch step, pixels (1 <= stride <= window).
+        window: patch side, pixels.
         sky_rows: rows excluded from the maps: a (H,) mask, a number of top rows, or None.
 
     >>> from xfuzzy.vision.models import CNNConfig

@@ -111,7 +111,8 @@ class DeletionCurves:
         fractions: (F,) fraction of the (non-excluded) pixels deleted.
         saliency: (N, F) ``|g(x_deleted) - g(x)|``, most salient pixels first.
         random: (N, F) the same in random order (mean over ``n_random`` orders).
-        auc_saliency, auc_random: (N,) areas under the curves (trapezoid over the fractions).
+        auc_saliency: (N,) area under the saliency-order curve (trapezoid over the fractions).
+        auc_random: (N,) area under the random-order curve (trapezoid over the fractions).
     """
 
     fractions: FloatArray
@@ -279,7 +280,8 @@ def infidelity_scores(
 
     Args:
         function: ``g(images, reference) -> (B,)`` the explained function.
-        images: (N, 3, H, W); reference: (N, 4) passed to ``g`` as an additional forward argument.
+        images: (N, 3, H, W) the originals.
+        reference: (N, 4) passed to ``g`` as an additional forward argument.
         maps: (N, H, W) attributions (Captum's sign convention; NaN counts as 0).
         perturbation: ``"square"`` (random black ``window`` square) or ``"noise"`` (Gaussian, ``noise_std``).
         excluded_rows: (H,) rows never perturbed.
@@ -356,11 +358,15 @@ class FaithfulnessReport:
     """Faithfulness of one set of maps (one method, one head), per output.
 
     Attributes:
-        method, head: of the maps.
+        method: the saliency method that made the maps.
+        head: the network head the maps explain (``"regression"`` or ``"classification"``).
         outputs: names of the outputs evaluated.
         deletion: per output, the deletion curves.
-        infidelity, infidelity_relative, infidelity_vs_uniform: per output, (N,) Captum's normalised
-            infidelity and its ratios to an all-zero map's and to a uniform map's.
+        infidelity: per output, (N,) Captum's normalised infidelity of the maps.
+        infidelity_relative: per output, (N,) that infidelity divided by an all-zero map's (0 where
+            the zero map's is 0).
+        infidelity_vs_uniform: per output, (N,) that infidelity divided by a uniform map's over the
+            same pixels (NaN where the uniform map's is 0).
         sensitivity: per output, (N,) Captum's sensitivity_max, or None if not computed.
         params: the settings used.
     """
@@ -423,11 +429,15 @@ def evaluate_faithfulness(
         images: the images the maps explain (uint8 (N, H, W, 3) or float (N, 3, H, W)).
         maps: the maps (one head, one method).
         outputs: names of the outputs to evaluate (default all in ``maps.outputs``).
-        fractions, n_random: of :func:`deletion_curves`.
-        perturbation, n_perturb_samples: of :func:`infidelity_scores`.
+        fractions: fractions of pixels deleted, as in :func:`deletion_curves` (default 0, 0.05, ..., 1).
+        n_random: random orders averaged for the baseline deletion curve (:func:`deletion_curves`).
+        perturbation: the infidelity's perturbation, ``"square"`` or ``"noise"`` (:func:`infidelity_scores`).
+        n_perturb_samples: perturbations per image of the infidelity (:func:`infidelity_scores`).
         sensitivity: whether to compute sensitivity_max (costs ``sensitivity_samples`` explanations
             per image and output).
-        sensitivity_samples, perturb_radius: of :func:`sensitivity_scores`.
+        sensitivity_samples: perturbed copies per image of sensitivity_max (``n_perturb_samples`` of
+            :func:`sensitivity_scores`).
+        perturb_radius: L-infinity radius of sensitivity_max's perturbations (:func:`sensitivity_scores`).
         seed: seed of every random draw.
     """
     model = explainer.model

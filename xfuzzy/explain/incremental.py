@@ -88,8 +88,11 @@ class Axis:
     """One layer's geometry along one image axis, for every patch start (rows or columns).
 
     Attributes:
-        kernel, stride, pad: the convolution along this axis.
-        n_in, n_out: input and output sizes (unpadded).
+        kernel: the convolution's kernel size along this axis.
+        stride: its stride along this axis.
+        pad: its zero padding on each side along this axis.
+        n_in: the layer's input size along this axis (unpadded).
+        n_out: its output size along this axis.
         width: output window size (the same for every patch position).
         offset: (P,) output window start per patch start.
     """
@@ -198,7 +201,9 @@ class Stage:
         pre: :func:`relu_parts` of the unpatched pre-activations of ``conv``'s output, as channels-last
             rows (2 C' columns), or None.
         out_size: (rows, cols) of ``conv``'s output.
-        out_rows, out_cols: (P, width) output coordinates of the window.
+        out_rows: (P, width) output rows of the window, per patch row start (empty for the final paste).
+        out_cols: (P, width) output columns of the window, per patch column start (empty for the final
+            paste).
     """
 
     span: tuple[int, int]
@@ -315,10 +320,12 @@ def patched_changes(
     """Outputs of every head on the images, and their changes with a black patch at every (row, col) start.
 
     Args:
-        convs, tail: the trunk, from :func:`conv_stack`.
+        convs: the trunk's convolutions (each followed by a ReLU), from :func:`conv_stack`.
+        tail: the trunk's modules after the last convolution's ReLU, from :func:`conv_stack`.
         heads: linear modules applied to the trunk output; their outputs are concatenated.
         x: (N, C, H, W) images.
-        row_starts, col_starts: (R,), (Q,) patch starts (the patch is cut at the border).
+        row_starts: (R,) first row of each patch position (the patch is cut at the border).
+        col_starts: (Q,) first column of each patch position (the patch is cut at the border).
         window: patch side, pixels.
         chunk: patch positions x images per pass.
 

@@ -38,7 +38,8 @@ class FiringTrace:
         outputs: (T,) the steering command (eq. 3), rad/s.
         dominant_rule: (T,) index of the rule with the largest normalised strength.
         consequents: (R,) each rule's command.
-        input_names: n names; rule_names: R names (``R1``...).
+        input_names: n input names.
+        rule_names: R rule names (``R1``...).
     """
 
     inputs: FloatArray
@@ -196,10 +197,14 @@ class MembershipCurves:
     Attributes:
         x: (G,) distances, m.
         mu: (n, R, G) membership degree of rule i's antecedent on input j at each x.
-        centres, widths: (R, n) the Gaussian parameters, m.
-        labels: (R, n) short labels (VS, S, M, H) of the centres; label_names: short -> full name.
+        centres: (R, n) the Gaussian centres, m.
+        widths: (R, n) the Gaussian widths, m.
+        labels: (R, n) short labels (VS, S, M, H) of the centres.
+        label_names: short label -> full name.
         text: (R, n) ``LABEL(centre, width)`` as in Table II.
-        input_names: n names; rule_names: R names; shoulders: whether the lab shoulders are used.
+        input_names: n input names.
+        rule_names: R rule names (``R1``...).
+        shoulders: whether the controller's per-rule lab-style shoulders are used.
     """
 
     x: FloatArray

@@ -179,7 +179,8 @@ def explanation(
         stride: occlusion stride.
         timeline_steps: steps of the decision timeline.
         seed: seed of every random draw.
-        extra_history, extra_budgets: more s-metric curves (name -> values) and what each was measured on.
+        extra_history: more s-metric curves to show, name -> values per generation.
+        extra_budgets: what each of those curves was measured on, name -> text.
         comparison_figures: (png path, caption) of the evaluation (default: the run folder's own).
         methods: the saliency methods (names of :data:`xfuzzy.explain.attribution.METHODS`, default the
             paper's occlusion and SmoothGrad).

@@ -226,7 +226,9 @@ class CNNOcclusion(CNNExplainer):
         """Return the maps of every output of both heads from one pass over the patches (the fast path).
 
         Args:
-            images, stride, window: as in :meth:`attribute`.
+            images: uint8 frames (N, H, W, 3) or float (N, 3, H, W) in [0, 1], as in :meth:`attribute`.
+            stride: patch step in pixels, 1 <= stride <= window (default 4).
+            window: patch side in pixels (default 4, the paper's).
             perturbations_per_eval: patch positions per batch (default: about
                 :data:`FORWARD_BATCH` images per pass for ``"captum"``, :data:`incremental.CHUNK`
                 for ``"incremental"``).

@@ -42,7 +42,9 @@ class RuleDecisions:
     """What the rules did at each of T steps, the part both timelines share (arrays indexed by step).
 
     Attributes:
-        membership_degrees: (T, R, n); firing_strengths, normalised_firing_strengths: (T, R).
+        membership_degrees: (T, R, n) membership degree of rule i's antecedent on input j (eq. 2).
+        firing_strengths: (T, R) each rule's firing strength Phi_i (eq. 4; may underflow to 0).
+        normalised_firing_strengths: (T, R) Phi_i / sum_k Phi_k (sums to 1 at every step).
         dominant_rule: (T,) rule with the largest normalised strength.
         steer: (T,) the command, rad/s, positive turns left.
         sensitivity: (T, n) d steer / d S_k, rad/s per m.
@@ -71,13 +73,17 @@ class RuleTimeline(RuleDecisions):
         steps: (T,) step numbers.
         inputs: (T, n) the distances as the rules read them (clamped into the universe), m.
         lidar: (T, n) lidar truth S1..S4, m, or None.
-        membership_degrees: (T, R, n); firing_strengths, normalised_firing_strengths: (T, R).
+        membership_degrees: (T, R, n) membership degree of rule i's antecedent on input j (eq. 2).
+        firing_strengths: (T, R) each rule's firing strength Phi_i (eq. 4; may underflow to 0).
+        normalised_firing_strengths: (T, R) Phi_i / sum_k Phi_k (sums to 1 at every step).
         dominant_rule: (T,) rule with the largest normalised strength.
         steer: (T,) the command TSK(inputs) (eq. 3), rad/s, positive turns left.
         sensitivity: (T, n) d steer / d S_k, rad/s per m.
         flip_delta: (T, n) smallest change of S_k that flips the turn, m (NaN: none in ``search_range``).
         search_range: the interval the flip search stayed in, m.
-        input_names: the TSK's inputs; rules: each rule as text (Table II form); consequents: (R,).
+        input_names: the TSK's input names.
+        rules: each rule as text (Table II form).
+        consequents: (R,) each rule's command, rad/s.
     """
 
     steps: NDArray[np.int64]
@@ -183,21 +189,26 @@ class DecisionTimeline(RuleDecisions):
     Attributes:
         steps: (T,) step numbers.
         frames: (T, H, W, 3) uint8 camera frames.
-        cnn_distances: (T, 4) eq. 9 output, m; cnn_regression: (T, 4) the regression head, m.
+        cnn_distances: (T, 4) eq. 9 output, m.
+        cnn_regression: (T, 4) the regression head's output, m.
         in_range_probability: (T, 4) classifier's in-range probability (NaN for a regression-only net).
         in_range: (T, 4) eq. 9 judged the sector in range.
         lidar: (T, 4) lidar truth S1..S4, m, or None.
         poses: (T, 3) x, y (m), heading (rad), or None.
-        membership_degrees: (T, R, n); firing_strengths, normalised_firing_strengths: (T, R).
+        membership_degrees: (T, R, n) membership degree of rule i's antecedent on input j (eq. 2).
+        firing_strengths: (T, R) each rule's firing strength Phi_i (eq. 4; may underflow to 0).
+        normalised_firing_strengths: (T, R) Phi_i / sum_k Phi_k (sums to 1 at every step).
         dominant_rule: (T,) rule with the largest normalised strength.
         steer: (T,) the command TSK(eq9(CNN(frame))), rad/s, positive turns left.
         sensitivity: (T, 4) d steer / d S_k, rad/s per m.
         flip_delta: (T, 4) smallest change of S_k that flips the turn, m (NaN: none in [0, 10]).
         saliency_steps: (K,) indices into the T steps that have a saliency map.
         saliency: (K, H, W) chain saliency of the command, NaN on the excluded rows.
-        saliency_method: ``"occlusion"`` or ``"gradient"``; saliency_note: what the map is, in words.
+        saliency_method: ``"occlusion"`` or ``"gradient"``.
+        saliency_note: what the map is, in words.
         excluded_rows: (H,) rows excluded from the maps (the sky).
-        input_names: the TSK's inputs; rules: each rule as text (Table II form).
+        input_names: the TSK's input names.
+        rules: each rule as text (Table II form).
     """
 
     steps: NDArray[np.int64]
@@ -253,7 +264,8 @@ def decision_timeline(
         steps: (T,) step numbers (default 0..T-1).
         every: a saliency map at every ``every``-th step (0, every, 2 every, ...); bounds the cost.
         method: chain saliency ``"occlusion"`` (default) or ``"gradient"``.
-        stride, window: occlusion patch step and side, pixels (default 4 and 4).
+        stride: occlusion patch step, pixels (default 4).
+        window: occlusion patch side, pixels (default 4).
         sky_rows: rows excluded from the maps: a (H,) mask, a number of top rows, or None.
         flip_resolution: grid step of the flip search, m.
 

@@ -116,7 +116,8 @@ class PSOResult:
             largest scalar fitness. Shape (D,).
         best_fitness: its scalar fitness.
         positions: the final swarm (P, D).
-        pbest_positions, pbest_objectives: each particle's personal best (P, D) and its objectives (P, M).
+        pbest_positions: (P, D) each particle's personal best position (None when not given).
+        pbest_objectives: (P, M) the objectives of those personal bests (None when not given).
     """
 
     archive: Archive

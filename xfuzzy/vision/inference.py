@@ -97,7 +97,8 @@ class ThreadPolicy:
 
     Args:
         threads: ``"auto"``, a positive integer, or ``None`` (leave torch's setting alone).
-        probe_every, max_probe_every: passes between probes, at first and at most.
+        probe_every: passes between probes at first (and again after each switch).
+        max_probe_every: most passes between probes (the interval doubles up to it).
     """
 
     def __init__(

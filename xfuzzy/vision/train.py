@@ -162,9 +162,19 @@ def train_cnn(
 
     Args:
         dataset_dir: a folder written by :func:`xfuzzy.vision.dataset.collect_dataset`.
-        kind, seed, epochs, batch_size, lr, alpha, target, patience, channels_last, color_augment, precision:
-            the fields of :class:`CNNTrainConfig` (ignored when ``config`` is given).
+        kind: ``"multitask"`` (regression + in-range classifier) or ``"regression"``.
         out_dir: the bundle folder to write (``checkpoint/`` lives inside it during training).
+        seed: seed of the initial weights and the batch order.
+        epochs: most epochs (fewer if early stopping triggers).
+        batch_size: frames per Adam step (the paper's 64).
+        lr: Adam learning rate (the paper's 1e-4).
+        alpha: weight of eq. 8's classification term (None: 1 for multitask, 0 for regression).
+        target: out-of-range regression target, ``"masked"`` or ``"sentinel"`` (None: by ``kind``).
+        patience: stop after this many epochs without a lower validation loss.
+        channels_last: channels-last memory layout (faster on CPU, same result).
+        color_augment: photometric colour augmentation of every batch (:mod:`xfuzzy.vision.augment`).
+        precision: the passes' arithmetic, ``"auto"`` (bf16 autocast where native, else fp32), ``"fp32"``
+            or ``"bf16"``.
         threads: torch threads for the run (default: leave torch's setting); resume with the same.
         resume: continue from ``out_dir/checkpoint`` (same data and settings only); a finished run
             with the same settings is returned as it is.
