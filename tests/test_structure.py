@@ -38,7 +38,7 @@ FILE_ALLOW: dict[str, int] = {
 FUNCTION_ALLOW: dict[str, int] = {
     # the signature and the docstring give each of its 21 parameters a line of its own (50 lines); the body is 38
     "xfuzzy/vision/train.py:train_cnn": 88,
-    # the signature and the docstring give each of its parameters a line of its own; the body is under 40 lines
+    # the signature and the docstring give each of its parameters a line of its own (34 lines); the body is 48
     "xfuzzy/explain/faithfulness.py:evaluate_faithfulness": 82,
 }
 
