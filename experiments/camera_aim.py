@@ -1,4 +1,4 @@
-"""``python benchmarks/camera_aim.py``: how much of what S1..S4 measure can a camera aimed this way see?
+"""``python experiments/camera_aim.py``: how much of what S1..S4 measure can a camera aimed this way see?
 
 For poses along noisy scripted wall-following runs in every shipped world, each lidar beam of S1..S4
 that hits a wall within range marks the point the sector reads. The camera sits above the lidar, so
@@ -12,6 +12,8 @@ A measurement, not world code: it lived in ``sim2d/aim.py`` before (``python -m 
 """
 
 from __future__ import annotations
+
+import argparse
 
 import numpy as np
 
@@ -64,6 +66,7 @@ def visible_fraction(
 
 
 def main() -> None:
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args()  # no options: --help
     poses = sample_poses()
     print(f"poses sampled: {sum(len(p) for p in poses.values())} in {len(poses)} worlds")
     print("yaw  fov   px/deg   visible S1    S2    S3    S4")

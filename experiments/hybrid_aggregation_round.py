@@ -1,6 +1,9 @@
 """A second data-aggregation round driven by a run's multi-task hybrid, its rules kept.
 
-    python benchmarks/hybrid_aggregation_round.py runs/full_s1 --seed 1 --out /tmp/round2
+    python experiments/hybrid_aggregation_round.py RUN --seed S --out OUT
+
+RUN is a finished demo run made with ``--seed S`` (``xfuzzy demo --seed S --out RUN``; docs/experiments.md
+used a ``--full`` run and a 96-pixel one); OUT receives the new data set and CNN.
 
 Collects 4k frames in both training worlds with the hybrid driving 60% of the episodes (the rest
 scripted, half in random looks), fine-tunes the run's multi-task CNN 2 epochs on the scripted +
@@ -14,7 +17,7 @@ starts, and the new CNN reads frames rendered again at every 4th step of those t
 So both CNNs are scored on the frames of the controller they would serve, rules and trajectories
 unchanged; ``--worlds`` picks the worlds (default: the unseen ones, which neither collection visits).
 
-    python benchmarks/hybrid_aggregation_round.py runs/d96big_s0 --seed 0 --replay --out /tmp/replay
+    python experiments/hybrid_aggregation_round.py RUN --seed S --replay --out OUT
 """
 
 from __future__ import annotations

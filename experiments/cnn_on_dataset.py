@@ -5,8 +5,10 @@ The data set is meant to be one the CNNs never saw, for example frames where a s
 in the unseen worlds (closer to a controller's own distribution than the scripted test split):
 
     xfuzzy collect --world unseen_l --world unseen_hex --controller RUN/baseline/bundle \\
-        --controller-share 1 --seed 77 --out runs/driven_unseen   # same camera flags as the CNNs
-    python benchmarks/cnn_on_dataset.py runs/driven_unseen RUN_A/cnn_multitask RUN_B/cnn_multitask
+        --controller-share 1 --seed 77 --out DATA   # same camera flags as the CNNs
+    python experiments/cnn_on_dataset.py DATA RUN_A/cnn_multitask RUN_B/cnn_multitask
+
+RUN, RUN_A and RUN_B are finished demo runs (``xfuzzy demo --out RUN``); any CNN bundle folder will do.
 
 A CNN whose camera differs from the data set's is refused. Offline figures: they rank CNNs on the same
 frames; they do not say how a hybrid that drives with one of them would do (its evaluation says that).

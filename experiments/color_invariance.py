@@ -14,7 +14,7 @@ It prints, per variant and per sector, the in/out label accuracy and the in-rang
 split of the training-world data and on *every* frame of the two unseen data sets, and the ratio of
 the green world's MAE to unseen_hex's (1.0: the colours do not matter).
 
-    python benchmarks/color_invariance.py [--frames 6000] [--epochs 6] [--out runs/bench_color]
+    python experiments/color_invariance.py [--frames 6000] [--epochs 6] [--out runs/color_invariance]
 
 Offline figures only: they say how well the CNN reads the green world's frames along scripted
 drives, not whether a hybrid survives there (the demo's evaluation says that).
@@ -89,7 +89,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=6000, help="frames of the training-world data set")
     ap.add_argument("--epochs", type=int, default=6)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--out", default="runs/bench_color")
+    ap.add_argument("--out", default="runs/color_invariance")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
     out = Path(args.out)

@@ -1,6 +1,9 @@
 """Does weighting the frames at a sector edge teach the CNN where the edges fall? One run, one seed.
 
-    python benchmarks/edge_oversampling.py runs/d96big_s0 --seed 0 --out runs/edges_s0
+    python experiments/edge_oversampling.py RUN --seed S --out OUT
+
+RUN is a finished demo run made with ``--seed S`` (``xfuzzy demo --seed S --out RUN``; docs/experiments.md
+used seed 0 of its 96-pixel runs, made with the flags of that section); OUT receives both CNNs.
 
 A frame is *at a sector edge* when the lidar's own call of a sector changes as the sector's edges move
 2 degrees in or out (:func:`xfuzzy.control.evaluate.edge_calls`, cast again at the frame's pose). The

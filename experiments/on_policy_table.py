@@ -1,6 +1,8 @@
 """The CNN on its own controller's frames, per world and sector, over whole-pipeline runs.
 
-    python benchmarks/on_policy_table.py runs/full_s0 runs/full_s1 runs/full_s2
+    python experiments/on_policy_table.py RUN [RUN ...]
+
+Each RUN is a finished demo run (``xfuzzy demo --seed S --out RUN``, one per seed).
 
 Recomputed from each hybrid evaluation's ``trajectory.json`` (the CNN's eq. 9 output and the lidar at
 every step) with :func:`xfuzzy.control.evaluate.on_policy_accuracy`, checked against the agreement its
@@ -18,8 +20,8 @@ straight ahead, where the default 90-degree frame ends).
 
 from __future__ import annotations
 
+import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -99,6 +101,6 @@ def main(runs: list[str]) -> str:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) < 2:
-        raise SystemExit("usage: python benchmarks/on_policy_table.py RUN [RUN ...]")
-    print(main(sys.argv[1:]))
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", help="finished demo run folders (xfuzzy demo --out RUN)")
+    print(main(ap.parse_args().runs))

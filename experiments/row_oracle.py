@@ -1,6 +1,8 @@
 """Which in/out calls does the frame itself leave open? The camera's pixel rows, column by column.
 
-    python benchmarks/row_oracle.py runs/demo_g_s0 runs/demo_g_s1 runs/demo_g_s2
+    python experiments/row_oracle.py RUN [RUN ...]
+
+Each RUN is a finished demo run (``xfuzzy demo --seed S --out RUN``, one per seed, all with one camera).
 
 A supersample-1 frame shows a wall in a column as the rows whose centres lie between the wall's top
 (``cy - f * (wall height - mount) / depth``) and its foot (``cy + f * mount / depth``). Whole rows only:

@@ -17,7 +17,9 @@ Writes into ``--out``: ``saliency_groundtruth.json`` (every number, per sector t
 ``maps_regression.png`` and ``maps_classification.png`` (frames with the mask outlines over each
 method's map) and ``randomisation.png`` (the Spearman curve per method and head).
 
-Run: ``.venv/bin/python benchmarks/saliency_groundtruth.py --run runs/demo --out runs/demo/saliency_gt``
+    python experiments/saliency_groundtruth.py --run RUN --out RUN/saliency_gt
+
+RUN is a finished demo run (``xfuzzy demo --out RUN``; the default, ``runs/demo``, is ``make demo``'s).
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from reports.figures import evidence_figure, randomisation_figure
+from reports.vision import _cell as cell
 from sim2d.camera import Camera
 from sim2d.config import CameraConfig
 from sim2d.world import load_world
@@ -46,10 +50,8 @@ from xfuzzy.explain.groundtruth import (
     DIAGNOSTIC_KINDS,
     KINDS,
     METRICS,
-    SECTORS,
     baseline_scores,
     frame_masks,
-    pooled,
     sector_scores,
     summarise,
 )
@@ -57,8 +59,11 @@ from xfuzzy.explain.jsonable import jsonable
 from xfuzzy.explain.maps import SaliencyMaps
 from xfuzzy.explain.saliency import sky_rows_from_camera
 from xfuzzy.explain.sanity import FLAG_CORRELATION, randomisation_test
+from xfuzzy.explain.trust import _figure, _subset, _summaries, figure_picks
 from xfuzzy.vision.models import DistanceCNN
 
+# reports.vision._cell, reports.figures' two figures and xfuzzy.explain.trust's helpers (some private there) are
+# the report's own: this script had copies of them.
 Scores = dict[str, dict[str, np.ndarray]]  # sector -> metric -> (N,)
 #: Methods that draw noise per call (seeded): their maps depend on which frames share a call.
 NOISY = ("smoothgrad", "gradientshap")
@@ -103,10 +108,6 @@ def drive_frames(world: str, n: int, seed: int, camera: CameraConfig) -> Frames:
         collect_dataset(world, max(n, 30), tmp, seed=seed, settings=settings, camera=camera)
         arrays = load_tensors(Path(tmp) / "data.safetensors")
     return Frames(world, arrays["images"][:n], arrays["poses"][:n], camera, f"collected, seed {seed}")
-
-
-def subset(maps: SaliencyMaps, k: int) -> SaliencyMaps:
-    return dataclasses.replace(maps, maps=maps.maps[:k], offset=maps.offset[:k])
 
 
 def concat(parts: Sequence[SaliencyMaps]) -> SaliencyMaps:
@@ -237,9 +238,9 @@ def ig_convergence(net: DistanceCNN, frames: Frames, n: int, steps: Sequence[int
 
 
 def summary_of(scores: Scores) -> dict[str, Any]:
-    """Pooled and per-sector mean/std/n of every metric."""
+    """Pooled (the report's :func:`xfuzzy.explain.trust._summaries`) and per-sector mean/std/n of every metric."""
     return {
-        "all": {met: summarise(pooled(scores, met)).to_dict() for met in METRICS},
+        "all": _summaries(scores),
         "sectors": {s: {met: summarise(scores[s][met]).to_dict() for met in METRICS} for s in scores},
     }
 
@@ -287,10 +288,6 @@ def evaluate_world(
 # ----------------------------------------------------------------------------------------------
 # Output
 # ----------------------------------------------------------------------------------------------
-
-
-def cell(s: Mapping[str, Any]) -> str:
-    return "n/a" if s["n"] == 0 else f"{s['mean']:.3f} ± {s['std']:.3f}"
 
 
 def markdown(report: Mapping[str, Any]) -> str:
@@ -407,90 +404,45 @@ def markdown(report: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def outline(ax: Any, mask: np.ndarray, color: str, style: str) -> None:
-    if mask.any():
-        ax.contour(mask.astype(float), levels=[0.5], colors=color, linewidths=0.9, linestyles=style)
-
-
-def maps_figure(
-    path: Path,
+def figures(
+    out: Path,
+    suffix: str,
     frames: Frames,
     maps: Mapping[str, Mapping[str, SaliencyMaps]],
     masks: Mapping[str, np.ndarray],
-    head: str,
-    picks: Sequence[tuple[int, int]],
+    sky: np.ndarray,
+    count: int,
 ) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    methods = [m for m in maps if head in maps[m]]
-    rows, cols = len(picks), len(methods) + 1
-    fig, axes = plt.subplots(rows, cols, figsize=(1.6 * cols, 1.7 * rows), squeeze=False)
-    for r, (i, k) in enumerate(picks):
-        ax = axes[r, 0]
-        ax.imshow(frames.images[i])
-        outline(ax, masks["face"][i, k], "red", "solid")
-        outline(ax, masks["foot"][i, k], "yellow", "dashed")
-        ax.set_ylabel(f"frame {i}\n{SECTORS[k]}", fontsize=7)
-        for c, m in enumerate(methods, start=1):
-            sm = maps[m][head]
-            a = np.abs(np.nan_to_num(sm.attributions[i, sm.output_index(SECTORS[k])]))
-            a = np.where(sm.excluded_mask, np.nan, a)
-            ax = axes[r, c]
-            ax.imshow(a, cmap="magma", vmin=0, vmax=np.nanmax(a) if np.nanmax(a) > 0 else 1)
-            outline(ax, masks["face"][i, k], "cyan", "solid")
-            outline(ax, masks["foot"][i, k], "lime", "dashed")
-            if r == 0:
-                ax.set_title(m, fontsize=8)
-    for ax in axes.flat:
-        ax.set_xticks([])
-        ax.set_yticks([])
-    fig.suptitle(f"{head} head: |attribution| of the sector, wall face (solid) and foot band (dashed)", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    """``maps_{head}{suffix}.png``: ``count`` frames, each with one masked sector, under the outlines of that
+    sector's evidence, one column per method: the report's figure (:func:`xfuzzy.explain.trust.figure_picks`
+    spreads the frames evenly, :func:`xfuzzy.explain.trust._figure` gathers the data,
+    :func:`reports.figures.evidence_figure` draws it, the sky rows hatched). The copies this script had
+    drew the same figure from frames picked at random."""
+    picks = figure_picks(masks["has_mask"], count)
+    if not picks:
+        return
+    data = _figure(frames.world, maps, masks, frames.images, picks)
+    for h in sorted({h for _, h, _ in data["columns"]}, key=["regression", "classification"].index):
+        evidence_figure(
+            data["images"],
+            data["face"],
+            data["foot"],
+            [(m, rel) for m, head, rel in data["columns"] if head == h],
+            out / f"maps_{h}{suffix}.png",
+            int(sky.sum()),
+            row_titles=[f"frame {i}, {k}" for i, k in data["picks"]],
+            title=f"{h} head: |attribution| of the named sector; wall face solid, foot band dashed",
+        )
 
 
-def randomisation_figure(path: Path, rand: Mapping[str, Any]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    heads = sorted({h for v in rand["methods"].values() for h in v}, key=["regression", "classification"].index)
-    fig, axes = plt.subplots(1, len(heads), figsize=(5 * len(heads), 3.4), squeeze=False)
-    steps = rand["steps"]
-    for ax, h in zip(axes[0], heads, strict=True):
+def randomisation_png(path: Path, rand: Mapping[str, Any]) -> None:
+    """The randomisation curves, one panel per head (the report's :func:`reports.figures.randomisation_figure`)."""
+    panels: dict[str, dict[str, tuple[Sequence[float], Sequence[float]]]] = {}
+    for h in ("regression", "classification"):
         for m, v in rand["methods"].items():
             if h in v:
-                mean, std = np.array(v[h]["mean"]), np.array(v[h]["std"])
-                ax.errorbar(range(len(steps)), mean, yerr=std, label=m, capsize=2, marker="o", ms=3)
-        ax.axhline(FLAG_CORRELATION, color="grey", ls="--", lw=0.8)
-        ax.set_xticks(range(len(steps)), steps, rotation=30, fontsize=8)
-        ax.set_ylim(-0.3, 1.05)
-        ax.set_title(f"{h} head", fontsize=9)
-        ax.set_ylabel("Spearman ρ with the trained maps")
-        ax.set_xlabel("layers re-initialised (cumulative, top down)")
-    axes[0, -1].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def pick_frames(masks: Mapping[str, np.ndarray], count: int, seed: int) -> list[tuple[int, int]]:
-    """Frames for the figure, each with one of its in-range sectors (cycling S1..S4)."""
-    rng = np.random.default_rng(seed)
-    picks: list[tuple[int, int]] = []
-    order = rng.permutation(len(masks["has_mask"]))
-    for i in order:
-        k = len(picks) % 4
-        if masks["has_mask"][i, k]:
-            picks.append((int(i), k))
-        if len(picks) == count:
-            break
-    return picks
+                panels.setdefault(f"{h} head", {})[m] = (v[h]["mean"], v[h]["std"])
+    randomisation_figure(rand["steps"], panels, FLAG_CORRELATION, path)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -560,11 +512,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         cpu = sum(v for k, v in res["seconds"].items() if "(cpu)" in k)
         print(f"  all methods  {wall:7.1f} s (cpu {cpu:6.1f} s; load average {os.getloadavg()[0]:.1f})")
         report["worlds"].append(res)
-        head_list = sorted({h for v in maps.values() for h in v}, key=["regression", "classification"].index)
-        picks = pick_frames(masks, args.figure_frames, args.seed)
-        suffix = "" if fr is worlds[0] else f"_{fr.world}"
-        for h in head_list:
-            maps_figure(args.out / f"maps_{h}{suffix}.png", fr, maps, masks, h, picks)
+        figures(args.out, "" if fr is worlds[0] else f"_{fr.world}", fr, maps, masks, sky, args.figure_frames)
         if first is None:
             first = (maps, masks, sky)
     if args.randomisation_from is not None:
@@ -572,13 +520,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         if earlier.get("model") != report["model"] or "randomisation" not in earlier:
             raise SystemExit(f"--randomisation-from {args.randomisation_from}: no randomisation test of this model")
         report["randomisation"] = {**earlier["randomisation"], "from": str(args.randomisation_from)}
-        randomisation_figure(args.out / "randomisation.png", report["randomisation"])
+        randomisation_png(args.out / "randomisation.png", report["randomisation"])
     elif args.randomisation_frames > 0 and first is not None:
         maps, _, sky = first
         k = min(args.randomisation_frames, len(worlds[0].images))
         print(f"randomisation test on {k} frames of {worlds[0].world}", flush=True)
         t0 = time.perf_counter()
-        reference = {m: {h: subset(v, k) for h, v in heads.items()} for m, heads in maps.items()}
+        reference = {m: {h: _subset(v, np.arange(k)) for h, v in heads.items()} for m, heads in maps.items()}
         rr = randomisation_test(net, worlds[0].images[:k], methods, sky_rows=sky, seed=args.seed, reference=reference)
         report["randomisation"] = {
             **rr.to_dict(),
@@ -587,7 +535,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "seconds": time.perf_counter() - t0,
             "flagged": [list(x) for x in rr.flagged()],
         }
-        randomisation_figure(args.out / "randomisation.png", report["randomisation"])
+        randomisation_png(args.out / "randomisation.png", report["randomisation"])
     text = json.dumps(jsonable(report), indent=1, allow_nan=False)
     (args.out / "saliency_groundtruth.json").write_text(text + "\n", encoding="utf-8")
     table = markdown(report)

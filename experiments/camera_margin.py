@@ -1,6 +1,11 @@
 """A CNN trained with another camera aim or field of view, against a control, on a hybrid's own steps.
 
-    python benchmarks/camera_margin.py runs/d96big_s0 --control runs/cnn96_36k_e8 --fov 100 --out runs/fov100
+    python experiments/camera_margin.py RUN --control CNN --fov 100 --out OUT
+
+RUN is a finished demo run (``xfuzzy demo --out RUN``; docs/experiments.md used the 96-pixel runs of its
+section, made with the flags given there); CNN a multi-task CNN bundle trained with RUN's camera on a
+data set of its own and no aggregation (``xfuzzy collect --out DATA`` and ``xfuzzy train-cnn DATA --out
+CNN`` with RUN's camera flags); OUT receives the new data set and CNN.
 
 Collects a scripted data set in the training worlds with the control CNN's camera but ``--fov`` /
 ``--yaw`` (the same frames, seed, appearance share and size as the control's data set: ``--images``),

@@ -1,6 +1,9 @@
 """How well could any reader of the camera image call S1..S4 in or out of range? A column oracle.
 
-    python benchmarks/column_oracle.py runs/full_s0 runs/full_s1 runs/full_s2 --width 64 96 128
+    python experiments/column_oracle.py RUN [RUN ...] --width 64 96 128
+
+Each RUN is a finished demo run (``xfuzzy demo --seed S --out RUN``; docs/experiments.md pools the three
+seeds of a preset, e.g. ``xfuzzy demo --full --seed S``).
 
 At every step of each hybrid evaluation (``trajectory.json``), the oracle casts the camera's own column
 rays (one per image column, the rays a supersample-1 frame is drawn from) at the recorded pose and

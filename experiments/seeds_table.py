@@ -1,6 +1,8 @@
-"""Mean and spread over seeds of whole-pipeline runs (`xfuzzy demo [--full] --seed S --out DIR`), as a Markdown table.
+"""Mean and spread over seeds of whole-pipeline runs (`xfuzzy demo [--full] --seed S --out RUN`), as a Markdown table.
 
-    python benchmarks/seeds_table.py runs/demo runs/demo_s1 runs/demo_s2
+    python experiments/seeds_table.py RUN [RUN ...]
+
+Each RUN is a finished demo run of one seed (``xfuzzy demo [--full] --seed S --out RUN``).
 
 Per controller and world: survival over every start (file + held-out) and over the held-out starts
 alone, distance along the wall, coverage(0.1), worst-run swing rate, the CNN's on-policy in/out
@@ -10,8 +12,8 @@ deviation over the runs given (population std), and the lowest seed's survival.
 
 from __future__ import annotations
 
+import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -76,4 +78,6 @@ def main(folders: list[str]) -> str:
 
 
 if __name__ == "__main__":
-    print(main(sys.argv[1:]))
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", help="finished demo run folders, one per seed (xfuzzy demo --seed S --out RUN)")
+    print(main(ap.parse_args().runs))
