@@ -41,6 +41,8 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 
+# Every benchmark of benchmarks/ (benchmarks/README.md); bench_ppo.py only where stable-baselines3 imports
+# (the rl extra: pip install -e '.[rl]').
 bench: $(STAMP)
 	$(PY) benchmarks/bench_sim.py
 	$(PY) benchmarks/bench_scaling.py
@@ -49,6 +51,11 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_fnn.py
 	$(PY) benchmarks/bench_hybrid.py
 	$(PY) benchmarks/bench_explain.py
+	$(PY) benchmarks/bench_explore.py
+	$(PY) benchmarks/bench_optimizers_zdt.py
+	$(PY) benchmarks/bench_paper_scale.py
+	@if $(PY) -c "import stable_baselines3" 2>/dev/null; then $(PY) benchmarks/bench_ppo.py; \
+	else echo "make bench: bench_ppo.py skipped (stable-baselines3 not installed: pip install -e '.[rl]')"; fi
 
 # Each tutorial as an executed notebook in runs/notebooks (small mode; XFUZZY_NOTEBOOKS_FULL=1 for full sizes).
 notebooks: $(STAMP)

@@ -20,6 +20,12 @@ train-fnn`` at the whole paper budget end to end as a user would (a subprocess) 
 wall time, its CPU time and the archive's final s-metric; the command trains in one world, so it
 runs the same 200 robots there (1 + 3 random starts in train).
 
+The baseline, measured in the same run before and after the profiles (the better of the two kept): the
+bare simulator at the same number of robots, every one alive for every step (``bench_scaling.py``'s
+spinning robots: physics, lidar, auxiliary beams and the failure check, no controller). Each profile
+prints its robot-steps/s as a share of that rate (what the controller, the CNN and the optimiser cost
+on top of the world), and with both profiles the hybrid's rate over the lidar baseline's.
+
 Other engineers' jobs may share the cores during a run; the lines say how loaded the machine was
 (load average) before and after each part.
 
@@ -41,6 +47,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from bench_scaling import throughput  # the script's folder is on the path
 
 from sim2d import BatchSim, Observation, World, load_world
 from xfuzzy.bundle import load_bundle
@@ -127,7 +134,12 @@ def profile(worlds: list[World], source: InputSource, stage: FNNStage, generatio
     )
 
 
-def report(name: str, p: Profile, full_generations: int) -> None:
+def bare_rate(world: World, robots: int, steps: int = 100, repeats: int = 3) -> float:
+    """Robot-steps/s of the bare simulator: ``robots`` robots spinning in place (all alive), best of ``repeats``."""
+    return throughput(world, robots, steps, None, repeats)
+
+
+def report(name: str, p: Profile, full_generations: int, bare: float) -> None:
     survival = [s / (p.robots * p.steps) for s in p.robot_steps]
     at_profile, full = p.extrapolate(full_generations)
     print(
@@ -140,6 +152,7 @@ def report(name: str, p: Profile, full_generations: int) -> None:
         f"  {full_generations} generations extrapolated: {at_profile:.1f} min at the last five generations' survival, "
         f"{full:.1f} min at full survival (an upper bound)"
     )
+    print(f"  ratio to the bare simulator at {p.robots} robots ({bare:,.0f} robot-steps/s): {p.rate / bare:.3f}")
 
 
 def run_cli(stage: FNNStage, robots: int, seed: int) -> None:
@@ -184,9 +197,14 @@ def main() -> None:
         f"{', '.join(paper.train_worlds)} "
         f"({robots} robots); profiling {args.generations} generations"
     )
+    world = load_world("train")
+    throughput(world, 2, 2, None)  # compile the caster, warm the caches
+    bare = bare_rate(world, robots)
+    print(f"[baseline] bare simulator, {robots} robots spinning in place: {bare:,.0f} robot-steps/s ({load()})")
+    profiles: dict[str, Profile] = {}
     if not args.no_lidar:
         print(f"[lidar] {load()}")
-        report("lidar baseline", profile(worlds, LidarInput(), paper.baseline, args.generations, args.seed), full)
+        profiles["lidar"] = profile(worlds, LidarInput(), paper.baseline, args.generations, args.seed)
     if not args.no_hybrid:
         cnn = args.cnn or (DEFAULT_CNN if DEFAULT_CNN.is_dir() else None)
         if cnn is None:
@@ -195,7 +213,14 @@ def main() -> None:
             net = load_bundle(cnn, kind="cnn")
             source = CNNInput(DistanceEstimator(net, threads="auto"), name=f"cnn-{net.cfg.kind}")
             print(f"[hybrid, CNN {cnn}] {load()}")
-            report("hybrid from scratch", profile(worlds, source, paper.hybrid, args.generations, args.seed), full)
+            profiles["hybrid"] = profile(worlds, source, paper.hybrid, args.generations, args.seed)
+    bare = max(bare, bare_rate(world, robots))  # again after the profiles: a burst of load hits one side less
+    print(f"[baseline again] best bare simulator rate {bare:,.0f} robot-steps/s ({load()})")
+    for key, name in (("lidar", "lidar baseline"), ("hybrid", "hybrid from scratch")):
+        if key in profiles:
+            report(name, profiles[key], full, bare)
+    if len(profiles) == 2:
+        print(f"ratio hybrid / lidar robot-steps/s: {profiles['hybrid'].rate / profiles['lidar'].rate:.3f}")
     print(f"[done] {load()}")
     if args.full_lidar:
         run_cli(paper.baseline, robots, args.seed)

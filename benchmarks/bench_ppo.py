@@ -14,6 +14,8 @@ sectors, beside the lidar MO-VBPSO fuzzy controller, at the same number of robot
    along the wall, smoothness (share of steps whose command swings across +-0.1 rad/s, mean |change|
    per step) and training time. Prints a Markdown table and the fuzzy controller's rule table (which
    PPO cannot give); writes OUT/results.json.
+4. The ratios of PPO to the fuzzy controller, both trained and evaluated in this run: training seconds at
+   the same robot-steps, and starts survived over the three worlds.
 
 Needs the ``rl`` extra (``pip install -e '.[rl]'``). One run at the default budget takes minutes of CPU.
 
@@ -208,6 +210,14 @@ def main() -> None:
     steps = {"fuzzy (MO-VBPSO, lidar)": fnn_steps, "PPO (lidar S1..S4)": ppo_steps}
     table = markdown(rows, times, steps)
     print(table)
+    fuzzy_label, ppo_label = labels
+    survived = {k: sum(r["survived"] for r in rows if r["controller"] == k) for k in labels}
+    starts = sum(r["starts"] for r in rows if r["controller"] == fuzzy_label)
+    print(
+        f"ratio PPO / MO-VBPSO, same run: training time {ppo_seconds / fnn_seconds:.2f}x at "
+        f"{ppo_steps / fnn_steps:.2f}x the robot-steps; starts survived {survived[ppo_label]}/{starts} "
+        f"against {survived[fuzzy_label]}/{starts}\n"
+    )
     print("The fuzzy controller's rules (PPO's policy is a 4-64-64-1 network with no such table):\n")
     print(rule_table(fuzzy).to_markdown())
     result = {"seed": args.seed, "rows": rows, "train_seconds": times, "robot_steps": steps, "table": table}
