@@ -260,7 +260,7 @@ TRUTH_NOTE = (
     "sector) pairs ('pairs': how many; a map with no relevance at all on a frame is left out there). rho: "
     "Spearman rank correlation of the maps with those of the same network with every layer re-initialised "
     "({rand_frames} frames; flagged above {threshold}). A few frames only: the table on "
-    "200 + 200 frames is benchmarks/saliency_groundtruth.py's."
+    "200 + 200 frames is experiments/saliency_groundtruth.py's."
 )
 
 

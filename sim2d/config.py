@@ -101,7 +101,7 @@ class CameraConfig:
     """A pinhole camera on the robot, level with the floor (no pitch, so image columns are vertical).
 
     The default aim (45 degrees to the left, 90 degree field of view) puts the whole left quarter that
-    S1..S4 cover inside the image; ``python benchmarks/camera_aim.py`` measures the alternatives.
+    S1..S4 cover inside the image; ``python experiments/camera_aim.py`` measures the alternatives.
     """
 
     width: int = 64  # pixels

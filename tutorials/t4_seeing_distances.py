@@ -111,7 +111,7 @@ for s in section["sentences"]:
 # layers are randomised (both written to the tutorial's folder). What to look for: a method worth
 # trusting puts several times the random map's mass on the wall *and* loses its maps when the weights
 # are random. If no method beats random by much,
-# the network may read something else than the wall (`benchmarks/saliency_groundtruth.py` also measures
+# the network may read something else than the wall (`experiments/saliency_groundtruth.py` also measures
 # the band around the wall's top edge, the skyline, which a network can use as a depth cue too). Train
 # the CNN longer (the full mode) and see whether the numbers change.
 

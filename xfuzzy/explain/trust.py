@@ -9,7 +9,7 @@ model-parameter randomisation test of :mod:`xfuzzy.explain.sanity` on a subset o
 plain data (numbers and arrays); :func:`reports.vision.truth_section` presents it.
 
 The full table (200 frames of the training world and 200 of an unseen one) is the benchmark's
-(``benchmarks/saliency_groundtruth.py``); the report's is a few frames, to stay affordable.
+(``experiments/saliency_groundtruth.py``); the report's is a few frames, to stay affordable.
 
 >>> from sim2d import Camera, CameraConfig, load_world
 >>> from xfuzzy.vision.models import CNNConfig, DistanceCNN
