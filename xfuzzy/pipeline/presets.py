@@ -169,7 +169,7 @@ PRESETS = {
         aggregate_images=400,
         aggregate_epochs=1,
         fig5_seeds=2,
-        generated_worlds=4,
+        generated_worlds=2,
     ),
     "default": Preset(
         "default",
