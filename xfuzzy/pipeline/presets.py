@@ -201,7 +201,7 @@ PRESETS = {
         aggregate_epochs=2,
         kinds=("multitask",),  # the paper's recommended hybrid; --full and --paper train the regression one too
         # trained from scratch (the paper's way) at this budget, one seed in two hit the cap without a
-        # verified candidate and orbited 1.3-2.5 m off the wall (docs/method.md, "Seeded hybrid")
+        # verified candidate and orbited 1.3-2.5 m off the wall (docs/experiments.md, "The hybrid seeded ...")
         hybrid_from_baseline=True,
     ),
     "paper": Preset(
