@@ -280,3 +280,60 @@ def frame_png(image: np.ndarray, overlay: np.ndarray | None = None, scale: int =
     buf = io.BytesIO()
     plt.imsave(buf, np.clip(img, 0, 1), format="png")
     return buf.getvalue()
+
+
+@plain_text()
+def surface_figure(surface: Mapping[str, object], path: str | Path, title: str = "") -> Path:
+    """Save a control surface (``xfuzzy.explain.surface.Surface.to_dict()``'s form) as a heat map with
+    contour lines, the steering's zero line in black and the visited states on top, coloured by the
+    rule that decided them."""
+    x = np.asarray(surface["x"], dtype=float)
+    y = np.asarray(surface["y"], dtype=float)
+    steer = np.asarray(surface["steer"], dtype=float)  # steer[i][j] at x[i], y[j]
+    xn, yn = str(surface["x_name"]), str(surface["y_name"])
+    fig, ax = plt.subplots(figsize=(5.6, 4.4))
+    bound = float(np.max(np.abs(steer))) or 1.0
+    mesh = ax.pcolormesh(x, y, steer.T, cmap="coolwarm_r", vmin=-bound, vmax=bound, shading="auto")
+    fig.colorbar(mesh, ax=ax, label="steer (rad/s, + turns left)")
+    levels = np.linspace(-bound, bound, 9)
+    ax.contour(x, y, steer.T, levels=levels, colors="0.35", linewidths=0.6)
+    if steer.min() < 0 < steer.max():
+        ax.contour(x, y, steer.T, levels=[0.0], colors="black", linewidths=1.4)
+    visited = list(surface.get("visited") or [])  # type: ignore[call-overload]
+    if visited:
+        px = np.array([v[xn] for v in visited], dtype=float)
+        py = np.array([v[yn] for v in visited], dtype=float)
+        rules = np.array([v["rule"] for v in visited], dtype=int)
+        cmap = plt.get_cmap("tab10")
+        for r in np.unique(rules):
+            on = rules == r
+            ax.scatter(px[on], py[on], s=7, color=cmap((r - 1) % 10), edgecolors="white", linewidths=0.3,
+                       label=f"rule {r} ({on.mean():.0%})")  # fmt: skip
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.28, 1.0), title="visited, deciding rule",
+                  title_fontsize=7)  # fmt: skip
+    fixed: Mapping[str, float] = surface.get("fixed") or {}  # type: ignore[assignment]
+    held = ", ".join(f"{k} = {float(v):.2f} m" for k, v in fixed.items())
+    ax.set_xlabel(f"{xn} (m)")
+    ax.set_ylabel(f"{yn} (m)")
+    ax.set_title(title or f"steering over {xn} and {yn}" + (f"\n{held}" if held else ""), fontsize=9)
+    return _save(fig, path, 110)
+
+
+@plain_text()
+def why_figure(rules: Sequence[Mapping[str, float]], command: float, path: str | Path, title: str = "") -> Path:
+    """Save each rule's contribution to one command (``why.json``'s ``decision.rules``) as horizontal bars
+    that sum to the command (drawn as a line)."""
+    numbers = [int(r["rule"]) for r in rules]
+    contrib = np.array([float(r["contribution"]) for r in rules])
+    firing = np.array([float(r["normalised"]) for r in rules])
+    fig, ax = plt.subplots(figsize=(5.6, 0.32 * len(rules) + 1.2))
+    colours = np.where(contrib >= 0, "#3b6fb6", "#c0504d")
+    ax.barh(np.arange(len(rules)), contrib, color=colours)
+    ax.axvline(0.0, color="0.5", lw=0.8)
+    ax.axvline(command, color="black", lw=1.4, ls="--", label=f"command {command:+.3f} rad/s")
+    ax.set_yticks(np.arange(len(rules)), [f"rule {n} (w {w:.2f})" for n, w in zip(numbers, firing, strict=True)])
+    ax.invert_yaxis()
+    ax.set_xlabel("contribution w_i a_i (rad/s, + turns left)")
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_title(title or "each rule's part of the command", fontsize=9)
+    return _save(fig, path, 110)

@@ -12,8 +12,10 @@ the figures and writes the page (:func:`reports.render.write_report`). The keys 
 - ``trajectories`` (start name -> poses), ``longest`` (the run the traces follow), ``frames`` and
   ``frame_steps`` (its camera frames and their steps);
 - ``rules`` (the rule table and curves), ``ownership`` (``data``: who decides, ``where``: over which
-  decisions), ``simplified`` (the other rule base of a pair, or None);
-- ``firing`` and ``timeline`` (``data``, ``overlays``, ``source``, ``clamped``), None when no decision
+  decisions), ``simplified`` (the other rule base of a pair, or None), ``surfaces`` (``where``: the visited
+  states' runs, ``surfaces``: ``xfuzzy.explain.surface.Surface.to_dict()`` each);
+- ``firing`` and ``timeline`` (``data``, ``overlays``, ``source``, ``clamped``, ``why``: per step the
+  sentence and each rule's contribution), None when no decision
   was recorded;
 - ``cnn``: None without a CNN, else ``metrics``, ``sectors`` and ``saliency`` (``explained``, ``images``,
   ``sky``, ``stride``, ``truth``, ``chain``; None without a network to explain).
@@ -89,12 +91,15 @@ def _controller_sections(data: Mapping[str, Any], assets: dict[str, Any], tmp: P
         firing = sections.firing_section(data["firing"], assets, tmp)
     if data["timeline"] is not None:
         tl = data["timeline"]
-        timeline = sections.timeline_section(tl["data"], frames, tl["overlays"], tl["source"], tl["clamped"], assets)
+        timeline = sections.timeline_section(
+            tl["data"], frames, tl["overlays"], tl["source"], tl["clamped"], assets, tl.get("why")
+        )
     ownership = sections.ownership_block(data["ownership"]["data"], data["ownership"]["where"])
     simplified = sections.simplified_block(data["simplified"]) if data.get("simplified") else None
     return {
         "world": sections.world_section(world, data["sim"], figs, int(data["summary"]["max_steps"])),
         "rules": sections.rules_section(data["rules"], assets, tmp, ownership, simplified),
+        "surfaces": sections.surfaces_block(data.get("surfaces"), label, assets, tmp),
         "firing": firing,
         "evaluation": evaluation_section(
             data["evaluations"], data["evaluation_figures"], assets, data.get("generated") or {}

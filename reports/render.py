@@ -41,7 +41,7 @@ def write_report(data: Mapping[str, Any], assets: Mapping[str, str | Path | byte
 
     Args:
         data: the report's content. Keys the template reads: ``title``, ``summary``, ``world``,
-            ``cnn``, ``saliency``, ``faithfulness``, ``rules``, ``firing``, ``evaluation``,
+            ``cnn``, ``saliency``, ``faithfulness``, ``rules``, ``surfaces``, ``firing``, ``evaluation``,
             ``timeline`` (each may be None to leave its section out).
         assets: file name (relative to ``assets/``) -> a file to copy or the bytes to write.
         folder: the report folder (a temporary one, swapped into place by the caller).

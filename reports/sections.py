@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from reports.figures import firing_figure, frame_png, membership_figure, s_metric_figure
+from reports.figures import firing_figure, frame_png, membership_figure, s_metric_figure, surface_figure
 from sim2d.plots import frame_grid, trajectory_figure
 
 #: Below this coverage (eps 0.1) the report warns that the controller is extrapolating.
@@ -179,6 +179,33 @@ def rules_section(
     }
 
 
+def surfaces_block(
+    surfaces: Mapping[str, Any] | None, label: str, assets: dict[str, Any], tmp: Path
+) -> dict[str, Any] | None:
+    """The control surfaces (``xfuzzy.explain.surface``) as figures with a note; None where there are none."""
+    if not surfaces or not surfaces.get("surfaces"):
+        return None
+    figures = []
+    for k, s in enumerate(surfaces["surfaces"]):
+        name = f"surface_{k}.png"
+        held = ", ".join(f"{n} = {v:.2f} m" for n, v in s["fixed"].items())
+        title = f"{label}: steering over {s['x_name']} and {s['y_name']}\n{held}"
+        assets[name] = surface_figure(s, tmp / name, title=title)
+        caption = (
+            f"steering over {s['x_name']} and {s['y_name']}, {held} (the visited states' medians); "
+            f"{len(s['visited'])} visited states on top, coloured by the rule that decided them"
+        )
+        figures.append({"file": name, "caption": caption, "pair": f"{s['x_name']},{s['y_name']}"})
+    note = (
+        "The steering of the rules over a grid of the two input pairs it is most sensitive to on the visited "
+        "states (mean |d steer / d S|), the other inputs held at those states' medians; the black line is "
+        "where it turns neither way. The dots are the states the controller met ("
+        + str(surfaces["where"])
+        + "): a rule whose dots cover a region owns that situation. `xfuzzy surface` draws any pair."
+    )
+    return {"note": note, "figures": figures}
+
+
 # ----------------------------------------------------------------------------------------------
 # Firing strengths along one run
 # ----------------------------------------------------------------------------------------------
@@ -293,9 +320,11 @@ def _timeline_note(source: str, clamped: bool, universe: Sequence[float], overla
     )
 
 
-def _timeline_step(tl: Mapping[str, Any], k: int, frame: str) -> dict[str, Any]:
-    """One step of the slider's data, rounded for the page."""
+def _timeline_step(tl: Mapping[str, Any], k: int, frame: str, why: Mapping[str, Any] | None) -> dict[str, Any]:
+    """One step of the slider's data, rounded for the page (``why``: the step's sentence and contributions)."""
     return {
+        "why": None if why is None else str(why["sentence"]),
+        "contribution": None if why is None else np.round(np.asarray(why["contributions"]), 4).tolist(),
         "t": int(tl["steps"][k]),
         "frame": frame,
         "overlay": None,
@@ -317,17 +346,20 @@ def timeline_section(
     source: str,
     clamped: bool,
     assets: dict[str, Any],
+    why: Sequence[Mapping[str, Any]] | None = None,
 ) -> dict[str, Any]:
-    """The decision timeline: per step frame, saliency of the steering, distances, memberships, firing.
+    """The decision timeline: per step frame, saliency of the steering, distances, memberships, firing,
+    each rule's part of the command and the decision in words.
 
     ``timeline``: the fields of ``xfuzzy.explain.timeline.RuleTimeline`` (arrays); ``frames`` (T, H, W, 3)
-    uint8 and ``overlays`` (T, H, W) (or None) at the same steps.
+    uint8 and ``overlays`` (T, H, W) (or None) at the same steps; ``why``: per step ``sentence`` and
+    ``contributions`` (R,) (``xfuzzy.explain.why``), or None.
     """
     steps = []
     for k in range(len(frames)):
         name = f"timeline/frame{k:04d}.png"
         assets[name] = frame_png(frames[k])
-        entry = _timeline_step(timeline, k, name)
+        entry = _timeline_step(timeline, k, name, why[k] if why else None)
         if overlays is not None:
             oname = f"timeline/overlay{k:04d}.png"
             assets[oname] = frame_png(frames[k], overlays[k])

@@ -152,6 +152,32 @@ def _check_simplify(kind: str, bundle: Path, out: Path, stdout: str) -> None:
     assert "rules kept" in stdout and "train: survived" in stdout
 
 
+def _check_surface(kind: str, bundle: Path, out: Path, stdout: str) -> None:
+    data = json.loads((out / "surface.json").read_text())
+    tsk = load_bundle(bundle if kind == "tsk" else bundle / "fnn", kind="tsk")
+    x, y = np.array(data["x"]), np.array(data["y"])
+    assert (data["x_name"], data["y_name"], len(x), len(y)) == ("S1", "S3", 5, 5)
+    s2, s4 = data["fixed"]["S2"], data["fixed"]["S4"]
+    grid = np.array([[[a, s2, b, s4] for b in y] for a in x])
+    np.testing.assert_allclose(np.array(data["steer"]), tsk.output(grid), rtol=0, atol=1e-12)
+    starts = len(json.loads((WORLDS_DIR / "train.json").read_text())["start_poses"])
+    assert 0 < len(data["visited"]) <= 10 * starts  # 10 steps from each of train's start poses
+    assert (out / "surface.png").read_bytes().startswith(b"\x89PNG")
+    assert f"wrote {out / 'surface.json'}" in stdout
+
+
+def _check_why(kind: str, bundle: Path, out: Path, stdout: str) -> None:
+    from xfuzzy.explain.why import parse_sentence
+
+    data = json.loads((out / "why.json").read_text())
+    d = data["decision"]
+    assert (data["step"], data["start"]) == (3, 0)
+    assert abs(sum(r["contribution"] for r in d["rules"]) - data["recorded_command"]) <= 1e-9
+    assert parse_sentence(d["sentence"]) == {int(k): v for k, v in d["named"].items()}
+    assert d["sentence"] in stdout
+    assert (out / "frame.png").exists() == (kind == "hybrid")
+
+
 VERBS: dict[str, Verb] = {
     "evaluate": Verb(
         lambda b, o: ["evaluate", b, "--steps", "10", "--starts", "1", "--out", o], ("tsk", "hybrid"), _check_evaluate
@@ -180,6 +206,16 @@ VERBS: dict[str, Verb] = {
         lambda b, o: ["train-cnn", "--init", b, "--dataset", b.parent / "data", "--epochs", "1", "--quiet", "--out", o],
         ("cnn",),
         _check_cnn,
+    ),
+    "surface": Verb(
+        lambda b, o: ["surface", b, "--x", "S1", "--y", "S3", "--steps", "10", "--grid", "5", "--out", o],
+        ("tsk", "hybrid"),
+        _check_surface,
+    ),
+    "why": Verb(
+        lambda b, o: ["why", b, "--world", b.parent / "short.json", "--step", "3", "--out", o],
+        ("tsk", "hybrid"),
+        _check_why,
     ),
     "sweep --cnn": Verb(
         lambda b, o: ["sweep", "--inputs", "cnn", "--cnn", b, *SWEEP, "--out", o],

@@ -63,6 +63,8 @@ FORMATS = [
     ("Training folders (train-fnn)", "xfuzzy.control.train"),
     ("Evaluation folders (evaluate)", "xfuzzy.control.evaluate"),
     ("Model cards", "xfuzzy.modelcard"),
+    ("Control surfaces (surface)", "xfuzzy.explain.surface"),
+    ("A decision in words (why)", "xfuzzy.explain.why"),
 ]
 
 

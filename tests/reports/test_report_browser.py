@@ -67,6 +67,17 @@ def test_report_renders_without_errors_and_the_slider_scrubs(browser, report, tm
     assert raw and float(raw) == pytest.approx(shown["raw"][0], rel=0.01, abs=1e-300)
     mus = [float(v) for v in row.query_selector("td.mu").inner_text().split(" / ")]
     assert mus == pytest.approx(shown["membership"][0], rel=0.01, abs=1e-300)
+    # the decision in words, and each rule's part of the command, which sum to the command shown
+    from xfuzzy.explain.why import parse_sentence
+
+    why = page.inner_text("#tl-why")
+    assert why == shown["why"] and why.startswith("turns ")
+    parts = [float(td.inner_text()) for td in page.query_selector_all("#tl-rules td.part")]
+    assert parts == pytest.approx(shown["contribution"], abs=6e-4)
+    assert sum(shown["contribution"]) == pytest.approx(shown["steer"], abs=1e-3)
+    assert parse_sentence(why) and all(1 <= r <= 3 for r in parse_sentence(why))
+    pairs = [f.get_attribute("data-pair") for f in page.query_selector_all("#rules figure[data-pair]")]
+    assert len(pairs) == 2 and len(set(pairs)) == 2
     assert page.query_selector("#interpretability") is not None
     page.screenshot(path=str(tmp_path / "report.png"), full_page=True)
     assert (tmp_path / "report.png").stat().st_size > 10_000

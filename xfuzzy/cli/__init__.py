@@ -13,6 +13,7 @@ in :mod:`xfuzzy.cli.common`:
 - :mod:`~xfuzzy.cli.train`: ``collect``, ``train-cnn``, ``train-fnn``;
 - :mod:`~xfuzzy.cli.evaluate`: ``evaluate``, ``simplify``, ``sweep``;
 - :mod:`~xfuzzy.cli.explain`: ``explain``, ``export``, ``explore``;
+- :mod:`~xfuzzy.cli.decisions`: ``surface``, ``why``;
 - :mod:`~xfuzzy.cli.world`: ``world``.
 
 The library never imports this package (``tests/test_structure.py`` checks it).
@@ -26,7 +27,7 @@ from collections.abc import Sequence
 
 from sim2d import WorldError
 from xfuzzy.bundle import BundleError
-from xfuzzy.cli import demo, evaluate, explain, train, world
+from xfuzzy.cli import decisions, demo, evaluate, explain, train, world
 from xfuzzy.cli.common import UsageError
 from xfuzzy.vision.dataset import DatasetError
 
@@ -52,6 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
         explain.add_export,
         evaluate.add_simplify,
         explain.add_explore,
+        decisions.add_surface,
+        decisions.add_why,
         world.add_world,
     ):
         add(sub)

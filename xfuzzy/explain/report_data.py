@@ -37,8 +37,10 @@ from xfuzzy.explain.faithfulness import evaluate_faithfulness
 from xfuzzy.explain.ownership import rule_ownership
 from xfuzzy.explain.rules import check_weighted_sum, firing_trace, membership_curves, rule_usage
 from xfuzzy.explain.saliency import sky_rows_from_camera
+from xfuzzy.explain.surface import control_surface, important_pairs
 from xfuzzy.explain.timeline import rule_timeline
 from xfuzzy.explain.trust import TRUTH_FRAMES, truth_data
+from xfuzzy.explain.why import decision
 from xfuzzy.fuzzy.interpretability import COVERAGE_LEVELS, measure
 from xfuzzy.fuzzy.labels import LABEL_NAMES, default_scale, rule_table
 from xfuzzy.fuzzy.tsk import LEFT_SECTORS, TSK, input_universe
@@ -184,12 +186,23 @@ def _timeline(inp: ReportInputs, longest: LongestRun, picks: np.ndarray, frames:
         flip_resolution=TIMELINE_FLIP_RESOLUTION,
     )
     overlays = inp.chain(frames) if inp.chain is not None else None
+    decided = [decision(tsk, x) for x in longest.inputs[picks]]
     return {
         "data": tl.__dict__,
+        "why": [{"sentence": d.sentence(), "contributions": d.contributions} for d in decided],
         "overlays": overlays,
         "source": inp.source.name,
         "clamped": tsk.input_range is not None,
     }
+
+
+def surfaces_data(tsk: TSK, visited: np.ndarray | None, where: str | None, pairs: int = 2) -> dict[str, Any]:
+    """The control surfaces of the ``pairs`` input pairs the steering is most sensitive to on the visited
+    states, the other inputs held at their medians, the visited states on top (:mod:`xfuzzy.explain.surface`)."""
+    states = np.zeros((0, tsk.n_inputs)) if visited is None else np.asarray(visited)
+    chosen = important_pairs(tsk, states, k=pairs)
+    drawn = [control_surface(tsk, a, b, "visited", visited=states).to_dict() for a, b in chosen]
+    return {"where": where, "surfaces": drawn}
 
 
 def controller_data(inp: ReportInputs) -> dict[str, Any]:
@@ -236,6 +249,7 @@ def controller_data(inp: ReportInputs) -> dict[str, Any]:
         "frame_steps": picks.tolist(),
         "rules": rules_data(inp.controller),
         "ownership": {"data": rule_ownership(inp.controller, decisions), "where": where},
+        "surfaces": surfaces_data(inp.controller, decisions, where),
         "simplified": simplified,
         # every run failed on its first step: there is no recorded decision to trace
         "firing": None
