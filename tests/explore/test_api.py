@@ -70,6 +70,16 @@ def test_lidar_state_is_the_library_s(servers, explorers):
     read = tsk.clamp_inputs(lidar)
     assert s["read_as"] == read[0].tolist()
     assert s["gradient"] == pytest.approx(tsk.input_gradient(read)[0].tolist(), abs=1e-12)
+    # the decision in words: the parts sum to the steering; the surface's grid is the rule base's output
+    assert sum(r["contribution"] for r in s["why"]["rules"]) == pytest.approx(s["steer"], abs=1e-12)
+    surf = s["surface"]
+    grad = np.abs(tsk.input_gradient(read)[0])
+    assert {surf["x_name"], surf["y_name"]} == {tsk.input_names[j] for j in np.argsort(-grad, kind="stable")[:2]}
+    i, j = 3, 17
+    probe = {**surf["fixed"], surf["x_name"]: surf["x"][i], surf["y_name"]: surf["y"][j]}
+    expect = float(tsk.output(np.array([probe[n] for n in tsk.input_names])))
+    assert surf["steer"][i][j] == pytest.approx(expect, abs=1e-12)
+    assert surf["point"] == [s["read_as"][tsk.input_names.index(surf[a])] for a in ("x_name", "y_name")]
     for k, delta in enumerate(s["flip_delta"]):  # a flip lands on the other side of steer = 0
         if delta is not None:
             probe = np.array(s["read_as"])

@@ -73,6 +73,11 @@ def check_panels(page, explorer, pose) -> None:
     steer = float(tsk.output(inputs))
     assert float(page.inner_text("#steer")) == pytest.approx(steer, abs=5e-4)
     assert page.evaluate("window.explore.state.steer") == pytest.approx(steer, abs=1e-12)
+    from xfuzzy.explain.why import decision
+
+    assert page.inner_text("#why") == decision(tsk, inputs).sentence()  # the decision in words
+    axes = page.evaluate("[window.explore.state.surface.x_name, window.explore.state.surface.y_name]")
+    assert page.inner_text("#surface-axes") == f"{axes[0]} (across) and {axes[1]} (up)"
 
 
 @pytest.mark.parametrize("kind", ["hybrid", "tsk"])

@@ -147,6 +147,7 @@ class Explorer:
         """Everything the page shows at a pose (a valid one: :func:`xfuzzy.explore.params.pose`)."""
         from xfuzzy.explain.chain import decision_sensitivity
         from xfuzzy.explain.rules import firing_trace
+        from xfuzzy.explain.why import decision
 
         t0 = time.perf_counter()
         tsk = self.loaded.controller
@@ -183,6 +184,8 @@ class Explorer:
                 "flip_delta": sens.flip_delta[0],
                 "flip_value": sens.flip_value[0],
                 "search_range": list(sens.search_range),
+                "why": decision(tsk, inputs[0]).to_dict(),
+                "surface": _surface_here(tsk, read_as[0], sens.gradient[0]),
             }
         )
         data = jsonable(out)
@@ -265,3 +268,27 @@ class Explorer:
         )
         data["ms"] = round(1000 * (time.perf_counter() - t0), 2)
         return data
+
+
+#: Grid points per axis of the explorer's surface.
+SURFACE_GRID = 21
+
+
+def _surface_here(tsk: Any, read_as: np.ndarray, gradient: np.ndarray) -> dict[str, Any]:
+    """The steering over the two inputs it is most sensitive to here (largest |d steer / d S|), the other
+    inputs held at their values here, and where this state lies on it."""
+    from xfuzzy.explain.surface import control_surface
+
+    a, b = sorted(np.argsort(-np.abs(gradient), kind="stable")[:2].tolist())
+    names = tsk.input_names
+    held = {names[j]: float(read_as[j]) for j in range(tsk.n_inputs) if j not in (a, b)}
+    s = control_surface(tsk, names[a], names[b], held, n=SURFACE_GRID)
+    return {
+        "x_name": s.x_name,
+        "y_name": s.y_name,
+        "x": s.x.tolist(),
+        "y": s.y.tolist(),
+        "steer": s.steer.tolist(),
+        "fixed": s.fixed,
+        "point": [float(read_as[a]), float(read_as[b])],
+    }

@@ -306,9 +306,37 @@ function showState(s) {
   $("steer-dir").textContent = s.steer > 0 ? "(turns left)" : s.steer < 0 ? "(turns right)" : "(straight)";
   const fail = [s.would_fail.collision ? "too close to a wall" : "", s.would_fail.lost_wall ? "S1 lost the wall" : ""];
   $("would-fail").textContent = fail.filter(Boolean).length ? "; here the episode would end: " + fail.filter(Boolean).join(", ") : "";
+  $("why").textContent = s.why ? s.why.sentence : "";
+  if (s.surface) drawSurface(s.surface);
   showRules(s);
   if (s.frame) drawFrame(s.frame);
   drawMemberships(s);
+}
+
+// The steering over the two inputs it is most sensitive to at this state (x to the right, y up).
+function drawSurface(surf) {
+  const canvas = $("surface"), ctx = canvas.getContext("2d");
+  const nx = surf.x.length, ny = surf.y.length, w = canvas.width, h = canvas.height;
+  let bound = 1e-9;
+  surf.steer.forEach((row) => row.forEach((v) => { bound = Math.max(bound, Math.abs(v)); }));
+  const cw = w / nx, ch = h / ny;
+  for (let i = 0; i < nx; i++) {
+    for (let j = 0; j < ny; j++) {
+      const t = surf.steer[i][j] / bound; // -1 (right, red) .. 1 (left, blue)
+      const r = t < 0 ? 255 : Math.round(255 * (1 - t)), b = t > 0 ? 255 : Math.round(255 * (1 + t));
+      const g = Math.round(255 * (1 - Math.abs(t)));
+      ctx.fillStyle = `rgb(${r},${g},${b})`;
+      ctx.fillRect(i * cw, h - (j + 1) * ch, Math.ceil(cw), Math.ceil(ch));
+    }
+  }
+  const span = (v, axis) => (v - axis[0]) / (axis[axis.length - 1] - axis[0]);
+  const px = span(surf.point[0], surf.x) * w, py = h - span(surf.point[1], surf.y) * h;
+  ctx.strokeStyle = "black";
+  ctx.lineWidth = 2;
+  ctx.beginPath();
+  ctx.arc(px, py, 5, 0, 2 * Math.PI);
+  ctx.stroke();
+  $("surface-axes").textContent = `${surf.x_name} (across) and ${surf.y_name} (up)`;
 }
 
 function showRules(s) {
