@@ -301,8 +301,9 @@ def surface_figure(surface: Mapping[str, object], path: str | Path, title: str =
         ax.contour(x, y, steer.T, levels=[0.0], colors="black", linewidths=1.4)
     visited = list(surface.get("visited") or [])  # type: ignore[call-overload]
     if visited:
-        px = np.array([v[xn] for v in visited], dtype=float)
-        py = np.array([v[yn] for v in visited], dtype=float)
+        # a state beyond the grid (an unclamped controller's out-of-range sentinel) is drawn on its edge
+        px = np.clip(np.array([v[xn] for v in visited], dtype=float), x[0], x[-1])
+        py = np.clip(np.array([v[yn] for v in visited], dtype=float), y[0], y[-1])
         rules = np.array([v["rule"] for v in visited], dtype=int)
         cmap = plt.get_cmap("tab10")
         for r in np.unique(rules):
@@ -313,6 +314,8 @@ def surface_figure(surface: Mapping[str, object], path: str | Path, title: str =
                   title_fontsize=7)  # fmt: skip
     fixed: Mapping[str, float] = surface.get("fixed") or {}  # type: ignore[assignment]
     held = ", ".join(f"{k} = {float(v):.2f} m" for k, v in fixed.items())
+    ax.set_xlim(x[0], x[-1])
+    ax.set_ylim(y[0], y[-1])
     ax.set_xlabel(f"{xn} (m)")
     ax.set_ylabel(f"{yn} (m)")
     ax.set_title(title or f"steering over {xn} and {yn}" + (f"\n{held}" if held else ""), fontsize=9)

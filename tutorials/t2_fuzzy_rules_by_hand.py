@@ -21,11 +21,14 @@ import numpy as np
 from _common import out_dir, size
 
 import sim2d
+from reports.figures import surface_figure
 from sim2d.plots import trajectory_figure
 from xfuzzy.bundle import save_bundle
 from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.rollout import LidarInput
 from xfuzzy.explain.load import load_controller
+from xfuzzy.explain.surface import control_surface
+from xfuzzy.explain.why import decision
 from xfuzzy.explore.server import running
 from xfuzzy.explore.state import Explorer
 from xfuzzy.fuzzy.export import to_fll
@@ -109,6 +112,30 @@ try:
     print("pyfuzzylite:", engine.output_variable("steer").value, " ours:", float(inf.output[0]))
 except ImportError:
     print("pyfuzzylite is not installed; skipping the cross-check")
+
+# %% [markdown]
+# ## Each decision in words, and the surface it lies on
+# The command is `sum_i w_i a_i`: each rule's **part** of it is its normalised firing times its
+# consequent, and the parts add up to the command exactly. `decision` computes them and says them in
+# a sentence; `xfuzzy why BUNDLE --world train --step T --out DIR` does the same for step T of a run.
+# A **control surface** is the steering over two inputs with the others held; `xfuzzy surface BUNDLE
+# --x S1 --y S3 --out DIR` draws it with the states the controller met, coloured by the rule that
+# decided each. The black line is where the robot turns neither way: left of it (S1 short) rule 1
+# turns right, right of it rule 2 turns left, and along the bottom (S3 short: a wall ahead) rule 3
+# turns right hard. The dots show that on its runs the robot lives near that line.
+
+# %%
+d = decision(hand, [0.8, 0.9, 2.0, 10.0])
+print(d.sentence())
+print("parts:", np.round(d.contributions, 3), "sum:", round(float(d.contributions.sum()), 6), "command:", d.command)
+visited = np.concatenate([run.inputs[: int(run.steps[0, k]), k] for k in range(run.steps.shape[1])])
+surface = control_surface(hand, "S1", "S3", "visited", visited=visited, span=(0.0, 3.0))  # the lidar's range
+surface_figure(surface.to_dict(), out / "surface_s1_s3.png", title="3 hand-written rules: steering over S1 and S3")
+print("held at the visited medians:", {k: round(v, 2) for k, v in surface.fixed.items()})
+
+# %% [markdown]
+# **Exercise.** Change rule 3's consequent from -2.5 to -0.5 and run the two cells again. Which
+# region of the surface changes? Does the sentence at S3 = 0.6 m still name rule 3 first?
 
 # %% [markdown]
 # ## Explore the rules live (for the classroom)

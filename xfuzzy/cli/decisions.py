@@ -44,6 +44,14 @@ def add_surface(sub: Any) -> None:
     p.add_argument("--steps", type=count("--steps"), default=1000, help="steps per start of the visited run (0: none)")
     grid = integer("--grid", 2, "at least 2")
     p.add_argument("--grid", type=grid, default=GRID, help=f"grid points per axis (default {GRID})")
+    p.add_argument(
+        "--span",
+        nargs=2,
+        type=float,
+        metavar=("LO", "HI"),
+        default=None,
+        help="both axes' range in metres (default: the controller's input universe, 0-3 m for a trained one)",
+    )
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="write into a non-empty folder xfuzzy did not create")
     add_precision_flag(p)
@@ -68,12 +76,13 @@ def cmd_surface(args: argparse.Namespace) -> int:
     tsk = loaded.controller
     try:
         fixed = parse_fix(args.fix, tsk)
-        control_surface(tsk, args.x, args.y, fixed, n=args.grid)  # every flag checked before driving
+        span = None if args.span is None else (args.span[0], args.span[1])
+        control_surface(tsk, args.x, args.y, fixed, n=args.grid, span=span)  # every flag checked before driving
     except ValueError as e:
         raise UsageError(str(e)) from None
     world = world_arg(args.world or loaded.trained_world)
     visited = visited_states(loaded, world, args.steps) if args.steps else np.zeros((0, tsk.n_inputs))
-    surface = control_surface(tsk, args.x, args.y, fixed, visited=visited, n=args.grid)
+    surface = control_surface(tsk, args.x, args.y, fixed, visited=visited, n=args.grid, span=span)
     out = prepare_out(args.out, args.force)
     data = surface.to_dict() | {"bundle": str(loaded.folder), "label": loaded.label, "world": world.name}
     write_json_atomic(out / "surface.json", data)

@@ -36,6 +36,12 @@ EVALUATION_SEED: Final = 900_000
 EVALUATION_WORLDS: Final = 20
 #: Start poses per generated world (the world's first ones).
 STARTS: Final = 2
+#: The first seed of the generated training worlds; a demo seed ``k`` draws from
+#: ``TRAINING_SEED + TRAINING_STRIDE * k`` on (:func:`training_world_names` refuses a seed whose range
+#: would reach the evaluation worlds).
+TRAINING_SEED: Final = 100_000
+#: The seeds between two demo seeds' generated training worlds (the most one run can draw).
+TRAINING_STRIDE: Final = 100
 
 
 def evaluation_worlds(n: int = EVALUATION_WORLDS, first: int = EVALUATION_SEED) -> list[World]:
@@ -51,6 +57,32 @@ def evaluation_worlds(n: int = EVALUATION_WORLDS, first: int = EVALUATION_SEED) 
     if n < 1:
         raise ValueError(f"generated worlds: expected at least 1, got {n}")
     return [random_world(first + i) for i in range(n)]
+
+
+def training_world_names(n: int, seed: int = 0) -> list[str]:
+    """The names (``random_<seed>``, for :func:`sim2d.load_world`) of a run's ``n`` generated training worlds.
+
+    Args:
+        n: how many worlds, 0 to :data:`TRAINING_STRIDE`.
+        seed: the run's seed (each seed draws its own worlds), 0 or more.
+
+    Returns:
+        The names, in seed order; none lies in the evaluation range.
+
+    Raises:
+        ValueError: ``n`` or ``seed`` out of range, or a range that would reach the evaluation worlds.
+    """
+    if not 0 <= n <= TRAINING_STRIDE:
+        raise ValueError(f"generated training worlds: expected 0 to {TRAINING_STRIDE}, got {n}")
+    if seed < 0:
+        raise ValueError(f"seed: expected 0 or more, got {seed}")
+    first = TRAINING_SEED + TRAINING_STRIDE * seed
+    if first < EVALUATION_SEED + EVALUATION_WORLDS and first + n > EVALUATION_SEED:
+        raise ValueError(
+            f"seed {seed}: its generated training worlds ({first}..{first + n - 1}) would overlap the "
+            f"evaluation worlds ({EVALUATION_SEED}..{EVALUATION_SEED + EVALUATION_WORLDS - 1})"
+        )
+    return [f"random_{first + k}" for k in range(n)]
 
 
 def block_coverage(world: World, xy: np.ndarray, reach: float = CONTOUR_REACH) -> float:

@@ -144,6 +144,7 @@ def control_surface(
     visited: ArrayLike | None = None,
     n: int = GRID,
     max_points: int = MAX_POINTS,
+    span: tuple[float, float] | None = None,
 ) -> Surface:
     """The steering of ``tsk`` over a grid of inputs ``x`` and ``y`` spanning its input universe.
 
@@ -156,6 +157,8 @@ def control_surface(
         visited: (m, n) visited states as the rules read them, drawn on the surface (and the medians).
         n: grid points per axis (at least 2).
         max_points: the most visited states kept on the surface (evenly spaced).
+        span: (lo, hi) of both axes, m (default: the controller's input universe, ``input_range`` or
+            0-10 m for a controller without one).
 
     Returns:
         The :class:`Surface`.
@@ -174,7 +177,9 @@ def control_surface(
     if states.shape[-1] != tsk.n_inputs:
         raise ValueError(f"visited: expected (m, {tsk.n_inputs}) states, got shape {states.shape}")
     states = tsk.clamp_inputs(states)
-    lo, hi = input_universe(tsk)
+    lo, hi = input_universe(tsk) if span is None else (float(span[0]), float(span[1]))
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+        raise ValueError(f"--span {lo:g} {hi:g}: expected finite LO < HI")
     middle = np.full(tsk.n_inputs, (lo + hi) / 2) if not len(states) else np.median(states, axis=0)
     given = {} if isinstance(fixed, str) else dict(fixed)
     for name in given:

@@ -209,7 +209,7 @@ def sentence(d: Decision) -> str:
     text = _turn(d.command) + ": " + (", ".join(parts) if parts else "no rule pulls")
     if rest and named:
         left = max(0, 100 - sum(shares.values()))
-        text += f"; the other {rest} rule{'s' if rest > 1 else ''} {left}%"
+        text += f"; the other {rest} rules {left}%" if rest > 1 else f"; the other rule {left}%"
     text += f". The strongest rule, rule {d.strongest + 1}, fires at {d.firing[d.strongest]:.2f}."
     return text
 
