@@ -340,3 +340,55 @@ def why_figure(rules: Sequence[Mapping[str, float]], command: float, path: str |
     ax.legend(fontsize=8, loc="lower right")
     ax.set_title(title or "each rule's part of the command", fontsize=9)
     return _save(fig, path, 110)
+
+
+@plain_text()
+def counterfactual_figure(
+    panels: Sequence[Mapping[str, object]], path: str | Path, reach: float = 2.0, title: str = ""
+) -> Path:
+    """Save a decision and its counterfactuals side by side: per panel a top view around the robot (its
+    world drawn, the robot as a disc with its heading, the original pose dashed) and, where given, the
+    camera frame below it.
+
+    Args:
+        panels: each ``world`` (``sim2d.World``), ``pose`` (3,), ``caption``, and optionally ``frame``
+            (H, W, 3) uint8 and ``original`` (3,) (the pose before the change).
+        path: the PNG to write.
+        reach: half the side of each top view, m.
+        title: the figure's title.
+
+    Returns:
+        ``path``.
+    """
+    from matplotlib.patches import Circle
+
+    from sim2d.plots import draw_world
+
+    framed = any(p.get("frame") is not None for p in panels)
+    rows = 2 if framed else 1
+    fig, axes = plt.subplots(rows, len(panels), figsize=(2.9 * len(panels), 2.9 * rows + 0.5), squeeze=False)
+    for k, panel in enumerate(panels):
+        ax = axes[0, k]
+        draw_world(ax, panel["world"])  # type: ignore[arg-type]
+        x, y, th = (float(v) for v in panel["pose"])  # type: ignore[attr-defined]
+        original = panel.get("original")
+        if original is not None:
+            ox, oy, oth = (float(v) for v in original)  # type: ignore[attr-defined]
+            ax.add_patch(Circle((ox, oy), 0.22, fill=False, ls="--", ec="0.4"))
+            ax.plot([ox, ox + 0.4 * np.cos(oth)], [oy, oy + 0.4 * np.sin(oth)], color="0.4", ls="--")
+        ax.add_patch(Circle((x, y), 0.22, color="#3b6fb6", alpha=0.8))
+        ax.plot([x, x + 0.4 * np.cos(th)], [y, y + 0.4 * np.sin(th)], color="black", lw=1.5)
+        ax.set_xlim(x - reach, x + reach)
+        ax.set_ylim(y - reach, y + reach)
+        ax.set_title(str(panel["caption"]), fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.set_xlabel("")
+        ax.set_ylabel("")
+        if framed:
+            frame = panel.get("frame")
+            axes[1, k].axis("off")
+            if frame is not None:
+                axes[1, k].imshow(np.asarray(frame), interpolation="nearest")
+    if title:
+        fig.suptitle(title, fontsize=9)
+    return _save(fig, path, 100)

@@ -15,7 +15,8 @@ the figures and writes the page (:func:`reports.render.write_report`). The keys 
   decisions), ``simplified`` (the other rule base of a pair, or None), ``surfaces`` (``where``: the visited
   states' runs, ``surfaces``: ``xfuzzy.explain.surface.Surface.to_dict()`` each);
 - ``firing`` and ``timeline`` (``data``, ``overlays``, ``source``, ``clamped``, ``why``: per step the
-  sentence and each rule's contribution), None when no decision
+  sentence and each rule's contribution; ``counterfactuals``: per chosen decision ``step``, ``pose``,
+  ``found``, ``lines`` and ``panels``), None when no decision
   was recorded;
 - ``cnn``: None without a CNN, else ``metrics``, ``sectors`` and ``saliency`` (``explained``, ``images``,
   ``sky``, ``stride``, ``truth``, ``chain``; None without a network to explain).
@@ -94,6 +95,7 @@ def _controller_sections(data: Mapping[str, Any], assets: dict[str, Any], tmp: P
         timeline = sections.timeline_section(
             tl["data"], frames, tl["overlays"], tl["source"], tl["clamped"], assets, tl.get("why")
         )
+        timeline["counterfactuals"] = sections.counterfactual_block(tl.get("counterfactuals"), world, assets, tmp)
     ownership = sections.ownership_block(data["ownership"]["data"], data["ownership"]["where"])
     simplified = sections.simplified_block(data["simplified"]) if data.get("simplified") else None
     return {

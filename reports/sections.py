@@ -14,7 +14,14 @@ from typing import Any
 
 import numpy as np
 
-from reports.figures import firing_figure, frame_png, membership_figure, s_metric_figure, surface_figure
+from reports.figures import (
+    counterfactual_figure,
+    firing_figure,
+    frame_png,
+    membership_figure,
+    s_metric_figure,
+    surface_figure,
+)
 from sim2d.plots import frame_grid, trajectory_figure
 
 #: Below this coverage (eps 0.1) the report warns that the controller is extrapolating.
@@ -177,6 +184,32 @@ def rules_section(
         "ownership": ownership,
         "simplified": simplified,
     }
+
+
+def counterfactual_block(
+    decisions: Sequence[Mapping[str, Any]] | None, world: Any, assets: dict[str, Any], tmp: Path
+) -> dict[str, Any] | None:
+    """The counterfactuals of a few timeline decisions: a figure and the lines per decision, and
+    ``counterfactuals.json`` (every record, with the world each was found in) among the assets."""
+    import json
+
+    if not decisions:
+        return None
+    shown, records = [], []
+    for d in decisions:
+        name = f"counterfactual_{int(d['step']):04d}.png"
+        title = f"step {int(d['step'])}: the decision and the smallest changes of the scene that change it"
+        assets[name] = counterfactual_figure(d["panels"], tmp / name, title=title)
+        shown.append({"step": int(d["step"]), "file": name, "lines": list(d["lines"])})
+        records.append({"step": int(d["step"]), "pose": list(d["pose"]), "world": world.to_dict(), "found": d["found"]})
+    assets["counterfactuals.json"] = json.dumps(records, indent=1).encode()
+    note = (
+        "For a few decisions of the timeline, the smallest change of the scene, made in the simulator, that "
+        "flips the turn or hands the decision to another rule: the robot shifted sideways or turned, or the "
+        "wall nearest to it moved along its normal (the camera renders the changed scene and the CNN reads "
+        "it, for a hybrid). The dashed ring is where the robot was; the numbers are in assets/counterfactuals.json."
+    )
+    return {"note": note, "decisions": shown}
 
 
 def surfaces_block(

@@ -176,6 +176,9 @@ def _check_why(kind: str, bundle: Path, out: Path, stdout: str) -> None:
     assert parse_sentence(d["sentence"]) == {int(k): v for k, v in d["named"].items()}
     assert d["sentence"] in stdout
     assert (out / "frame.png").exists() == (kind == "hybrid")
+    assert (out / "counterfactual.png").read_bytes().startswith(b"\x89PNG")
+    assert set(data["counterfactuals"]) == {"pose", "wall"}
+    assert stdout.count("flips the turn") == 2 and stdout.count("changes the deciding rule") == 2
 
 
 VERBS: dict[str, Verb] = {

@@ -180,6 +180,24 @@ def test_the_readmes_python_example_runs_on_the_demos_hybrid(demo, tmp_path):
     assert 0 <= followed <= survived <= starts == len(load_world("unseen_l").start_poses) + 4  # file + held out
 
 
+def test_the_reports_counterfactuals_hold_in_a_fresh_process(demo, tmp_path):
+    """Every counterfactual the demo's report shows: re-run from its pose in its world, in a fresh process,
+    with the bundle the report explains, the decision changes as claimed."""
+    from sim2d import World
+    from xfuzzy.explain.run import load_target
+
+    from .explain.test_counterfactual import _check, _claims, _rerun
+
+    out, _ = demo
+    records = json.loads((out / "report" / "assets" / "counterfactuals.json").read_text())
+    assert len(records) == 3
+    claims = [c for r in records for c in _claims(World.from_dict(r["world"]), r["found"])]
+    assert claims
+    _check(claims, _rerun(load_target(out).loaded.folder, claims, tmp_path))
+    html = (out / "report" / "index.html").read_text()
+    assert html.count('<figure data-step="') == 3 and 'id="counterfactuals"' in html
+
+
 def test_the_hybrids_are_trained_from_scratch_and_differ_from_the_baseline(demo):
     out, _ = demo
     base = load_bundle(out / "baseline" / "bundle", kind="tsk")

@@ -6,7 +6,9 @@ one line, exit 2, nothing written), and write plain data beside a figure:
 
 - ``surface``: ``surface.json`` (:meth:`xfuzzy.explain.surface.Surface.to_dict`) and ``surface.png``;
 - ``why``: ``why.json`` (:func:`xfuzzy.explain.why.why_at`), ``why.png`` (each rule's part of the
-  command) and, for a hybrid, ``frame.png`` (what its camera saw at that step).
+  command), ``counterfactual.png`` (the decision beside the smallest pose change and wall move that
+  flip it or change its rule, :mod:`xfuzzy.explain.counterfactual`) and, for a hybrid, ``frame.png``
+  (what its camera saw at that step).
 """
 
 from __future__ import annotations
@@ -130,8 +132,9 @@ def cmd_why(args: argparse.Namespace) -> int:
     """
     import numpy as np
 
-    from reports.figures import frame_png, why_figure
+    from reports.figures import counterfactual_figure, frame_png, why_figure
     from sim2d import Camera
+    from xfuzzy.explain.counterfactual import counterfactual_lines, counterfactual_panels
     from xfuzzy.explain.why import why_at
 
     loaded = loaded_controller(args.bundle, args.precision)
@@ -150,6 +153,12 @@ def cmd_why(args: argparse.Namespace) -> int:
         frame = Camera(world, loaded.camera).render(np.array([data["pose"]]))[0]
         write_bytes_atomic(out / "frame.png", frame_png(frame))
         written.append(out / "frame.png")
+    found = data["counterfactuals"]
+    panels = counterfactual_panels(loaded, world, np.asarray(data["pose"]), found)
+    counterfactual_figure(panels, out / "counterfactual.png", title=title)
+    written.append(out / "counterfactual.png")
     print(d["sentence"])
+    for line in counterfactual_lines(found):
+        print(line)
     print("wrote " + ", ".join(map(str, written)))
     return 0

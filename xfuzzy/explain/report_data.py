@@ -33,6 +33,7 @@ from xfuzzy.explain.attribution import (
     model_heads,
 )
 from xfuzzy.explain.chain import ChainGradient, ChainOcclusion
+from xfuzzy.explain.counterfactual import Decider, counterfactual_lines, counterfactual_panels, counterfactuals
 from xfuzzy.explain.faithfulness import evaluate_faithfulness
 from xfuzzy.explain.ownership import rule_ownership
 from xfuzzy.explain.rules import check_weighted_sum, firing_trace, membership_curves, rule_usage
@@ -190,10 +191,37 @@ def _timeline(inp: ReportInputs, longest: LongestRun, picks: np.ndarray, frames:
     return {
         "data": tl.__dict__,
         "why": [{"sentence": d.sentence(), "contributions": d.contributions} for d in decided],
+        "counterfactuals": _counterfactuals(inp, longest, picks),
         "overlays": overlays,
         "source": inp.source.name,
         "clamped": tsk.input_range is not None,
     }
+
+
+#: Decisions of the timeline whose counterfactuals the report shows (evenly spaced along it).
+COUNTERFACTUAL_DECISIONS = 3
+
+
+def _counterfactuals(inp: ReportInputs, longest: LongestRun, picks: np.ndarray) -> list[dict[str, Any]]:
+    """The counterfactuals (:mod:`xfuzzy.explain.counterfactual`) of a few decisions of the timeline: per
+    decision its step, pose, the four searches' results, their lines and the figure's panels."""
+    driven = Decider(inp.controller, inp.sim, getattr(inp.source, "estimator", None))
+    chosen = np.unique(np.linspace(0, len(picks) - 1, COUNTERFACTUAL_DECISIONS).round().astype(int))
+    out = []
+    for k in chosen:
+        step = int(picks[k])
+        pose = longest.poses[step]
+        found = counterfactuals(driven, inp.world, pose)
+        out.append(
+            {
+                "step": step,
+                "pose": pose.tolist(),
+                "found": found,
+                "lines": counterfactual_lines(found),
+                "panels": counterfactual_panels(driven, inp.world, pose, found),
+            }
+        )
+    return out
 
 
 def surfaces_data(tsk: TSK, visited: np.ndarray | None, where: str | None, pairs: int = 2) -> dict[str, Any]:

@@ -23,7 +23,9 @@ readings, the CNN's eq. 9 output or the lidar), ``lidar`` (the lidar's S1..S4 th
 ``recorded_command`` (what the run sent, rad/s), ``check`` (|recorded - sum of the contributions|) and
 ``decision``: ``inputs`` (by name, as the rules read them), ``command``, ``strongest_rule`` (from 1),
 ``rules`` (per rule: ``rule``, ``words``, ``firing``, ``normalised``, ``consequent``, ``contribution``,
-``pull``), ``named`` (rule -> whole percent, the sentence's) and ``sentence``.
+``pull``), ``named`` (rule -> whole percent, the sentence's) and ``sentence``; ``counterfactuals``: the
+smallest pose change and wall move that flip the sign or change the deciding rule
+(:mod:`xfuzzy.explain.counterfactual`: ``pose`` and ``wall``, each ``flip`` and ``rule``, or None).
 """
 
 from __future__ import annotations
@@ -240,8 +242,8 @@ def why_at(loaded: LoadedController, world: World, start: int, step: int) -> dic
     Returns:
         ``world``, ``start``, ``step``, ``pose`` (x, y, heading at the decision), ``sensor`` (the input
         source's readings), ``lidar`` (the lidar's S1..S4 there), ``recorded_command`` (what the
-        rollout sent), ``decision`` (:meth:`Decision.to_dict`) and ``check`` (|recorded - sum of the
-        contributions|).
+        rollout sent), ``decision`` (:meth:`Decision.to_dict`), ``check`` (|recorded - sum of the
+        contributions|) and ``counterfactuals`` (:func:`xfuzzy.explain.counterfactual.counterfactuals`).
 
     Raises:
         ValueError: ``start`` or ``step`` out of range (an episode's steps: ``sim2d.config.EPISODE_STEPS``), or
@@ -265,8 +267,11 @@ def why_at(loaded: LoadedController, world: World, start: int, step: int) -> dic
         how = "hit a wall" if bool(res.collision[0, 0]) else "lost the wall"
         last = len(res.steer) - 1
         raise ValueError(f"--step {step}: the run from start {start} {how} after step {last} (the last step)")
+    from xfuzzy.explain.counterfactual import counterfactuals
+
     d = decision(loaded.controller, res.sensor[step, 0])
     recorded = float(res.steer[step, 0])
+    found = counterfactuals(loaded, world, res.poses[step, 0])
     return {
         "bundle": str(loaded.folder),
         "label": loaded.label,
@@ -279,4 +284,5 @@ def why_at(loaded: LoadedController, world: World, start: int, step: int) -> dic
         "recorded_command": recorded,
         "decision": d.to_dict(),
         "check": abs(recorded - float(d.contributions.sum())),
+        "counterfactuals": found,
     }
