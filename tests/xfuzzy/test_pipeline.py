@@ -354,3 +354,78 @@ def test_the_presets_camera_reaches_every_stage(monkeypatch, tmp_path) -> None:
     for fov in (0.0, 150.5, float("nan"), True):
         with pytest.raises(ValueError, match="camera_fov_deg: expected"):
             replace(PRESETS["quick"], camera_fov_deg=fov)
+
+
+def test_a_demo_trained_on_generated_worlds(tmp_path) -> None:
+    """train_worlds=("generated:2",): the data set and both FNNs come from the seed's two generated worlds
+    (apart from the evaluation's), the evaluation covers them and every shipped world, and the report is
+    explained in the shipped 'train', which the run did not see."""
+    from dataclasses import replace
+
+    from xfuzzy.control.generated import EVALUATION_SEED
+    from xfuzzy.pipeline import FNNStage
+
+    stage = FNNStage(4, 1, 20, 1, 20)
+    tiny = replace(
+        PRESETS["quick"],
+        train_worlds=("generated:2",),
+        images=200,
+        cnn_epochs=1,
+        baseline=stage,
+        hybrid=stage,
+        unseen=FNNStage(2, 1, 10, 1, 10),
+        eval_steps=20,
+        held_out_starts=1,
+        explain_images=1,
+        timeline_steps=3,
+        aggregate_images=0,
+        fig5_seeds=1,
+        kinds=("multitask",),
+        generated_worlds=1,
+    )
+    summary = run_demo(tmp_path / "run", tiny, seed=3, log=lambda m: None)
+    names = ["random_100300", "random_100301"]
+    assert summary["train_worlds"] == names and all(int(n.split("_")[1]) < EVALUATION_SEED for n in names)
+    manifest = json.loads((tmp_path / "run" / "dataset" / "manifest.json").read_text())
+    assert [w["name"] for w in manifest["worlds"]] == names
+    meta = json.loads((tmp_path / "run" / "baseline" / "bundle" / "model.json").read_text())["metadata"]
+    assert meta["trained_in_worlds"] == names
+    table = json.loads((tmp_path / "run" / "eval" / "table.json").read_text())
+    worlds = {m["world"] for m in table if m["label"] == "lidar FNN"}
+    assert worlds == {*names, "train", "train_cross", "unseen_l", "unseen_hex", "unseen_hex_green"}
+    assert all(m["trained_in"] == names for m in table)
+    html = (tmp_path / "run" / "report" / "index.html").read_text()
+    assert "world: train</" in html  # the report's subtitle: explained in the shipped train world
+
+
+def test_train_worlds_flag(monkeypatch, tmp_path, capsys) -> None:
+    """--train-worlds replaces the preset's training worlds (generated:N expanded per seed); an unknown world
+    or a bad count is refused in one line before the run folder exists."""
+    import xfuzzy.pipeline as pipeline
+    from xfuzzy.pipeline.presets import expand_train_worlds
+
+    seen = []
+
+    def fake(out, preset, **kwargs):
+        seen.append(preset)
+        return {"evaluation": [], "timings_s": {}, "total_s": 0.0, "report": str(out)}
+
+    monkeypatch.setattr(pipeline, "run_demo", fake)
+    assert main(["demo", "--train-worlds", "train, generated:3", "--out", str(tmp_path / "a")]) == 0
+    (preset,) = seen
+    assert preset.train_worlds == ("train", "generated:3")
+    assert preset.training_worlds(0) == ("train", "random_100000", "random_100001", "random_100002")
+    assert expand_train_worlds(("generated:2", "random_100001", "train"), 0) == (
+        "random_100000",
+        "random_100001",
+        "train",
+    )
+    for value, said in [
+        ("nowhere", "--train-worlds: nowhere: no such world file"),
+        ("generated:0", "--train-worlds: expected generated:N with N from 1 to 100, got 'generated:0'"),
+        ("generated", "--train-worlds: expected generated:N"),
+        (" , ", "--train-worlds: expected world names or generated:N"),
+    ]:
+        assert main(["demo", "--train-worlds", value, "--out", str(tmp_path / "bad")]) == 2
+        assert said in capsys.readouterr().err.strip().splitlines()[-1]
+        assert not (tmp_path / "bad").exists()

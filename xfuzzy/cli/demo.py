@@ -49,6 +49,13 @@ def add_demo(sub: Any) -> None:
         choices=("baseline", "scratch"),
         help="hybrid swarms start from the lidar baseline's rules or from scratch (the paper's; default: preset's)",
     )
+    p.add_argument(
+        "--train-worlds",
+        metavar="WORLDS",
+        help="the worlds the CNNs' data and both FNNs' training come from, comma-separated: shipped names, world "
+        "files, random_<seed>, and generated:N for N generated worlds of the run's seed (kept apart from the "
+        "evaluation's); e.g. generated:4 or train,train_cross,generated:4 (default: the preset's)",
+    )
     add_camera_flags(p, preset=True)
     p.add_argument(
         "--cnn-precision",
@@ -77,10 +84,33 @@ def _preset(args: argparse.Namespace) -> Any:
     overrides: dict[str, Any] = {f: getattr(args, f) for f in PRESET_FIELDS if getattr(args, f) is not None}
     if args.hybrid_init:
         overrides["hybrid_from_baseline"] = args.hybrid_init == "baseline"
+    if args.train_worlds is not None:
+        overrides["train_worlds"] = _train_worlds(args.train_worlds)
     try:
         return preset_by_name(args.preset, **overrides)
     except ValueError as e:
         raise UsageError(str(e)) from None
+
+
+def _train_worlds(text: str) -> tuple[str, ...]:
+    """``--train-worlds``: the entries, each a world ``load_world`` finds or ``generated:N`` (refused in one line)."""
+    from sim2d import WorldError, load_world
+    from xfuzzy.pipeline.presets import GENERATED_TOKEN
+
+    entries = tuple(e.strip() for e in text.split(",") if e.strip())
+    if not entries:
+        raise UsageError(f"--train-worlds: expected world names or generated:N, got {text!r}")
+    for entry in entries:
+        if entry.startswith("generated"):
+            found = GENERATED_TOKEN.fullmatch(entry)
+            if found is None or not 1 <= int(found.group(1)) <= 100:
+                raise UsageError(f"--train-worlds: expected generated:N with N from 1 to 100, got {entry!r}")
+            continue
+        try:
+            load_world(entry)
+        except WorldError as e:
+            raise UsageError(f"--train-worlds: {e}") from None
+    return entries
 
 
 def cmd_demo(args: argparse.Namespace) -> int:

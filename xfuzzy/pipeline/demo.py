@@ -38,7 +38,7 @@ from xfuzzy.control.rollout import LidarInput, RolloutConfig
 from xfuzzy.control.selection import SELECTION_RULE, unverified_warning
 from xfuzzy.control.train import OBJECTIVE_NAMES, train_fnn
 from xfuzzy.pipeline.layout import RunLayout
-from xfuzzy.pipeline.presets import UNSEEN, Preset
+from xfuzzy.pipeline.presets import TRAIN_WORLDS, UNSEEN, Preset
 from xfuzzy.progress import Progress
 
 #: Seed offset of the aggregated data set's collection (other episodes than the scripted set's).
@@ -91,7 +91,7 @@ def run_demo(
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    names = (world,) if world else preset.train_worlds
+    names = (world,) if world else preset.training_worlds(seed)
     run = _Run(out, preset, seed, tuple(load_world(w) for w in names), progress, log)
     write_json_atomic(run.layout.config, {"preset": asdict(preset), "seed": seed, "worlds": list(names)})
     cnns0 = _collect_and_train_cnns(run)
@@ -107,7 +107,7 @@ def run_demo(
     evaluations += _simplify_all(run, controllers, rolls)
     generated = _evaluate_generated(run, controllers)
     curves, budgets = _generalisation(run, controllers)
-    report = _explain(run, names[0], curves, budgets, figures)
+    report = _explain(run, _report_world(names), curves, budgets, figures)
     from xfuzzy.modelcard import write_run_cards
 
     cards = write_run_cards(out, report=report)
@@ -124,6 +124,14 @@ def run_demo(
     }
     write_json_atomic(run.layout.summary, summary)
     return summary
+
+
+def _report_world(trained: tuple[str, ...]) -> str:
+    """The world the report explains in: the first training world, unless it is a generated one (a run
+    trained on generated worlds is explained in the shipped 'train', which it did not see)."""
+    from sim2d.world import GENERATED_NAME
+
+    return next((w for w in trained if not GENERATED_NAME.fullmatch(w)), TRAIN_WORLDS[0])
 
 
 def _explain(
@@ -298,7 +306,7 @@ def _evaluate_all(
     figures: list[tuple[str, str]] = []
     rolls: Rolls = {label: {} for label in controllers}
     trained_in = [w.name for w in run.worlds]
-    for wname in (*trained_in, *(u for u in UNSEEN if u not in trained_in)):
+    for wname in (*trained_in, *(u for u in (*TRAIN_WORLDS, *UNSEEN) if u not in trained_in)):
         w = load_world(wname)
         first_runs = {}
         for label, (tsk, source) in controllers.items():

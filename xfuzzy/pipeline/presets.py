@@ -15,6 +15,7 @@ Presets (measured on a 2-core machine; see the README):
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -38,6 +39,34 @@ MAX_FOV_DEG = 150.0
 SECTORS_VIEW_DEG = (0.0, 90.0)
 #: The CNN kinds the demo trains, each giving one hybrid controller.
 KINDS = ("multitask", "regression")
+#: A ``train_worlds`` entry that stands for N generated worlds of the run's seed
+#: (:func:`xfuzzy.control.generated.training_world_names`): ``"generated:4"``.
+GENERATED_TOKEN = re.compile(r"generated:(\d{1,3})")
+
+
+def expand_train_worlds(spec: tuple[str, ...], seed: int) -> tuple[str, ...]:
+    """The world names a ``train_worlds`` spec gives for a seed: each ``generated:N`` entry becomes the
+    seed's N generated training worlds (``random_<seed>`` names, apart from the evaluation worlds).
+
+    Args:
+        spec: world names (shipped, files, ``random_<seed>``) and ``generated:N`` entries.
+        seed: the run's seed.
+
+    Returns:
+        The names, in order, without repeats.
+
+    >>> expand_train_worlds(("train", "generated:2"), 1)
+    ('train', 'random_100100', 'random_100101')
+    """
+    from xfuzzy.control.generated import training_world_names
+
+    names: list[str] = []
+    for entry in spec:
+        found = GENERATED_TOKEN.fullmatch(entry)
+        for name in training_world_names(int(found.group(1)), seed) if found else [entry]:
+            if name not in names:
+                names.append(name)
+    return tuple(names)
 
 
 @dataclass(frozen=True)
@@ -93,7 +122,8 @@ class Preset:
     hybrid_from_baseline: bool = (
         False  # seed the hybrid swarm with the baseline's rules (the paper starts from scratch)
     )
-    train_worlds: tuple[str, ...] = TRAIN_WORLDS  # the CNN's data and both FNNs' training
+    # the CNN's data and both FNNs' training: world names and "generated:N" (the seed's N generated worlds)
+    train_worlds: tuple[str, ...] = TRAIN_WORLDS
     appearance: float = 0.5  # share of data set episodes in a random look (sim2d.appearance)
     aggregate_images: int = 0  # frames collected along the baseline's trajectories (0: no aggregation)
     aggregate_share: float = 0.6  # share of those episodes the baseline drives (the rest scripted)
@@ -121,7 +151,17 @@ class Preset:
             yaw_deg=self.camera_yaw_deg,
         )
 
+    def training_worlds(self, seed: int) -> tuple[str, ...]:
+        """The names of the worlds a run of this seed trains in (:func:`expand_train_worlds`)."""
+        return expand_train_worlds(self.train_worlds, seed)
+
     def __post_init__(self) -> None:
+        if not self.train_worlds or not all(isinstance(w, str) and w for w in self.train_worlds):
+            raise ValueError(f"train_worlds: expected world names or 'generated:N' entries, got {self.train_worlds!r}")
+        for entry in self.train_worlds:
+            found = GENERATED_TOKEN.fullmatch(entry)
+            if entry.startswith("generated") and (found is None or not 1 <= int(found.group(1)) <= 100):
+                raise ValueError(f"train_worlds: expected 'generated:N' with N from 1 to 100, got {entry!r}")
         if not self.kinds or any(k not in KINDS for k in self.kinds) or len(set(self.kinds)) != len(self.kinds):
             raise ValueError(f"kinds: expected distinct CNN kinds from {KINDS}, got {self.kinds!r}")
         g = self.generated_worlds

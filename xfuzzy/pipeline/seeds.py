@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from sim2d.world import GENERATED_NAME
 from xfuzzy.fuzzy.interpretability import OWNING_SHARE
 from xfuzzy.pipeline.layout import RunLayout
 
@@ -116,7 +117,8 @@ def seeds_summary(folders: Sequence[str | Path]) -> dict[str, Any]:
     for r in runs:
         trained: dict[str, list[dict[str, Any]]] = {}
         for m in r["table"]:
-            rows.setdefault((m["label"], m["world"]), []).append({**m, "seed": r["seed"]})
+            if not GENERATED_NAME.fullmatch(m["world"]):  # a seed's own generated training worlds: no row
+                rows.setdefault((m["label"], m["world"]), []).append({**m, "seed": r["seed"]})
             if m["world"] in m.get("trained_in", []):
                 trained.setdefault(m["label"], []).append(m)
         for label, ms in trained.items():
