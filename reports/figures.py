@@ -392,3 +392,25 @@ def counterfactual_figure(
     if title:
         fig.suptitle(title, fontsize=9)
     return _save(fig, path, 100)
+
+
+@plain_text()
+def sanity_figure(data: Mapping[str, object], path: str | Path) -> Path:
+    """Save the controller's sanity check (``xfuzzy.explain.controller_sanity``) as grouped bars: per
+    randomisation, how much of the explanation changed (sentence, leading rule, shares of the pull) and
+    the chain saliency's rank correlation with the trained controller's."""
+    groups = [(k, data[k]) for k in ("consequents", "cnn") if data.get(k)]
+    names = ["sentence changed", "leading rule changed", "shares of the pull moved", "saliency rank corr."]
+    keys = ["sentence_changed", "leading_rule_changed", "pull_distance", "saliency_rho"]
+    fig, ax = plt.subplots(figsize=(6.2, 3.0))
+    width = 0.8 / max(len(groups), 1)
+    for g, (label, m) in enumerate(groups):
+        values = [float(m.get(k, float("nan"))) if m.get(k) is not None else float("nan") for k in keys]  # type: ignore[attr-defined]
+        ax.bar(np.arange(len(keys)) + g * width, np.nan_to_num(values), width, label=f"{label} randomised")
+    ax.axhline(float(data.get("flag_correlation", 0.5)), color="0.4", ls="--", lw=0.8)  # type: ignore[arg-type]
+    ax.set_xticks(np.arange(len(keys)) + width * (len(groups) - 1) / 2, names, fontsize=8)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("share / distance / rho")
+    ax.legend(fontsize=8)
+    ax.set_title("do the explanations change with the controller?", fontsize=9)
+    return _save(fig, path, 110)

@@ -18,6 +18,7 @@ the figures and writes the page (:func:`reports.render.write_report`). The keys 
   sentence and each rule's contribution; ``counterfactuals``: per chosen decision ``step``, ``pose``,
   ``found``, ``lines`` and ``panels``), None when no decision
   was recorded;
+- ``sanity``: the sanity check of the whole controller (``xfuzzy.explain.controller_sanity``), or None;
 - ``cnn``: None without a CNN, else ``metrics``, ``sectors`` and ``saliency`` (``explained``, ``images``,
   ``sky``, ``stride``, ``truth``, ``chain``; None without a network to explain).
 """
@@ -107,6 +108,7 @@ def _controller_sections(data: Mapping[str, Any], assets: dict[str, Any], tmp: P
             data["evaluations"], data["evaluation_figures"], assets, data.get("generated") or {}
         ),
         "timeline": timeline,
+        "sanity": sections.sanity_block(data.get("sanity"), assets, tmp),
     }
 
 

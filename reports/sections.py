@@ -20,6 +20,7 @@ from reports.figures import (
     frame_png,
     membership_figure,
     s_metric_figure,
+    sanity_figure,
     surface_figure,
 )
 from sim2d.plots import frame_grid, trajectory_figure
@@ -210,6 +211,22 @@ def counterfactual_block(
         "it, for a hybrid). The dashed ring is where the robot was; the numbers are in assets/counterfactuals.json."
     )
     return {"note": note, "decisions": shown}
+
+
+def sanity_block(data: Mapping[str, Any] | None, assets: dict[str, Any], tmp: Path) -> dict[str, Any] | None:
+    """The sanity check of the whole controller: its sentence, a note and the figure (None: not run)."""
+    if not data:
+        return None
+    assets["sanity.png"] = sanity_figure(data, tmp / "sanity.png")
+    note = (
+        "The rule consequents are drawn again at random (the antecedents kept)"
+        + (", and separately the CNN is re-initialised," if data.get("cnn") else "")
+        + f" and the {data['decisions']} decisions of the timeline are explained again: an explanation that "
+        "stayed the same would not be explaining this controller. Randomising the consequents keeps the "
+        "firing strengths, so the strongest rule cannot change; the shares of the pull and the sentence must. "
+        "The dashed line is the rank correlation above which the CNN's own randomisation test flags a map."
+    )
+    return {"sentence": str(data["sentence"]), "note": note, "figure": "sanity.png"}
 
 
 def surfaces_block(

@@ -78,6 +78,7 @@ def test_report_renders_without_errors_and_the_slider_scrubs(browser, report, tm
     assert parse_sentence(why) and all(1 <= r <= 3 for r in parse_sentence(why))
     pairs = [f.get_attribute("data-pair") for f in page.query_selector_all("#rules figure[data-pair]")]
     assert len(pairs) == 2 and len(set(pairs)) == 2
+    assert "randomising the rule consequents changed the sentence of" in page.inner_text("#sanity-verdict")
     shown_cf = page.query_selector_all("#timeline figure[data-step] img")
     assert len(shown_cf) == 3 and all(i.evaluate("i => i.naturalWidth > 0") for i in shown_cf)
     assert page.query_selector("#interpretability") is not None

@@ -33,6 +33,7 @@ from xfuzzy.explain.attribution import (
     model_heads,
 )
 from xfuzzy.explain.chain import ChainGradient, ChainOcclusion
+from xfuzzy.explain.controller_sanity import controller_sanity
 from xfuzzy.explain.counterfactual import Decider, counterfactual_lines, counterfactual_panels, counterfactuals
 from xfuzzy.explain.faithfulness import evaluate_faithfulness
 from xfuzzy.explain.ownership import rule_ownership
@@ -77,6 +78,7 @@ class ReportInputs:
     simplified: dict[str, Any] | None = None  # the other rule base of a pair: tsk, record, which one is explained
     eval_label: str | None = None  # the explained controller's label in ``evaluations`` (a run's table)
     generations: dict[str, Any] | None = None  # its training.json "generations" record
+    net: DistanceCNN | None = None  # a hybrid's CNN (the controller's sanity check randomises it)
 
 
 def rules_data(tsk: TSK) -> dict[str, Any]:
@@ -198,6 +200,12 @@ def _timeline(inp: ReportInputs, longest: LongestRun, picks: np.ndarray, frames:
     }
 
 
+def _sanity(inp: ReportInputs, longest: LongestRun, picks: np.ndarray, frames: np.ndarray) -> dict[str, Any]:
+    """The sanity check of the whole controller on the timeline's decisions (``xfuzzy.explain.controller_sanity``)."""
+    sky = sky_rows_from_camera(Camera(inp.world, inp.sim.camera)) if inp.net is not None else None
+    return controller_sanity(inp.controller, longest.inputs[picks], net=inp.net, frames=frames, sky=sky)
+
+
 #: Decisions of the timeline whose counterfactuals the report shows (evenly spaced along it).
 COUNTERFACTUAL_DECISIONS = 3
 
@@ -284,6 +292,7 @@ def controller_data(inp: ReportInputs) -> dict[str, Any]:
         if n == 0
         else firing_data(inp.controller, longest.inputs, longest.steer, summary.get("interpretability")),
         "timeline": None if n == 0 else _timeline(inp, longest, picks, frames),
+        "sanity": None if n == 0 else _sanity(inp, longest, picks, frames),
         "cnn": inp.cnn,
     }
 

@@ -236,6 +236,7 @@ def _report_inputs(explained: ExplainTarget, w: World, timeline_steps: int, cnn:
         eval_label=explained.eval_label,
         generations=_generations(loaded.folder),
         simplified=explained.simplified,
+        net=None if hybrid is None else hybrid.cnn,
     )
 
 
