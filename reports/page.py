@@ -16,7 +16,8 @@ the figures and writes the page (:func:`reports.render.write_report`). The keys 
   states' runs, ``surfaces``: ``xfuzzy.explain.surface.Surface.to_dict()`` each);
 - ``firing`` and ``timeline`` (``data``, ``overlays``, ``source``, ``clamped``, ``why``: per step the
   sentence and each rule's contribution; ``counterfactuals``: per chosen decision ``step``, ``pose``,
-  ``found``, ``lines`` and ``panels``), None when no decision
+  ``found``, ``lines`` and ``panels``; ``uncertainty``: a hybrid's steering band per step and the flag's
+  measured quality, or None), None when no decision
   was recorded;
 - ``sanity``: the sanity check of the whole controller (``xfuzzy.explain.controller_sanity``), or None;
 - ``cnn``: None without a CNN, else ``metrics``, ``sectors`` and ``saliency`` (``explained``, ``images``,
@@ -30,7 +31,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from reports import sections
+from reports import decisions, sections
 from reports.evaluation import evaluation_section, generated_lines
 from reports.render import write_report
 from reports.vision import chain_figures, cnn_section, saliency_sections, truth_section
@@ -94,21 +95,28 @@ def _controller_sections(data: Mapping[str, Any], assets: dict[str, Any], tmp: P
     if data["timeline"] is not None:
         tl = data["timeline"]
         timeline = sections.timeline_section(
-            tl["data"], frames, tl["overlays"], tl["source"], tl["clamped"], assets, tl.get("why")
+            tl["data"],
+            frames,
+            tl["overlays"],
+            tl["source"],
+            tl["clamped"],
+            assets,
+            tl.get("why"),
+            tl.get("uncertainty"),
         )
-        timeline["counterfactuals"] = sections.counterfactual_block(tl.get("counterfactuals"), world, assets, tmp)
+        timeline["counterfactuals"] = decisions.counterfactual_block(tl.get("counterfactuals"), world, assets, tmp)
     ownership = sections.ownership_block(data["ownership"]["data"], data["ownership"]["where"])
     simplified = sections.simplified_block(data["simplified"]) if data.get("simplified") else None
     return {
         "world": sections.world_section(world, data["sim"], figs, int(data["summary"]["max_steps"])),
         "rules": sections.rules_section(data["rules"], assets, tmp, ownership, simplified),
-        "surfaces": sections.surfaces_block(data.get("surfaces"), label, assets, tmp),
+        "surfaces": decisions.surfaces_block(data.get("surfaces"), label, assets, tmp),
         "firing": firing,
         "evaluation": evaluation_section(
             data["evaluations"], data["evaluation_figures"], assets, data.get("generated") or {}
         ),
         "timeline": timeline,
-        "sanity": sections.sanity_block(data.get("sanity"), assets, tmp),
+        "sanity": decisions.sanity_block(data.get("sanity"), assets, tmp),
     }
 
 

@@ -196,6 +196,11 @@ def test_the_reports_counterfactuals_hold_in_a_fresh_process(demo, tmp_path):
     _check(claims, _rerun(load_target(out).loaded.folder, claims, tmp_path))
     html = (out / "report" / "index.html").read_text()
     assert html.count('<figure data-step="') == 3 and 'id="counterfactuals"' in html
+    # the hybrid's steering band and flag per step, and the flag's measured quality in words
+    steps = json.loads(re.search(r'id="timeline-data">(.*?)</script>', html, flags=re.S).group(1))
+    assert all(s["band"][0] <= s["steer"] + 1e-4 and s["steer"] - 1e-4 <= s["band"][1] for s in steps)
+    assert 'id="tl-uncertainty">The perturbation ensemble' in html
+    assert 'id="sanity-verdict">' in html and "randomising the CNN" in html
 
 
 def test_the_hybrids_are_trained_from_scratch_and_differ_from_the_baseline(demo):

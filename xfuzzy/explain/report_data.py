@@ -33,13 +33,12 @@ from xfuzzy.explain.attribution import (
     model_heads,
 )
 from xfuzzy.explain.chain import ChainGradient, ChainOcclusion
-from xfuzzy.explain.controller_sanity import controller_sanity
-from xfuzzy.explain.counterfactual import Decider, counterfactual_lines, counterfactual_panels, counterfactuals
+from xfuzzy.explain.counterfactual import Decider
+from xfuzzy.explain.decision_data import counterfactuals_data, sanity_data, surfaces_data, uncertainty_data
 from xfuzzy.explain.faithfulness import evaluate_faithfulness
 from xfuzzy.explain.ownership import rule_ownership
 from xfuzzy.explain.rules import check_weighted_sum, firing_trace, membership_curves, rule_usage
 from xfuzzy.explain.saliency import sky_rows_from_camera
-from xfuzzy.explain.surface import control_surface, important_pairs
 from xfuzzy.explain.timeline import rule_timeline
 from xfuzzy.explain.trust import TRUTH_FRAMES, truth_data
 from xfuzzy.explain.why import decision
@@ -190,55 +189,16 @@ def _timeline(inp: ReportInputs, longest: LongestRun, picks: np.ndarray, frames:
     )
     overlays = inp.chain(frames) if inp.chain is not None else None
     decided = [decision(tsk, x) for x in longest.inputs[picks]]
+    driven = Decider(tsk, inp.sim, getattr(inp.source, "estimator", None))
     return {
         "data": tl.__dict__,
         "why": [{"sentence": d.sentence(), "contributions": d.contributions} for d in decided],
-        "counterfactuals": _counterfactuals(inp, longest, picks),
+        "counterfactuals": counterfactuals_data(driven, inp.world, longest.poses, picks),
+        "uncertainty": uncertainty_data(driven, inp.world, longest.poses, longest.lidar, frames),
         "overlays": overlays,
         "source": inp.source.name,
         "clamped": tsk.input_range is not None,
     }
-
-
-def _sanity(inp: ReportInputs, longest: LongestRun, picks: np.ndarray, frames: np.ndarray) -> dict[str, Any]:
-    """The sanity check of the whole controller on the timeline's decisions (``xfuzzy.explain.controller_sanity``)."""
-    sky = sky_rows_from_camera(Camera(inp.world, inp.sim.camera)) if inp.net is not None else None
-    return controller_sanity(inp.controller, longest.inputs[picks], net=inp.net, frames=frames, sky=sky)
-
-
-#: Decisions of the timeline whose counterfactuals the report shows (evenly spaced along it).
-COUNTERFACTUAL_DECISIONS = 3
-
-
-def _counterfactuals(inp: ReportInputs, longest: LongestRun, picks: np.ndarray) -> list[dict[str, Any]]:
-    """The counterfactuals (:mod:`xfuzzy.explain.counterfactual`) of a few decisions of the timeline: per
-    decision its step, pose, the four searches' results, their lines and the figure's panels."""
-    driven = Decider(inp.controller, inp.sim, getattr(inp.source, "estimator", None))
-    chosen = np.unique(np.linspace(0, len(picks) - 1, COUNTERFACTUAL_DECISIONS).round().astype(int))
-    out = []
-    for k in chosen:
-        step = int(picks[k])
-        pose = longest.poses[step]
-        found = counterfactuals(driven, inp.world, pose)
-        out.append(
-            {
-                "step": step,
-                "pose": pose.tolist(),
-                "found": found,
-                "lines": counterfactual_lines(found),
-                "panels": counterfactual_panels(driven, inp.world, pose, found),
-            }
-        )
-    return out
-
-
-def surfaces_data(tsk: TSK, visited: np.ndarray | None, where: str | None, pairs: int = 2) -> dict[str, Any]:
-    """The control surfaces of the ``pairs`` input pairs the steering is most sensitive to on the visited
-    states, the other inputs held at their medians, the visited states on top (:mod:`xfuzzy.explain.surface`)."""
-    states = np.zeros((0, tsk.n_inputs)) if visited is None else np.asarray(visited)
-    chosen = important_pairs(tsk, states, k=pairs)
-    drawn = [control_surface(tsk, a, b, "visited", visited=states).to_dict() for a, b in chosen]
-    return {"where": where, "surfaces": drawn}
 
 
 def controller_data(inp: ReportInputs) -> dict[str, Any]:
@@ -292,7 +252,9 @@ def controller_data(inp: ReportInputs) -> dict[str, Any]:
         if n == 0
         else firing_data(inp.controller, longest.inputs, longest.steer, summary.get("interpretability")),
         "timeline": None if n == 0 else _timeline(inp, longest, picks, frames),
-        "sanity": None if n == 0 else _sanity(inp, longest, picks, frames),
+        "sanity": None
+        if n == 0
+        else sanity_data(inp.controller, longest.inputs[picks], inp.net, frames, inp.world, inp.sim),
         "cnn": inp.cnn,
     }
 
