@@ -100,6 +100,11 @@ def test_hybrid_state_has_the_frame_and_the_cnn(servers, explorers):
     assert s["cnn"]["probability"] == pytest.approx(trace.in_range_probability[0].tolist(), abs=1e-6)
     assert s["inputs"] == s["cnn"]["distances"]
     assert s["steer"] == pytest.approx(float(ex.loaded.controller.output(np.array(s["inputs"]))), abs=1e-12)
+    from xfuzzy.explain.uncertainty import members_readings, steering_band
+
+    band = steering_band(ex.loaded.controller, members_readings(ex.loaded.estimator, frame))
+    assert s["cnn"]["band"] == [float(band["low"][0]), float(band["high"][0])]
+    assert s["cnn"]["band"][0] <= s["steer"] <= s["cnn"]["band"][1] and s["cnn"]["unsure"] == bool(band["unsure"][0])
 
 
 @pytest.mark.parametrize("stride", [8, 4])

@@ -195,17 +195,22 @@ class Explorer:
     def _camera_part(self, p: np.ndarray) -> tuple[np.ndarray, dict[str, Any], dict[str, Any]]:
         """(eq. 9 inputs (1, 4), the CNN panel, the frame) at a pose, for a hybrid."""
         from xfuzzy.explain.chain import chain_trace
+        from xfuzzy.explain.uncertainty import members_readings, steering_band
 
         hybrid = self.loaded.hybrid
         assert hybrid is not None
         frame = self.frame(p)
         inputs = np.asarray(self.loaded.estimator(frame), dtype=np.float64)  # what the rollout's source gives
         trace = chain_trace(hybrid.cnn, self.loaded.controller, frame)
+        band = steering_band(self.loaded.controller, members_readings(self.loaded.estimator, frame))
         cnn = {
             "distances": inputs[0],
             "regression": trace.regression[0],
             "probability": trace.in_range_probability[0],
             "in_range": inputs[0] != hybrid.cnn.cfg.sentinel,
+            # the perturbation ensemble's steering band here (xfuzzy.explain.uncertainty)
+            "band": [float(band["low"][0]), float(band["high"][0])],
+            "unsure": bool(band["unsure"][0]),
         }
         h, w = frame.shape[1:3]
         picture = {"width": w, "height": h, "rgb": base64.b64encode(frame[0].tobytes()).decode("ascii")}

@@ -303,6 +303,8 @@ function showState(s) {
     }
   }
   $("steer").textContent = s.steer.toFixed(3);
+  $("steer-band").textContent = s.cnn ? `band ${s.cnn.band[0].toFixed(2)} to ${s.cnn.band[1].toFixed(2)}` +
+    (s.cnn.unsure ? " (unsure: the CNN's reading could change the decision)" : "") : "";
   $("steer-dir").textContent = s.steer > 0 ? "(turns left)" : s.steer < 0 ? "(turns right)" : "(straight)";
   const fail = [s.would_fail.collision ? "too close to a wall" : "", s.would_fail.lost_wall ? "S1 lost the wall" : ""];
   $("would-fail").textContent = fail.filter(Boolean).length ? "; here the episode would end: " + fail.filter(Boolean).join(", ") : "";
