@@ -32,8 +32,8 @@ def add_demo(sub: Any) -> None:
     p.add_argument(
         "--preset",
         default="default",
-        help="quick (about 2 min), default (about 10 min), full (the hybrid's budget equal to the baseline's, "
-        "about 25 min) or paper",
+        help="quick (about 2 min), default (about 30 min on 2 cores), full (the hybrid's budget equal to the "
+        "baseline's, longer) or paper",
     )
     p.add_argument("--quick", dest="preset", action="store_const", const="quick", help="same as --preset quick")
     p.add_argument("--paper", dest="preset", action="store_const", const="paper", help="same as --preset paper")
