@@ -139,9 +139,9 @@ def controller_sanity(
     return out
 
 
-def _part(name: str, m: dict[str, float], flag: float) -> tuple[str, bool]:
+def _part(name: str, m: dict[str, float], flag: float) -> tuple[str, list[str]]:
+    """One randomisation in words, and what barely changed under it."""
     rho = m.get("saliency_rho")
-    changed = m["sentence_changed"] >= 0.5 and (rho is None or not rho > flag)
     text = (
         f"randomising {name} changed the sentence of {m['sentence_changed']:.0%} of the decisions and their "
         f"leading rule on {m['leading_rule_changed']:.0%}, moved the rules' shares of the pull by "
@@ -152,7 +152,12 @@ def _part(name: str, m: dict[str, float], flag: float) -> tuple[str, bool]:
             else ""
         )
     )
-    return text, changed
+    kept = []
+    if m["sentence_changed"] < 0.5:
+        kept.append(f"the sentences under randomised {name}")
+    if rho is not None and rho > flag:
+        kept.append(f"the chain saliency under randomised {name} (rho {rho:.2f} > {flag:g})")
+    return text, kept
 
 
 def sanity_sentence(data: dict[str, Any]) -> str:
@@ -161,10 +166,10 @@ def sanity_sentence(data: dict[str, Any]) -> str:
     parts = [_part("the rule consequents", data["consequents"], flag)]
     if "cnn" in data:
         parts.append(_part("the CNN", data["cnn"], flag))
-    passed = all(ok for _, ok in parts)
+    kept = [k for _, ks in parts for k in ks]
     verdict = (
         "the explanations follow the controller (they are not a result by construction)"
-        if passed
-        else "some explanation barely changed: read it as showing the input more than this controller"
+        if not kept
+        else "barely changed: " + "; ".join(kept) + " (read it as showing the input more than this part)"
     )
     return f"Over {data['decisions']} decisions, " + "; ".join(t for t, _ in parts) + f": {verdict}."

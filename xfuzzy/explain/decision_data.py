@@ -25,7 +25,7 @@ from xfuzzy.fuzzy.tsk import TSK
 from xfuzzy.vision.models import DistanceCNN
 
 #: Steps of the explained run the uncertainty's measurement reads (every UNCERTAINTY_EVERY-th, at most this many).
-UNCERTAINTY_STEPS, UNCERTAINTY_EVERY = 500, 2
+UNCERTAINTY_STEPS, UNCERTAINTY_EVERY = 300, 3
 #: Decisions of the timeline whose counterfactuals the report shows (evenly spaced along it).
 COUNTERFACTUAL_DECISIONS = 3
 
