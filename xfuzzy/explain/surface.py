@@ -166,20 +166,7 @@ def control_surface(
     Raises:
         ValueError: an unknown input, ``x == y``, a fixed value for ``x`` or ``y``, or ``n`` below 2.
     """
-    if tsk.is_swarm:
-        raise ValueError("control_surface: expected one controller, got a swarm")
-    ix, iy = _check_name(tsk, x, "--x"), _check_name(tsk, y, "--y")
-    if ix == iy:
-        raise ValueError(f"--x {x} --y {y}: expected two different inputs")
-    if n < 2:
-        raise ValueError(f"grid: expected at least 2 points per axis, got {n}")
-    states = np.zeros((0, tsk.n_inputs)) if visited is None else np.atleast_2d(np.asarray(visited, dtype=np.float64))
-    if states.shape[-1] != tsk.n_inputs:
-        raise ValueError(f"visited: expected (m, {tsk.n_inputs}) states, got shape {states.shape}")
-    states = tsk.clamp_inputs(states)
-    lo, hi = input_universe(tsk) if span is None else (float(span[0]), float(span[1]))
-    if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-        raise ValueError(f"--span {lo:g} {hi:g}: expected finite LO < HI")
+    ix, iy, states, (lo, hi) = _checked(tsk, x, y, visited, n, span)
     middle = np.full(tsk.n_inputs, (lo + hi) / 2) if not len(states) else np.median(states, axis=0)
     given = {} if isinstance(fixed, str) else dict(fixed)
     for name in given:
@@ -192,17 +179,30 @@ def control_surface(
     steer = np.asarray(tsk.output(surface.grid_inputs(tsk.input_names)), dtype=np.float64)
     keep = states[:: max(1, -(-len(states) // max_points))] if len(states) else states
     rules = np.argmax(np.asarray(tsk.log_firing_strengths(keep)), axis=-1) + 1 if len(keep) else np.zeros(0, np.int64)
-    return Surface(
-        x,
-        y,
-        grid_x,
-        grid_y,
-        held,
-        steer,
-        keep[:, [ix, iy]] if len(keep) else np.zeros((0, 2)),
-        np.asarray(rules, dtype=np.int64),
-        _fixed_from(fixed, given, held, len(states) > 0),
-    )
+    points = keep[:, [ix, iy]] if len(keep) else np.zeros((0, 2))
+    where = _fixed_from(fixed, given, held, len(states) > 0)
+    return Surface(x, y, grid_x, grid_y, held, steer, points, np.asarray(rules, dtype=np.int64), where)
+
+
+def _checked(
+    tsk: TSK, x: str, y: str, visited: ArrayLike | None, n: int, span: tuple[float, float] | None
+) -> tuple[int, int, FloatArray, tuple[float, float]]:
+    """:func:`control_surface`'s arguments checked: the axes' indices, the visited states as the rules read
+    them, and the grid's span."""
+    if tsk.is_swarm:
+        raise ValueError("control_surface: expected one controller, got a swarm")
+    ix, iy = _check_name(tsk, x, "--x"), _check_name(tsk, y, "--y")
+    if ix == iy:
+        raise ValueError(f"--x {x} --y {y}: expected two different inputs")
+    if n < 2:
+        raise ValueError(f"grid: expected at least 2 points per axis, got {n}")
+    states = np.zeros((0, tsk.n_inputs)) if visited is None else np.atleast_2d(np.asarray(visited, dtype=np.float64))
+    if states.shape[-1] != tsk.n_inputs:
+        raise ValueError(f"visited: expected (m, {tsk.n_inputs}) states, got shape {states.shape}")
+    lo, hi = input_universe(tsk) if span is None else (float(span[0]), float(span[1]))
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+        raise ValueError(f"--span {lo:g} {hi:g}: expected finite LO < HI")
+    return ix, iy, tsk.clamp_inputs(states), (lo, hi)
 
 
 def _fixed_from(fixed: Mapping[str, float] | str, given: dict[str, float], held: dict[str, float], seen: bool) -> str:
