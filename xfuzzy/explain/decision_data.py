@@ -14,7 +14,9 @@ from xfuzzy.explain.counterfactual import Decider, counterfactual_lines, counter
 from xfuzzy.explain.saliency import sky_rows_from_camera
 from xfuzzy.explain.surface import control_surface, important_pairs
 from xfuzzy.explain.uncertainty import (
+    MARGIN,
     MEMBERS,
+    classifier_doubt,
     disagreement,
     flag_quality,
     members_readings,
@@ -31,7 +33,12 @@ COUNTERFACTUAL_DECISIONS = 3
 
 
 def uncertainty_data(
-    driven: Decider, world: World, poses: np.ndarray, lidar: np.ndarray, frames: np.ndarray
+    driven: Decider,
+    world: World,
+    poses: np.ndarray,
+    lidar: np.ndarray,
+    frames: np.ndarray,
+    net: DistanceCNN | None = None,
 ) -> dict[str, Any] | None:
     """A hybrid's perturbation ensemble (:mod:`xfuzzy.explain.uncertainty`): the band and flag of each
     timeline frame, and how well the flag picks out the run's steps where the CNN and the lidar disagree.
@@ -42,6 +49,7 @@ def uncertainty_data(
         poses: (T + 1, 3) the explained run's poses.
         lidar: (T, 4) the lidar's S1..S4 at its decisions.
         frames: the timeline's frames.
+        net: the hybrid's CNN: its in-range classifier's doubt is scored too (a multi-task CNN).
 
     Returns:
         ``low``, ``high``, ``unsure`` per timeline frame, ``quality`` (:func:`flag_quality` on the run),
@@ -57,6 +65,11 @@ def uncertainty_data(
     band = steering_band(tsk, readings)
     disagree = disagreement(tsk, readings[0], lidar[steps], driven.sim.lidar.max_range)
     quality = flag_quality(band["unsure"], band["high"] - band["low"], disagree)
+    if net is not None and net.cfg.multitask:
+        from xfuzzy.explain.chain import chain_trace
+
+        doubt = classifier_doubt(chain_trace(net, tsk, shown).in_range_probability)
+        quality["classifier"] = flag_quality(doubt > 0.5 - MARGIN, doubt, disagree)
     return {
         "low": at["low"],
         "high": at["high"],

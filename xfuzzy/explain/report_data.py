@@ -194,7 +194,7 @@ def _timeline(inp: ReportInputs, longest: LongestRun, picks: np.ndarray, frames:
         "data": tl.__dict__,
         "why": [{"sentence": d.sentence(), "contributions": d.contributions} for d in decided],
         "counterfactuals": counterfactuals_data(driven, inp.world, longest.poses, picks),
-        "uncertainty": uncertainty_data(driven, inp.world, longest.poses, longest.lidar, frames),
+        "uncertainty": uncertainty_data(driven, inp.world, longest.poses, longest.lidar, frames, inp.net),
         "overlays": overlays,
         "source": inp.source.name,
         "clamped": tsk.input_range is not None,

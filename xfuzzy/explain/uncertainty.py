@@ -13,6 +13,8 @@ turn's side or on the deciding rule.
 often the CNN and the lidar disagree (a sector called in range by one and out by the other, or the
 rules' readings more than :data:`DISAGREE_M` apart) on unsure steps against the others (precision,
 recall), and the AUC of the band's width as a score of disagreement (0.5: no better than chance).
+Beside it, for a multi-task CNN, the in-range classifier's own doubt (:func:`classifier_doubt`: a
+sector's probability near 0.5) is scored the same way: a second, free measure of how sure the CNN is.
 
 What it can show: whether the steps where the CNN's reading is fragile are the steps where it is
 wrong. What it cannot: a trained ensemble or another perturbation family could rank steps otherwise;
@@ -148,6 +150,22 @@ def flag_quality(unsure: np.ndarray, width: np.ndarray, disagree: np.ndarray) ->
     }
 
 
+#: The in-range classifier's probability within this of 0.5 in some sector: its call is unsure.
+MARGIN = 0.2
+
+
+def classifier_doubt(probability: np.ndarray) -> np.ndarray:
+    """(N,) how unsure a multi-task CNN's in-range classifier is: 0.5 minus the smallest distance of a
+    sector's probability from 0.5 (0: every call certain, 0.5: a call at even odds). NaN (a regression-only
+    CNN) gives NaN.
+
+    >>> classifier_doubt(np.array([[0.99, 0.02, 0.6, 0.9]])).round(2).tolist()
+    [0.4]
+    """
+    p = np.asarray(probability, dtype=np.float64)
+    return 0.5 - np.abs(p - 0.5).min(axis=1)
+
+
 def uncertainty_sentence(q: dict[str, Any]) -> str:
     """:func:`flag_quality`'s figures in one sentence."""
     if q["precision"] is None or q["recall"] is None:
@@ -162,6 +180,19 @@ def uncertainty_sentence(q: dict[str, Any]) -> str:
         if q["auc"] is None
         else f"; the band's width ranks disagreeing steps above the others with AUC {q['auc']:.2f}"
     )
+    doubt = q.get("classifier")
+    tail = (
+        ""
+        if not doubt or doubt.get("auc") is None
+        else f" The in-range classifier's own doubt (a sector's probability within {MARGIN:g} of 0.5 on "
+        f"{doubt['unsure_share']:.0%} of the steps) ranks them with AUC {doubt['auc']:.2f}, and "
+        f"{0.0 if doubt['precision'] is None else doubt['precision']:.0%} of its doubtful steps disagree."
+    )
+    return _main_sentence(q, others, auc) + tail
+
+
+def _main_sentence(q: dict[str, Any], others: str, auc: str) -> str:
+    """The ensemble's part of :func:`uncertainty_sentence`."""
     return (
         f"The perturbation ensemble ({MEMBERS} readings of each frame) flagged {q['unsure_share']:.0%} of "
         f"{q['steps']} steps as unsure (the turn's side or the deciding rule could change). On them the CNN and "

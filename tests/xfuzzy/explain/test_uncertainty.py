@@ -81,3 +81,16 @@ def test_disagreement_is_the_in_out_call_or_the_rules_readings_apart() -> None:
     lidar = np.array([[1.0, 1.0, 10.0, 1.0]] * 3)
     cnn = np.array([[1.1, 1.0, 10.0, 1.0], [1.0, 1.0, 2.9, 1.0], [1.4, 1.0, 10.0, 1.0]])
     assert disagreement(tsk, cnn, lidar, 3.0).tolist() == [False, True, True]
+
+
+def test_the_classifiers_doubt_is_scored_beside_the_ensemble() -> None:
+    from xfuzzy.explain.uncertainty import MARGIN, classifier_doubt
+
+    p = np.array([[0.99, 0.01, 0.9, 0.95], [0.55, 0.99, 0.99, 0.99], [np.nan] * 4])
+    doubt = classifier_doubt(p)
+    assert doubt[:2] == pytest.approx([0.1, 0.45]) and np.isnan(doubt[2])
+    disagree = np.array([False, True, False])
+    q = flag_quality(np.array([True, True, False]), np.array([0.1, 0.3, 0.0]), disagree)
+    q["classifier"] = flag_quality(doubt[:2] > 0.5 - MARGIN, doubt[:2], disagree[:2])
+    assert q["classifier"]["auc"] == 1.0
+    assert "classifier's own doubt" in uncertainty_sentence(q) and "AUC 1.00" in uncertainty_sentence(q)
