@@ -3,11 +3,11 @@
 Presets (measured on a 2-core machine; see the README):
 
 - ``quick``: tiny everything, about 2 minutes (the tests use it);
-- ``default``: small defaults (10k frames, 6 + 2 CNN epochs) in four generated worlds of the seed
-  (``generated:4``; evaluated in them, in the five shipped worlds and in 20 held-out generated
-  ones); the multi-task hybrid alone (the paper's recommended one) beside the lidar baseline; each
-  FNN trains on past its planned generations, up to a cap, until a candidate survives every training
-  and validation start (its time per machine: the README's results);
+- ``default``: small defaults (10k frames, 6 + 2 CNN epochs) in train and train_cross; the multi-task
+  hybrid alone (the paper's recommended one) beside the lidar baseline; each FNN trains on past its
+  planned generations, up to a cap, until a candidate survives every training and validation start
+  (its time per machine: the README's results); ``--train-worlds generated:4`` trains in generated
+  worlds instead (docs/experiments.md);
 - ``full``: the default with the hybrid's FNN budget equal to the baseline's (24 x 24 x 1000 steps),
   12k frames, 12 + 4 CNN epochs, and the regression hybrid too;
 - ``paper``: the authors' lab scale (20k images, 50 particles x 200 generations x 2000 steps).
@@ -241,10 +241,9 @@ PRESETS = {
         aggregate_images=4000,
         aggregate_epochs=2,
         kinds=("multitask",),  # the paper's recommended hybrid; --full and --paper train the regression one too
-        # the CNN's data and both FNNs from four generated worlds of the seed: over seeds 0-2 the lidar
-        # baseline trained so survived 87% of the held-out generated worlds' starts, trained on the two
-        # shipped worlds 71% (docs/experiments.md, "The lidar baseline trained on generated worlds")
-        train_worlds=("generated:4",),
+        # train_worlds stays the shipped pair: trained in four generated worlds (--train-worlds generated:4)
+        # the hybrid survived more of the held-out generated worlds but lost unseen_l and train_cross on
+        # seed 2 of 3, and the baseline chattered (docs/experiments.md, "The default trained on generated worlds")
         # trained from scratch (the paper's way) at this budget, one seed in two hit the cap without a
         # verified candidate and orbited 1.3-2.5 m off the wall (docs/experiments.md, "The hybrid seeded ...")
         hybrid_from_baseline=True,
