@@ -8,6 +8,7 @@ from this project's own choice where the paper's numbers are inconsistent (docum
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -96,12 +97,41 @@ class FailureConfig:
     lost_distance: float = 2.5  # m (lab: 3.5 with a longer lidar range, paper: 5)
 
 
+#: The largest camera frame side, pixels (a file may not make a loader allocate gigabytes).
+MAX_CAMERA_PIXELS = 4096
+#: The largest camera supersample (16 x 16 rays per pixel at 4: rendering cost grows with its square).
+MAX_SUPERSAMPLE = 4
+#: The largest vertical zoom: at 4 a square frame 90 degrees wide sees 14 degrees up and down.
+MAX_VERTICAL_ZOOM = 4.0
+#: The widest horizontal field of view, degrees (a pinhole frame stretches its edges as 1/cos^2; it
+#: never reaches a half plane).
+MAX_FOV_DEG = 150.0
+
+
+class CameraError(ValueError):
+    """A camera setting out of its limits: ``field`` names the :class:`CameraConfig` field, ``problem``
+    says what was expected; the message is ``"field: problem"``."""
+
+    def __init__(self, field: str, problem: str) -> None:
+        super().__init__(f"{field}: {problem}")
+        self.field, self.problem = field, problem
+
+
 @dataclass(frozen=True)
 class CameraConfig:
     """A pinhole camera on the robot, level with the floor (no pitch, so image columns are vertical).
 
     The default aim (45 degrees to the left, 90 degree field of view) puts the whole left quarter that
     S1..S4 cover inside the image; ``python experiments/camera_aim.py`` measures the alternatives.
+    Every setting is checked here, once (:class:`CameraError`: sizes 1 to :data:`MAX_CAMERA_PIXELS`,
+    supersample 1 to :data:`MAX_SUPERSAMPLE`, vertical zoom 1 to :data:`MAX_VERTICAL_ZOOM`, field of
+    view up to :data:`MAX_FOV_DEG`); what a CNN needs of its camera on top (a square frame, a multiple
+    of 16, S1..S4 in view) is :func:`xfuzzy.vision.config.check_cnn_camera`'s.
+
+    >>> CameraConfig(supersample=8)
+    Traceback (most recent call last):
+    ...
+    sim2d.config.CameraError: supersample: expected an integer from 1 to 4, got 8
     """
 
     width: int = 64  # pixels
@@ -116,10 +146,30 @@ class CameraConfig:
     vertical_zoom: float = 1.0  # rows' focal length over the columns' (1: square pixels; 2: half the vertical view)
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.vertical_zoom) and self.vertical_zoom > 0):
-            raise ValueError(f"vertical_zoom: expected a positive finite number, got {self.vertical_zoom!r}")
-        if not (math.isfinite(self.fov_deg) and 0 < self.fov_deg < 180):  # a pinhole sees less than a half plane
-            raise ValueError(f"fov_deg: expected a field of view between 0 and 180 degrees, got {self.fov_deg!r}")
+        for name in ("width", "height", "supersample"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+                raise CameraError(name, f"expected a whole number, got {v!r:.40}")
+        for name in ("fov_deg", "yaw_deg", "mount_height", "forward_offset", "light_azimuth_deg", "ambient"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+                raise CameraError(name, f"expected a finite number, got {v!r:.40}")
+        for name in ("width", "height"):
+            if not 1 <= getattr(self, name) <= MAX_CAMERA_PIXELS:
+                raise CameraError(name, f"expected 1 to {MAX_CAMERA_PIXELS} pixels, got {getattr(self, name)!r}")
+        if not 1 <= self.supersample <= MAX_SUPERSAMPLE:
+            raise CameraError(
+                "supersample", f"expected an integer from 1 to {MAX_SUPERSAMPLE}, got {self.supersample!r}"
+            )
+        zoom = self.vertical_zoom
+        if isinstance(zoom, bool) or not isinstance(zoom, numbers.Real) or not 1.0 <= zoom <= MAX_VERTICAL_ZOOM:
+            raise CameraError("vertical_zoom", f"expected a number from 1 to {MAX_VERTICAL_ZOOM:g}, got {zoom!r:.40}")
+        if not 0 < self.fov_deg <= MAX_FOV_DEG:
+            raise CameraError("fov_deg", f"expected above 0 and at most {MAX_FOV_DEG:g} degrees, got {self.fov_deg!r}")
+        if self.mount_height <= 0:
+            raise CameraError("mount_height", f"expected a height above the floor, got {self.mount_height!r}")
+        if not 0 <= self.ambient <= 1:
+            raise CameraError("ambient", f"expected a shade from 0 to 1, got {self.ambient!r}")
 
     @property
     def fov(self) -> float:

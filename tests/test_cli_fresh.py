@@ -25,7 +25,7 @@ from sim2d.world import WORLDS_DIR
 from xfuzzy.bundle import load_bundle, save_bundle
 from xfuzzy.cli import build_parser
 from xfuzzy.control.hybrid import HybridController
-from xfuzzy.fuzzy.export import from_fll
+from xfuzzy.fuzzy.fll_read import from_fll
 from xfuzzy.fuzzy.tsk import TSK
 from xfuzzy.vision.models import CNNConfig, DistanceCNN
 
@@ -416,10 +416,10 @@ def test_collect_and_train_cnn_at_another_camera_size(tmp_path: Path) -> None:
     assert net.camera == wide
     for flag, value, said in [
         ("--camera-size", "50", "--camera-size: expected a multiple of 16"),
-        ("--camera-supersample", "5", "--camera-supersample: expected at most 4"),
+        ("--camera-supersample", "5", "--camera-supersample: expected an integer from 1 to 4, got 5"),
         ("--camera-vertical-zoom", "0.5", "--camera-vertical-zoom: expected a number from 1 to 4"),
         ("--camera-vertical-zoom", "tall", "--camera-vertical-zoom: expected a number, got 'tall'"),
-        ("--camera-fov", "160", "--camera-fov: expected a number from 1 to 150, got 160"),
+        ("--camera-fov", "160", "--camera-fov: expected above 0 and at most 150 degrees, got 160.0"),
         ("--camera-yaw", "left", "--camera-yaw: expected a number, got 'left'"),
     ]:
         res = xfuzzy("collect", *COLLECT, flag, value, "--out", tmp_path / "bad", cwd=tmp_path)

@@ -22,7 +22,6 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
-import math
 import os
 import shutil
 import uuid
@@ -34,10 +33,7 @@ from typing import Any
 import numpy as np
 import safetensors.numpy
 
-from sim2d.config import CameraConfig
-
-#: Largest camera image side a file may ask for: a file may not make the loader allocate gigabytes.
-MAX_CAMERA_PIXELS = 4096
+from sim2d.config import CameraConfig, CameraError
 
 
 class FieldError(ValueError):
@@ -221,9 +217,9 @@ def camera_from_dict(
     """Validate camera settings read from ``file`` (at the field ``prefix``) and return them.
 
     Every field of :class:`sim2d.CameraConfig` but those of :data:`OPTIONAL_CAMERA_FIELDS` must be
-    there, and every one must be a finite number (bools refused);
-    keys other than the fields and ``extra`` are refused; width and height must be 1..4096 pixels and
-    supersample at least 1; then CameraConfig's own checks run. Errors are ``error(file, field, problem)``.
+    there and keys other than the fields and ``extra`` are refused; then CameraConfig's own checks
+    run (the one place a camera's limits live: numbers, sizes, supersample, zoom, field of view).
+    Errors are ``error(file, field, problem)``.
 
     >>> camera_from_dict(dataclasses.asdict(CameraConfig()), "model.json", "input.camera") == CameraConfig()
     True
@@ -240,15 +236,7 @@ def camera_from_dict(
     missing = [n for n in names if n not in values]
     if missing:
         raise error(file, prefix, f"expected the fields {sorted(names)}; missing {missing}")
-    for name in names:
-        v = values[name]
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise error(file, f"{prefix}.{name}", f"expected a finite number, got {v!r:.40}")
-    try:
-        camera = CameraConfig(**{n: values[n] for n in names})
-    except (TypeError, ValueError) as exc:
-        raise error(file, prefix, str(exc)) from exc
-    sides = (camera.width, camera.height)
-    if not all(1 <= s <= MAX_CAMERA_PIXELS for s in sides) or camera.supersample < 1:
-        raise error(file, prefix, f"width and height must be 1..{MAX_CAMERA_PIXELS} pixels, supersample >= 1")
-    return camera
+    try:  # the camera checks its own settings (sim2d.config.CameraError names the field)
+        return CameraConfig(**{n: values[n] for n in names})
+    except CameraError as exc:
+        raise error(file, f"{prefix}.{exc.field}", exc.problem) from None

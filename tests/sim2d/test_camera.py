@@ -5,7 +5,7 @@ import pytest
 
 from sim2d.batch import BatchSim, start_poses
 from sim2d.camera import Camera, face_shades
-from sim2d.config import CameraConfig
+from sim2d.config import CameraConfig, CameraError
 from sim2d.follower import scripted_steer
 from sim2d.world import World, load_world
 
@@ -107,7 +107,7 @@ def test_vertical_zoom_changes_the_rows_only():
     np.testing.assert_allclose((b["foot"] - 32)[hit], 2 * (a["foot"] - 32)[hit])
     np.testing.assert_allclose((32 - b["top"])[hit], 2 * (32 - a["top"])[hit])
     assert CameraConfig(vertical_zoom=2.0).vfov_deg == pytest.approx(2 * math.degrees(math.atan(0.5)))
-    with pytest.raises(ValueError, match="vertical_zoom: expected a positive finite number"):
+    with pytest.raises(ValueError, match="vertical_zoom: expected a number from 1 to 4"):
         CameraConfig(vertical_zoom=0.0)
 
 
@@ -122,7 +122,7 @@ def test_the_frame_edges_lie_where_view_deg_says(fov, yaw):
     assert yaw + math.degrees(cam.col_angles[0]) == pytest.approx(left - half_column)
     assert yaw + math.degrees(cam.col_angles[-1]) == pytest.approx(right + half_column)
     for bad in (0.0, 180.0, float("nan")):
-        with pytest.raises(ValueError, match="fov_deg: expected a field of view between 0 and 180 degrees"):
+        with pytest.raises(ValueError, match="fov_deg: expected"):
             CameraConfig(fov_deg=bad)
 
 
@@ -208,3 +208,28 @@ def test_depth_interval_is_where_the_rendered_wall_rows_stay_the_same(size, zoom
             assert not np.array_equal(rows(hi * 1.005), same)
     lo, hi = cam.depth_interval(np.array([2.0]), np.array([-1]))
     assert lo[0] == 0.0 and hi[0] == np.inf  # no wall: any depth
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "problem"),
+    [
+        ("width", 0, "expected 1 to 4096 pixels"),
+        ("height", 5000, "expected 1 to 4096 pixels"),
+        ("width", 64.0, "expected a whole number"),
+        ("supersample", True, "expected a whole number"),
+        ("supersample", 5, "expected an integer from 1 to 4"),
+        ("vertical_zoom", 0.5, "expected a number from 1 to 4"),
+        ("vertical_zoom", float("inf"), "expected a number from 1 to 4"),
+        ("fov_deg", 151.0, "expected above 0 and at most 150 degrees"),
+        ("yaw_deg", float("nan"), "expected a finite number"),
+        ("yaw_deg", "left", "expected a finite number"),
+        ("mount_height", 0.0, "expected a height above the floor"),
+        ("ambient", 1.5, "expected a shade from 0 to 1"),
+    ],
+)
+def test_every_camera_setting_is_checked_once_with_its_field_named(field, value, problem):
+    with pytest.raises(CameraError, match=f"^{field}: {problem}") as info:
+        CameraConfig(**{field: value})
+    assert info.value.field == field and info.value.problem.startswith(problem)
+    # numpy's integers and floats are whole numbers and numbers (a manifest read through numpy)
+    assert CameraConfig(width=np.int64(32), height=np.int64(32), fov_deg=np.float32(100.0)).width == 32

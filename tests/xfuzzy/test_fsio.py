@@ -68,9 +68,10 @@ def test_foreign_folder_guard(tmp_path):
         ({"width": True}, "c.width"),
         ({"fov_deg": float("inf")}, "c.fov_deg"),
         ({"zoom": 2}, "c"),
-        ({"width": 0}, "c"),
-        ({"height": 5000}, "c"),
-        ({"vertical_zoom": 0.0}, "c"),
+        ({"width": 0}, "c.width"),
+        ({"height": 5000}, "c.height"),
+        ({"vertical_zoom": 0.0}, "c.vertical_zoom"),
+        ({"supersample": 9}, "c.supersample"),
         ({"vertical_zoom": "2"}, "c.vertical_zoom"),
     ],
 )

@@ -280,7 +280,7 @@ def test_demo_flags_resize_the_data_sets(monkeypatch, tmp_path, capsys) -> None:
     data set sizes, camera aim and CNN arithmetic (and nothing else); 0 scripted frames, a negative
     aggregation, a frame that misses part of S1..S4 or an unknown precision is refused in one line before
     the run folder exists."""
-    from dataclasses import asdict
+    from dataclasses import asdict, replace
 
     import xfuzzy.pipeline as pipeline
 
@@ -299,20 +299,23 @@ def test_demo_flags_resize_the_data_sets(monkeypatch, tmp_path, capsys) -> None:
     assert changed == {
         "images",
         "aggregate_images",
-        "camera_fov_deg",
-        "camera_yaw_deg",
+        "camera",
         "cnn_precision",
         "hybrid_from_baseline",
     }
     assert PRESETS["default"].hybrid_from_baseline and not preset.hybrid_from_baseline
     assert (preset.images, preset.aggregate_images, preset.cnn_precision) == (36000, 0, "fp32")
     assert preset.camera.view_deg == (-6.0, 94.0)
+    assert preset.camera == replace(PRESETS["default"].camera, fov_deg=100.0, yaw_deg=44.0)
     for flag, value, said in [
         ("--images", "0", "--images: expected a positive integer, got 0"),
         ("--aggregate-images", "-1", "--aggregate-images: expected 0 or more, got -1"),
         ("--camera-fov", "80", "the frame sees 5 to 85 degrees left of the heading"),
         ("--camera-yaw", "50", "the frame sees 5 to 95 degrees left of the heading"),
-        ("--camera-fov", "151", "--camera-fov: expected a number from 1 to 150, got 151"),
+        ("--camera-fov", "151", "--camera-fov: expected above 0 and at most 150 degrees, got 151.0"),
+        ("--camera-fov", "wide", "--camera-fov: expected a number, got 'wide'"),
+        ("--camera-size", "40", "--camera-size: expected a multiple of 16 pixels"),
+        ("--camera-supersample", "5", "--camera-supersample: expected an integer from 1 to 4, got 5"),
         ("--cnn-precision", "fp16", "argument --cnn-precision: invalid choice: 'fp16'"),
     ]:
         assert main(["demo", flag, value, "--out", str(tmp_path / "bad")]) == 2
@@ -342,10 +345,7 @@ def test_the_presets_camera_reaches_every_stage(monkeypatch, tmp_path) -> None:
     stage = FNNStage(4, 1, 20, 1, 20)
     tiny = replace(
         PRESETS["quick"],
-        camera_size=32,
-        camera_supersample=2,
-        camera_vertical_zoom=1.5,
-        camera_fov_deg=100.0,
+        camera=CameraConfig(width=32, height=32, supersample=2, vertical_zoom=1.5, fov_deg=100.0),
         images=300,
         cnn_epochs=1,
         baseline=stage,
@@ -380,16 +380,16 @@ def test_the_presets_camera_reaches_every_stage(monkeypatch, tmp_path) -> None:
     assert load_bundle(tmp_path / "run" / "hybrid_multitask" / "bundle", kind="hybrid").camera == small
     table = json.loads((tmp_path / "run" / "eval" / "table.json").read_text())
     assert all(m["on_policy"]["steps"] > 0 for m in table if m["label"].startswith("hybrid"))
-    with pytest.raises(ValueError, match="camera_size: expected a multiple of 16"):
-        replace(PRESETS["quick"], camera_size=50)
-    with pytest.raises(ValueError, match="camera_supersample: expected an integer from 1 to 4"):
-        replace(PRESETS["quick"], camera_supersample=0)
-    for zoom in (0.5, 4.5, float("nan"), True):
-        with pytest.raises(ValueError, match="camera_vertical_zoom: expected a number from 1 to 4"):
-            replace(PRESETS["quick"], camera_vertical_zoom=zoom)
-    for fov in (0.0, 150.5, float("nan"), True):
-        with pytest.raises(ValueError, match="camera_fov_deg: expected"):
-            replace(PRESETS["quick"], camera_fov_deg=fov)
+    # the camera's own limits are sim2d's (tests/sim2d/test_camera.py); the preset adds a CNN's
+    for camera, said in [
+        (CameraConfig(width=48, height=32), "camera.height: expected a square frame"),
+        (CameraConfig(width=40, height=40), "camera.width: expected a multiple of 16"),
+        (CameraConfig(yaw_deg=60.0), "camera.fov_deg: the frame sees 15 to 105 degrees"),
+    ]:
+        with pytest.raises(ValueError, match=said):
+            replace(PRESETS["quick"], camera=camera)
+    with pytest.raises(ValueError, match=r"camera: expected a sim2d\.CameraConfig, got dict"):
+        replace(PRESETS["quick"], camera={"width": 32})
 
 
 def test_train_worlds_flag(monkeypatch, tmp_path, capsys) -> None:

@@ -67,12 +67,11 @@ def count(name: str) -> Callable[[str], int]:
 def number_between(name: str, lo: float, hi: float) -> Callable[[str], float]:
     """An argparse type for a number from ``lo`` to ``hi``, both included (``name``: the flag)."""
 
+    finite = number(name)
+
     def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: expected a number, got {text!r}") from None
-        if not lo <= v <= hi:  # also refuses nan
+        v = finite(text)
+        if not lo <= v <= hi:
             raise argparse.ArgumentTypeError(f"{name}: expected a number from {lo:g} to {hi:g}, got {text}")
         return v
 
@@ -94,53 +93,19 @@ def share(name: str) -> Callable[[str], float]:
     return parse
 
 
-def camera_size(name: str) -> Callable[[str], int]:
-    """An argparse type for a square camera frame's side: a multiple of 16 pixels (the CNN's input)."""
-    parse_int = integer(name, 16, "a multiple of 16, at least 16")
+def number(name: str) -> Callable[[str], float]:
+    """An argparse type for a finite number (``name``: the flag); its limits are checked where it is used."""
 
-    def parse(text: str) -> int:
-        v = parse_int(text)
-        if v % 16:
-            raise argparse.ArgumentTypeError(
-                f"{name}: expected a multiple of 16 (the CNN halves the frame four times), got {v}"
-            )
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected a number, got {text!r}") from None
+        if v != v or v in (float("inf"), float("-inf")):
+            raise argparse.ArgumentTypeError(f"{name}: expected a finite number, got {text!r}")
         return v
 
     return parse
-
-
-def supersample(name: str) -> Callable[[str], int]:
-    """An argparse type for a camera supersample: 1 (none) to the presets' maximum rays per pixel side."""
-    from xfuzzy.pipeline.presets import MAX_SUPERSAMPLE
-
-    parse_int = integer(name, 1, "a positive integer")
-
-    def parse(text: str) -> int:
-        v = parse_int(text)
-        if v > MAX_SUPERSAMPLE:
-            raise argparse.ArgumentTypeError(f"{name}: expected at most {MAX_SUPERSAMPLE}, got {v}")
-        return v
-
-    return parse
-
-
-def vertical_zoom(name: str) -> Callable[[str], float]:
-    """An argparse type for a camera's vertical zoom: a number from 1 (square pixels) to the presets' maximum."""
-    from xfuzzy.pipeline.presets import MAX_VERTICAL_ZOOM
-
-    return number_between(name, 1.0, MAX_VERTICAL_ZOOM)
-
-
-def camera_fov(name: str) -> Callable[[str], float]:
-    """An argparse type for a camera's horizontal field of view: degrees, up to the presets' maximum."""
-    from xfuzzy.pipeline.presets import MAX_FOV_DEG
-
-    return number_between(name, 1.0, MAX_FOV_DEG)
-
-
-def camera_yaw(name: str) -> Callable[[str], float]:
-    """An argparse type for a camera's aim: degrees left of the heading, -90 (right) to 90 (left)."""
-    return number_between(name, -90.0, 90.0)
 
 
 def config_default(config: type, name: str, help: str = "") -> dict[str, Any]:
@@ -205,90 +170,63 @@ def add_precision_flag(p: argparse.ArgumentParser) -> None:
     )
 
 
-#: The camera flags: (flag, dest = the ``Preset`` field it replaces, metavar, value type, ``CameraConfig``
-#: field of its default, help before the default, what the default means, help after it).
-CAMERA_FLAGS: tuple[tuple[str, str, str | None, Callable[[str], Callable[[str], Any]], str, str, str], ...] = (
-    (
-        "--camera-size",
-        "camera_size",
-        None,
-        camera_size,
-        "width",
-        "side of the square camera frame in pixels, a multiple of 16",
-        "; 96 costs the CNNs 2.25x the arithmetic of 64",
-    ),
-    (
-        "--camera-supersample",
-        "camera_supersample",
-        None,
-        supersample,
-        "supersample",
-        "render each pixel from N x N rays and average them for anti-aliased wall edges, 1 (none) to 4",
-        "",
-    ),
-    (
-        "--camera-vertical-zoom",
-        "camera_vertical_zoom",
-        None,
-        vertical_zoom,
-        "vertical_zoom",
-        "the rows' focal length over the columns', 1 (square pixels) to 4: rows that resolve depth Z times "
-        "finer at the horizon, over 1/Z of the vertical view",
-        "",
-    ),
-    (
-        "--camera-fov",
-        "camera_fov_deg",
-        "DEG",
-        camera_fov,
-        "fov_deg",
-        "horizontal field of view in degrees",
-        "; 90 ends exactly at S4's edge straight ahead, 100 leaves the frame 5 degrees past it on each side",
-    ),
-    (
-        "--camera-yaw",
-        "camera_yaw_deg",
-        "DEG",
-        camera_yaw,
-        "yaw_deg",
-        "aim of the camera in degrees left of the heading",
-        "; the frame must see 0 to 90 degrees left, where S1..S4 lie",
-    ),
-)
+#: The camera flags: (flag, the ``CameraConfig`` field it sets (``--camera-size``: width and height),
+#: metavar, value type, help before the default, help after it). Each flag's dest is ``camera_<field>``;
+#: the limits are the camera's own (:class:`sim2d.CameraConfig`) and a CNN's
+#: (:func:`xfuzzy.vision.config.check_cnn_camera`), checked once there and named here by flag.
+CAMERA_FLAGS: tuple[tuple[str, str, str, Callable[[str], Callable[[str], Any]], str, str], ...] = (
+    ("--camera-size", "width", "PIXELS", positive, "side of the square camera frame in pixels, a multiple of 16",
+     "; 96 costs the CNNs 2.25x the arithmetic of 64"),
+    ("--camera-supersample", "supersample", "N", positive,
+     "render each pixel from N x N rays and average them for anti-aliased wall edges, 1 (none) to 4", ""),
+    ("--camera-vertical-zoom", "vertical_zoom", "Z", number,
+     "the rows' focal length over the columns', 1 (square pixels) to 4: rows that resolve depth Z times "
+     "finer at the horizon, over 1/Z of the vertical view", ""),
+    ("--camera-fov", "fov_deg", "DEG", number, "horizontal field of view in degrees, at most 150",
+     "; 90 ends exactly at S4's edge straight ahead, 100 leaves the frame 5 degrees past it on each side"),
+    ("--camera-yaw", "yaw_deg", "DEG", number, "aim of the camera in degrees left of the heading",
+     "; the frame must see 0 to 90 degrees left, where S1..S4 lie"),
+)  # fmt: skip
 
 
 def add_camera_flags(p: argparse.ArgumentParser, *, preset: bool) -> None:
-    """The camera flags (:data:`CAMERA_FLAGS`), whose dests are the ``Preset`` fields they replace.
+    """The camera flags (:data:`CAMERA_FLAGS`); left out, a flag is ``None`` (the preset's or
+    ``CameraConfig()``'s value stays: :func:`camera_from_args`).
 
     Args:
         p: the verb's parser.
-        preset: ``True`` (``xfuzzy demo``): left out, a flag is ``None`` and the preset's value stays;
-            ``False`` (``xfuzzy collect``): the default is ``CameraConfig()``'s.
+        preset: ``True`` (``xfuzzy demo``): the help names the preset's value as the default;
+            ``False`` (``xfuzzy collect``): ``CameraConfig()``'s.
     """
     camera = CameraConfig()
-    for flag, dest, metavar, kind, field, before, after in CAMERA_FLAGS:
+    for flag, field, metavar, kind, before, after in CAMERA_FLAGS:
         value = getattr(camera, field)
         default = f"default: the preset's, {value:g}" if preset else f"default {value:g}"
         p.add_argument(
-            flag,
-            dest=dest,
-            metavar=metavar,
-            type=kind(flag),
-            default=None if preset else value,
-            help=f"{before} ({default}){after}",
+            flag, dest=f"camera_{field}", metavar=metavar, type=kind(flag), help=f"{before} ({default}){after}"
         )
 
 
-def camera_from_args(args: argparse.Namespace) -> CameraConfig:
-    """The camera the flags of :func:`add_camera_flags` ask for (``preset=False``)."""
-    return CameraConfig(
-        width=args.camera_size,
-        height=args.camera_size,
-        supersample=args.camera_supersample,
-        vertical_zoom=args.camera_vertical_zoom,
-        fov_deg=args.camera_fov_deg,
-        yaw_deg=args.camera_yaw_deg,
-    )
+def camera_from_args(args: argparse.Namespace, base: CameraConfig | None = None) -> CameraConfig:
+    """The camera the flags of :func:`add_camera_flags` ask for: ``base`` (``CameraConfig()`` if
+    ``None``) with the fields given replaced, checked by the camera and as a CNN's camera.
+
+    Raises:
+        UsageError: one line naming the flag and what it expected.
+    """
+    from sim2d.config import CameraError
+    from xfuzzy.vision.config import check_cnn_camera
+
+    changes = {f: getattr(args, f"camera_{f}") for _, f, *_ in CAMERA_FLAGS if getattr(args, f"camera_{f}") is not None}
+    if "width" in changes:
+        changes["height"] = changes["width"]
+    flags = {field: flag for flag, field, *_ in CAMERA_FLAGS} | {"height": "--camera-size"}
+    try:
+        camera = dataclasses.replace(base or CameraConfig(), **changes)
+        check_cnn_camera(camera)
+    except CameraError as e:
+        raise UsageError(f"{flags.get(e.field, e.field)}: {e.problem}") from None
+    return camera
 
 
 # --- output folders, worlds, the cluster ----------------------------------------------------------

@@ -8,17 +8,21 @@ import json
 from pathlib import Path
 from typing import Any
 
-from xfuzzy.cli.common import UsageError, add_camera_flags, add_run_flags, bars, count, positive, prepare_out
+from xfuzzy.cli.common import (
+    UsageError,
+    add_camera_flags,
+    add_run_flags,
+    bars,
+    camera_from_args,
+    count,
+    positive,
+    prepare_out,
+)
 from xfuzzy.vision.config import PRECISIONS
 
 #: The demo's flags that replace a preset field, each flag's dest being the field's name; left out
 #: (``None``), the preset's value stays.
 PRESET_FIELDS = (
-    "camera_size",
-    "camera_supersample",
-    "camera_vertical_zoom",
-    "camera_fov_deg",
-    "camera_yaw_deg",
     "images",
     "aggregate_images",
     "cnn_precision",
@@ -79,9 +83,13 @@ def add_demo(sub: Any) -> None:
 
 def _preset(args: argparse.Namespace) -> Any:
     """The preset ``--preset`` names with the fields the flags replace (refused in one line)."""
-    from xfuzzy.pipeline import preset_by_name
+    from xfuzzy.pipeline import PRESETS, preset_by_name
 
     overrides: dict[str, Any] = {f: getattr(args, f) for f in PRESET_FIELDS if getattr(args, f) is not None}
+    if args.preset in PRESETS:  # an unknown name is refused by preset_by_name
+        camera = camera_from_args(args, PRESETS[args.preset].camera)
+        if camera != PRESETS[args.preset].camera:
+            overrides["camera"] = camera
     if args.hybrid_init:
         overrides["hybrid_from_baseline"] = args.hybrid_init == "baseline"
     if args.train_worlds is not None:

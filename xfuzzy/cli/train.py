@@ -119,6 +119,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
     from xfuzzy.vision.dataset import collect_dataset
 
     worlds = [world_arg(w) for w in (args.world or ["train"])]
+    camera = camera_from_args(args)
     out = Path(args.out)
     guard_out(out, args.force, ours=lambda p: (p / "manifest.json").exists() or (p / "parts").exists())
     drivers = [driver(path) for path in args.controller or []]
@@ -133,7 +134,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
             out,
             seed=args.seed,
             settings=settings,
-            camera=camera_from_args(args),
+            camera=camera,
             drivers=drivers,
             resume=args.resume,
             overwrite=not args.resume,

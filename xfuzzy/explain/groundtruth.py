@@ -34,11 +34,12 @@ from sim2d.evidence import FOOT_BAND, evidence_masks
 from sim2d.world import World, load_world
 from xfuzzy.bundle import load_tensors
 from xfuzzy.explain.maps import SaliencyMaps
-from xfuzzy.fsio import save_tensors_atomic
+from xfuzzy.fsio import camera_from_dict, save_tensors_atomic
+from xfuzzy.fuzzy.names import LEFT_SECTORS
 
 MASKS: Final = "masks.safetensors"
 MASKS_FORMAT: Final = "xfuzzy-evidence-masks"
-SECTORS: Final = ("S1", "S2", "S3", "S4")
+SECTORS: Final = LEFT_SECTORS
 #: The localisation metrics, in table order.
 METRICS: Final = ("mass", "rank", "pointing")
 #: Mask kinds: the wall face and the foot band.
@@ -108,7 +109,7 @@ def write_masks(folder: Path | str, *, foot_band: float = FOOT_BAND, chunk: int 
     """
     folder = Path(folder)
     manifest = json.loads((folder / "manifest.json").read_text(encoding="utf-8"))
-    camera = CameraConfig(**{k: v for k, v in manifest["camera"].items() if k != "recorded"})
+    camera = camera_from_dict(manifest["camera"], folder / "manifest.json", "camera")
     arrays = load_tensors(folder / "data.safetensors")
     poses = arrays["poses"]
     world_index = arrays.get("world_index")  # format 2; format 1 data sets hold one world

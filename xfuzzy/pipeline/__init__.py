@@ -1,6 +1,7 @@
 """``xfuzzy demo``: the whole method from nothing into one run folder, and what it is made of.
 
-- :mod:`~xfuzzy.pipeline.demo`: :func:`run_demo`, every stage in order;
+- :mod:`~xfuzzy.pipeline.demo`: :func:`run_demo`, every stage in order (the evaluation stages in
+  :mod:`~xfuzzy.pipeline.evaluation`, what they share in :mod:`~xfuzzy.pipeline.context`);
 - :mod:`~xfuzzy.pipeline.presets`: :class:`Preset`, the size of every stage (``quick``, ``default``,
   ``full``, ``paper`` in :data:`PRESETS`), the training and unseen worlds;
 - :mod:`~xfuzzy.pipeline.layout`: :class:`RunLayout`, every name inside a run folder;
@@ -23,9 +24,6 @@ if TYPE_CHECKING:
     from xfuzzy.pipeline.demo import AGGREGATE_SEED_OFFSET, run_demo
     from xfuzzy.pipeline.layout import CONTROLLER_STAGES, RunLayout, StageLayout
     from xfuzzy.pipeline.presets import (
-        MAX_FOV_DEG,
-        MAX_SUPERSAMPLE,
-        MAX_VERTICAL_ZOOM,
         PRESETS,
         TRAIN_WORLDS,
         UNSEEN,
@@ -40,9 +38,6 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "demo": ("AGGREGATE_SEED_OFFSET", "run_demo"),
     "layout": ("CONTROLLER_STAGES", "RunLayout", "StageLayout"),
     "presets": (
-        "MAX_FOV_DEG",
-        "MAX_SUPERSAMPLE",
-        "MAX_VERTICAL_ZOOM",
         "PRESETS",
         "TRAIN_WORLDS",
         "UNSEEN",

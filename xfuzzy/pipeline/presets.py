@@ -15,29 +15,21 @@ Presets (measured on a 2-core machine; see the README):
 
 from __future__ import annotations
 
-import math
 import re
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from sim2d import CameraConfig, SimConfig
+from sim2d.config import CameraError
 from xfuzzy.control.rollout import RolloutConfig
 from xfuzzy.control.train import FNNTrainConfig
 from xfuzzy.optim import PSOConfig
-from xfuzzy.vision.config import PRECISIONS
+from xfuzzy.vision.config import PRECISIONS, check_cnn_camera
 
 #: The unseen worlds: no CNN and no evaluated controller was trained in them (Fig. 5 trains copies on in unseen_hex).
 UNSEEN = ("unseen_l", "unseen_hex", "unseen_hex_green")
 #: The default training worlds: the paper's (convex corners only) and one with concave corners.
 TRAIN_WORLDS = ("train", "train_cross")
-#: The largest camera supersample a preset takes (16 x 16 rays per pixel at 4: rendering cost grows with its square).
-MAX_SUPERSAMPLE = 4
-#: The largest vertical zoom a preset takes: at 4 a square frame 90 degrees wide sees 14 degrees up and down.
-MAX_VERTICAL_ZOOM = 4.0
-#: The widest horizontal field of view a preset takes, degrees (a pinhole frame stretches its edges as 1/cos^2).
-MAX_FOV_DEG = 150.0
-#: The bearings, degrees left of the heading, that S1..S4 cover: a preset's camera must see all of them.
-SECTORS_VIEW_DEG = (0.0, 90.0)
 #: The CNN kinds the demo trains, each giving one hybrid controller.
 KINDS = ("multitask", "regression")
 #: A ``train_worlds`` entry that stands for N generated worlds of the run's seed
@@ -131,26 +123,12 @@ class Preset:
     aggregate_epochs: int = 3  # fine-tuning epochs of each CNN on the scripted + aggregated data
     fig5_seeds: int = 3  # optimiser seeds of the Fig. 5 runs (same starts and budget: comparable curves)
     color_augment: bool = True  # photometric colour augmentation of the CNNs' batches (xfuzzy.vision.augment)
-    camera_size: int = 64  # side of the square camera frame, pixels (a multiple of 16: the CNN's input)
-    camera_supersample: int = 1  # render at this multiple and average down (anti-aliased walls; sim2d.CameraConfig)
-    camera_vertical_zoom: float = 1.0  # rows' focal length over the columns' (sim2d.CameraConfig.vertical_zoom)
-    camera_fov_deg: float = 90.0  # horizontal field of view (sim2d.CameraConfig.fov_deg)
-    camera_yaw_deg: float = 45.0  # aim, degrees left of the heading (sim2d.CameraConfig.yaw_deg)
+    # the camera of every data set, and so of the CNNs and hybrids (checked by sim2d.CameraConfig itself
+    # and by xfuzzy.vision.config.check_cnn_camera: square, a multiple of 16, S1..S4 in view)
+    camera: CameraConfig = field(default_factory=CameraConfig)
     cnn_precision: str = "auto"  # the CNNs' training arithmetic: bf16 autocast where the CPU has it (CNNTrainConfig)
     kinds: tuple[str, ...] = KINDS  # the CNN kinds trained, each giving a hybrid (the default: multi-task alone)
     generated_worlds: int = 20  # generated evaluation worlds (xfuzzy.control.generated), 0: none
-
-    @property
-    def camera(self) -> CameraConfig:
-        """The camera of every data set, and so of the CNNs and hybrids."""
-        return CameraConfig(
-            width=self.camera_size,
-            height=self.camera_size,
-            supersample=self.camera_supersample,
-            vertical_zoom=self.camera_vertical_zoom,
-            fov_deg=self.camera_fov_deg,
-            yaw_deg=self.camera_yaw_deg,
-        )
 
     def training_worlds(self, seed: int) -> tuple[str, ...]:
         """The names of the worlds a run of this seed trains in (:func:`expand_train_worlds`)."""
@@ -170,28 +148,12 @@ class Preset:
             raise ValueError(f"generated_worlds: expected a count of worlds >= 0, got {g!r}")
         if self.cnn_precision not in PRECISIONS:
             raise ValueError(f"cnn_precision: expected one of {PRECISIONS}, got {self.cnn_precision!r}")
-        size = self.camera_size
-        if isinstance(size, bool) or not isinstance(size, int) or size < 16 or size % 16:
-            raise ValueError(f"camera_size: expected a multiple of 16 pixels (the CNN halves it 4 times), got {size!r}")
-        ss = self.camera_supersample
-        if isinstance(ss, bool) or not isinstance(ss, int) or not 1 <= ss <= MAX_SUPERSAMPLE:
-            raise ValueError(f"camera_supersample: expected an integer from 1 to {MAX_SUPERSAMPLE}, got {ss!r}")
-        zoom = self.camera_vertical_zoom
-        if isinstance(zoom, bool) or not isinstance(zoom, int | float) or not 1.0 <= zoom <= MAX_VERTICAL_ZOOM:
-            raise ValueError(f"camera_vertical_zoom: expected a number from 1 to {MAX_VERTICAL_ZOOM:g}, got {zoom!r}")
-        fov, yaw = self.camera_fov_deg, self.camera_yaw_deg
-        for name, v in (("camera_fov_deg", fov), ("camera_yaw_deg", yaw)):
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ValueError(f"{name}: expected a number of degrees, got {v!r}")
-        if not 0 < fov <= MAX_FOV_DEG:
-            raise ValueError(f"camera_fov_deg: expected above 0 and at most {MAX_FOV_DEG:g} degrees, got {fov!r}")
-        right, left = yaw - fov / 2, yaw + fov / 2
-        lo, hi = SECTORS_VIEW_DEG
-        if right > lo or left < hi:
-            raise ValueError(
-                f"camera_fov_deg, camera_yaw_deg: the frame sees {right:g} to {left:g} degrees left of the heading, "
-                f"and the CNN must see all of S1..S4 ({lo:g} to {hi:g}); widen the field of view or aim it"
-            )
+        if not isinstance(self.camera, CameraConfig):
+            raise ValueError(f"camera: expected a sim2d.CameraConfig, got {type(self.camera).__name__}")
+        try:
+            check_cnn_camera(self.camera)
+        except CameraError as e:
+            raise CameraError(f"camera.{e.field}", e.problem) from None
 
 
 PRESETS = {

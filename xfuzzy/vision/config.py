@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final
+from typing import TYPE_CHECKING, Final
+
+if TYPE_CHECKING:
+    from sim2d import CameraConfig
 
 #: The CNN variants: regression + in-range classifier, or regression alone.
 KINDS: Final = ("multitask", "regression")
@@ -13,6 +16,44 @@ KINDS: Final = ("multitask", "regression")
 TARGETS: Final = ("masked", "sentinel")
 #: The arithmetic of the training steps: bf16 autocast where the CPU has it ("auto"), or as named.
 PRECISIONS: Final = ("auto", "fp32", "bf16")
+#: The bearings, degrees left of the heading, that S1..S4 cover: a CNN's camera must see all of them.
+SECTORS_VIEW_DEG: Final = (0.0, 90.0)
+
+
+def check_cnn_camera(camera: CameraConfig) -> None:
+    """Refuse, in one line, a camera a CNN cannot learn the sector distances from.
+
+    The camera's own limits are :class:`sim2d.CameraConfig`'s; a CNN needs on top a square frame whose
+    side is a multiple of 16 (it halves the frame four times) and a view that holds every bearing of
+    S1..S4 (:data:`SECTORS_VIEW_DEG`).
+
+    Args:
+        camera: the camera of a data set, and so of the CNN and its hybrid.
+
+    Raises:
+        sim2d.config.CameraError: naming the field (``width``, ``fov_deg``) and what was expected.
+
+    >>> from sim2d import CameraConfig
+    >>> try:
+    ...     check_cnn_camera(CameraConfig(yaw_deg=0.0))
+    ... except ValueError as e:
+    ...     print(e.field, "|", e.problem[:48])
+    fov_deg | the frame sees -45 to 45 degrees left of the hea
+    """
+    from sim2d.config import CameraError
+
+    if camera.width != camera.height:
+        raise CameraError("height", f"expected a square frame ({camera.width} wide), got {camera.height}")
+    if camera.width < 16 or camera.width % 16:
+        raise CameraError("width", f"expected a multiple of 16 pixels (the CNN halves it 4 times), got {camera.width}")
+    right, left = camera.view_deg
+    lo, hi = SECTORS_VIEW_DEG
+    if right > lo or left < hi:
+        raise CameraError(
+            "fov_deg",
+            f"the frame sees {right:g} to {left:g} degrees left of the heading, and the CNN must see all of "
+            f"S1..S4 ({lo:g} to {hi:g}); widen the field of view or aim it (yaw_deg)",
+        )
 
 
 @dataclass(frozen=True)
