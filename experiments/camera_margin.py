@@ -38,7 +38,8 @@ from hybrid_aggregation_round import evaluation_config  # the script's folder is
 from sim2d import load_world
 from sim2d.config import LidarConfig
 from xfuzzy.bundle import load_bundle
-from xfuzzy.control.evaluate import evaluate, replay_on_policy
+from xfuzzy.control.evaluate import evaluate
+from xfuzzy.control.on_policy import replay_on_policy
 from xfuzzy.pipeline import TRAIN_WORLDS, UNSEEN
 from xfuzzy.vision.dataset import collect_dataset
 from xfuzzy.vision.driving import CollectSettings

@@ -22,7 +22,8 @@ import sys
 import numpy as np
 
 from xfuzzy.bundle import load_bundle
-from xfuzzy.vision.dataset import SECTORS, load_dataset
+from xfuzzy.vision.dataset import load_dataset
+from xfuzzy.vision.dataset_format import SECTORS
 from xfuzzy.vision.scores import evaluate
 
 

@@ -30,10 +30,11 @@ from sim2d import load_world
 from sim2d.config import LidarConfig
 from sim2d.sensors import read_lidar
 from xfuzzy.bundle import load_bundle, save_tensors_atomic, write_json_atomic
-from xfuzzy.control.evaluate import edge_calls
+from xfuzzy.control.on_policy import edge_calls
 from xfuzzy.pipeline import UNSEEN
 from xfuzzy.vision.aggregate import merge_datasets
-from xfuzzy.vision.dataset import ARRAYS, DATA, EXTRA_ARRAYS, MANIFEST, content_sha256, load_dataset, summary
+from xfuzzy.vision.dataset import load_dataset
+from xfuzzy.vision.dataset_format import ARRAYS, DATA, EXTRA_ARRAYS, MANIFEST, content_sha256, summary
 from xfuzzy.vision.inference import DistanceEstimator
 from xfuzzy.vision.train import train_cnn
 

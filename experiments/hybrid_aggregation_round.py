@@ -31,7 +31,8 @@ from typing import Any
 
 from sim2d import SimConfig, load_world
 from xfuzzy.bundle import load_bundle
-from xfuzzy.control.evaluate import HELD_OUT_SEED_OFFSET, EvalConfig, evaluate, replay_on_policy
+from xfuzzy.control.evaluate import HELD_OUT_SEED_OFFSET, EvalConfig, evaluate
+from xfuzzy.control.on_policy import replay_on_policy
 from xfuzzy.control.rollout import RolloutConfig
 from xfuzzy.pipeline import AGGREGATE_SEED_OFFSET, TRAIN_WORLDS, UNSEEN
 from xfuzzy.vision.aggregate import merge_datasets

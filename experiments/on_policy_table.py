@@ -29,7 +29,7 @@ import numpy as np
 from sim2d.config import LidarConfig
 from sim2d.sensors import read_lidar
 from sim2d.world import load_world
-from xfuzzy.control.evaluate import edge_calls, edge_sides, on_policy_accuracy
+from xfuzzy.control.on_policy import edge_calls, edge_sides, on_policy_accuracy
 
 LIDAR = LidarConfig()
 MAX_RANGE = LIDAR.max_range

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from column_oracle import recorded_steps  # the script's folder is on the path
 
-from xfuzzy.control.evaluate import on_policy_accuracy
+from xfuzzy.control.on_policy import on_policy_accuracy
 
 MAX_RANGE = 3.0  # the lidar's range (sim2d.config.LidarConfig)
 

@@ -134,6 +134,32 @@ def _grid_style(e: Mapping[str, Any]) -> tuple[str, str, str, str, bool]:
     )
 
 
+def _faithfulness_rows(explained: Sequence[Mapping[str, Any]], png: Path) -> list[list[str]]:
+    """One faithfulness table row per explained map; the mean deletion curves (salient first and in random
+    order) of each map's first output drawn at ``png``."""
+    rows: list[list[str]] = []
+    curves: dict[str, tuple[list[float], list[float]]] = {}
+    for e in explained:
+        summ, d = e["summary"], e["deletion"]
+        rows.append(
+            [
+                e["cnn"],
+                e["method"],
+                e["head"],
+                f"{summ['deletion_auc_saliency']:.4f}",
+                f"{summ['deletion_auc_random']:.4f}",
+                f"{summ['deletion_faster_share']:.0%}",
+                f"{summ['infidelity_vs_uniform']:.3f}",
+            ]
+        )
+        key = f"{e['cnn']} {e['method']} {e['head']} ({d['output']})"
+        curves[f"{key}, salient first"] = (list(d["fractions"]), list(d["saliency"]))
+        curves[f"{key}, random order"] = (list(d["fractions"]), list(d["random"]))
+    title = "deletion curves (mean over the explained images)"
+    curves_figure(curves, png, "fraction of pixels deleted", "|output change|", title)
+    return rows
+
+
 def saliency_sections(
     explained: Sequence[Mapping[str, Any]],
     images: np.ndarray,
@@ -152,8 +178,6 @@ def saliency_sections(
     section holds one entry per method (``methods``: name, title, figures), in the order first seen,
     and ``figures`` for the caller to extend.
     """
-    rows: list[list[str]] = []
-    curves: dict[str, tuple[list[float], list[float]]] = {}
     methods: dict[str, dict[str, Any]] = {}
     for e in explained:
         name, method = e["cnn"], e["method"]
@@ -164,29 +188,7 @@ def saliency_sections(
         assets[grid.name] = grid
         section = methods.setdefault(method, {"name": method, "title": e.get("title", method), "figures": []})
         section["figures"].append({"file": grid.name, "caption": caption.format(name=name)})
-    for e in explained:
-        summ, d = e["summary"], e["deletion"]
-        rows.append(
-            [
-                e["cnn"],
-                e["method"],
-                e["head"],
-                f"{summ['deletion_auc_saliency']:.4f}",
-                f"{summ['deletion_auc_random']:.4f}",
-                f"{summ['deletion_faster_share']:.0%}",
-                f"{summ['infidelity_vs_uniform']:.3f}",
-            ]
-        )
-        key = f"{e['cnn']} {e['method']} {e['head']} ({d['output']})"
-        curves[f"{key}, salient first"] = (list(d["fractions"]), list(d["saliency"]))
-        curves[f"{key}, random order"] = (list(d["fractions"]), list(d["random"]))
-    curves_figure(
-        curves,
-        tmp / "deletion.png",
-        "fraction of pixels deleted",
-        "|output change|",
-        "deletion curves (mean over the explained images)",
-    )
+    rows = _faithfulness_rows(explained, tmp / "deletion.png")
     assets["deletion.png"] = tmp / "deletion.png"
     saliency = {
         "note": f"{len(images)} camera frames along the evaluation run. The top {n_sky} rows only ever show sky "

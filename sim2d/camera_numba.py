@@ -21,6 +21,7 @@ import numpy as np
 from sim2d.raycast_numba import _jit, _jit_inline, _nearest_wall
 
 
+# long: the signature and the docstring give each of its 16 parameters a line (40 lines); the body is 35
 @_jit
 def render_frames(
     xy: np.ndarray,

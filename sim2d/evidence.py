@@ -163,6 +163,7 @@ def _row_bands(cols: dict[str, np.ndarray], height: int, band: float) -> tuple[n
     return wall, (np.abs(centres - foot) < band) & hit, (np.abs(centres - top) < band) & hit
 
 
+# long: the signature and the docstring give each of its 6 parameters a line (19 lines); the body is 42
 def evidence_masks(
     world: World,
     poses: np.ndarray,

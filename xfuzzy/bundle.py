@@ -54,7 +54,8 @@ from xfuzzy.fsio import FieldError, ForeignFolderError, atomic_folder, refuse_fo
 from xfuzzy.fsio import save_tensors_atomic as save_tensors_atomic
 from xfuzzy.fsio import write_json_atomic as write_json_atomic
 from xfuzzy.fsio import write_text_atomic as write_text_atomic
-from xfuzzy.fuzzy.export import from_fll, to_fis, to_fll
+from xfuzzy.fuzzy.export import to_fis, to_fll
+from xfuzzy.fuzzy.fll_read import from_fll
 from xfuzzy.fuzzy.labels import LabelScale, default_scale, rule_table
 from xfuzzy.fuzzy.tsk import TSK
 
@@ -376,19 +377,7 @@ def _read_tsk(folder: Path, data: Mapping[str, Any]) -> TSK:
     if membership != MEMBERSHIP:
         raise BundleError(path, "config.membership", f"expected {MEMBERSHIP!r}, got {membership!r}")
     shoulders = _get(config, "shoulders", bool, path, "config")
-    universe = config.get("input_range")
-    if universe is not None:
-        ok = (
-            isinstance(universe, list)
-            and len(universe) == 2
-            and all(isinstance(v, int | float) and not isinstance(v, bool) for v in universe)
-            and universe[0] < universe[1]
-        )
-        if not ok:
-            raise BundleError(
-                path, "config.input_range", f"expected null or [lo, hi] with lo < hi, got {universe!r:.60}"
-            )
-        universe = (float(universe[0]), float(universe[1]))
+    universe = _input_range(config.get("input_range"), path)
     scale = _get(config, "label_scale", dict, path, "config")
     for key in ("short_from", "medium_from", "high_from"):
         if not isinstance(scale.get(key), (int, float)) or isinstance(scale.get(key), bool):
@@ -417,6 +406,27 @@ def _read_tsk(folder: Path, data: Mapping[str, Any]) -> TSK:
     except ValueError as exc:
         raise BundleError(path, "config", str(exc)) from exc
 
+    _check_rules_text(folder, tsk)
+    return tsk
+
+
+def _input_range(universe: Any, path: Path) -> tuple[float, float] | None:
+    """``config.input_range`` of a "tsk" bundle checked: ``None``, or ``(lo, hi)`` with lo < hi."""
+    if universe is None:
+        return None
+    ok = (
+        isinstance(universe, list)
+        and len(universe) == 2
+        and all(isinstance(v, int | float) and not isinstance(v, bool) for v in universe)
+        and universe[0] < universe[1]
+    )
+    if not ok:
+        raise BundleError(path, "config.input_range", f"expected null or [lo, hi] with lo < hi, got {universe!r:.60}")
+    return (float(universe[0]), float(universe[1]))
+
+
+def _check_rules_text(folder: Path, tsk: TSK) -> None:
+    """The bundle's ``rules.fll`` must read back as the controller of its weights."""
     fll_path = folder / RULES_FLL
     if not fll_path.is_file():
         raise BundleError(fll_path, None, "file missing")
@@ -426,7 +436,6 @@ def _read_tsk(folder: Path, data: Mapping[str, Any]) -> TSK:
         raise BundleError(fll_path, None, str(exc)) from exc
     if from_text != tsk:
         raise BundleError(fll_path, None, f"does not describe the controller in {WEIGHTS} (edited by hand?)")
-    return tsk
 
 
 #: The "tsk" kind (the registry above names it "xfuzzy.bundle:TSK_KIND").

@@ -269,7 +269,7 @@ def test_cli_evaluate_refreshes_the_card_and_explain_writes_its_report_next_to_t
 
 
 def test_card_says_which_worlds_looks_drivers_and_augmentation_the_cnn_saw(run):
-    from xfuzzy.modelcard.sections import _training, _training_data
+    from xfuzzy.modelcard.training import _training, _training_data
 
     card = write_model_card(run / "cnn_multitask").read_text(encoding="utf-8")
     assert "world train (sha256" in card and "no appearance randomisation" in card

@@ -6,6 +6,7 @@
   picking the controller and training on until one is verified;
 - :mod:`~xfuzzy.control.hybrid`: :class:`HybridController` and its bundle kind;
 - :mod:`~xfuzzy.control.evaluate`: :class:`EvalConfig` in, :class:`EvaluationSummary` out;
+- :mod:`~xfuzzy.control.on_policy`: a CNN's inputs against the lidar on the steps it drove;
   :mod:`~xfuzzy.control.following`: wall following measured; :mod:`~xfuzzy.control.generated`: the
   evaluation in generated worlds;
 - :mod:`~xfuzzy.control.simplify`: a simplified rule base checked in the closed loop;

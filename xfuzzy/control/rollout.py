@@ -148,6 +148,7 @@ def _start_poses(world: World, cfg: RolloutConfig, starts: np.ndarray | None) ->
     return start_set(world, cfg.n_starts, cfg.random_starts, cfg.start_seed, cfg.sim)
 
 
+# long: the signature and the docstring give each of its 6 parameters a line (19 lines); the body is 45
 def rollout(
     controllers: TSK,
     world: World,

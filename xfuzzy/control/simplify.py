@@ -88,6 +88,7 @@ LADDER: Final = (
 _NO_MERGE = 2.0  # a Jaccard threshold no pair of terms reaches
 
 
+# long: the signature and the docstring give each of its 9 parameters a line (34 lines); the body is 29
 def check_simplified(
     tsk: TSK,
     source: InputSource,
@@ -169,7 +170,7 @@ def save_simplified(
     same CNN) whose metadata records what was simplified and the closed-loop result."""
     from xfuzzy.bundle import save_bundle
     from xfuzzy.control.hybrid import HybridController
-    from xfuzzy.fuzzy.tsk import SENTINEL_UNIVERSE
+    from xfuzzy.fuzzy.names import SENTINEL_UNIVERSE
 
     meta = {**dict(metadata), "simplified_from": simplified_from, "simplification": check.to_dict()}
     tsk = check.simplification.tsk

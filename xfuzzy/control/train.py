@@ -50,8 +50,9 @@ from xfuzzy.control.selection import (
     SELECTION_RULE,
     Rounds,
 )
+from xfuzzy.fuzzy.names import SENTINEL_UNIVERSE
 from xfuzzy.fuzzy.particles import ParticleBounds
-from xfuzzy.fuzzy.tsk import SENTINEL_UNIVERSE, TSK
+from xfuzzy.fuzzy.tsk import TSK
 from xfuzzy.optim.config import PSOConfig
 from xfuzzy.optim.indicators import Normalization
 from xfuzzy.optim.movbpso import MOVBPSO, write_npz_atomically
@@ -148,6 +149,7 @@ def _generation_bar(
         bar.close()
 
 
+# long: the signature and the docstring give each of its 11 parameters a line (39 lines); the body is 29
 def train_fnn(
     world: World | Sequence[World],
     out: str | Path,

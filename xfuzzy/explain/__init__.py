@@ -3,7 +3,8 @@
 - :mod:`~xfuzzy.explain.load`: the one loader of a saved controller (:func:`load_controller`);
 - :mod:`~xfuzzy.explain.saliency`: CNN occlusion (both heads) and SmoothGrad maps, sky rows excluded;
 - :mod:`~xfuzzy.explain.attribution`: the other saliency methods and the one registry of them;
-- :mod:`~xfuzzy.explain.faithfulness`: deletion curves, Captum's infidelity and sensitivity_max;
+- :mod:`~xfuzzy.explain.faithfulness`: deletion curves and the report of all three scores;
+- :mod:`~xfuzzy.explain.captum_metrics`: Captum's infidelity and sensitivity_max, seeded;
 - :mod:`~xfuzzy.explain.chain`: the steering command attributed to the pixels through CNN -> eq. 9 ->
   TSK, its sensitivity to each distance and the smallest change that flips the turn;
 - :mod:`~xfuzzy.explain.rules`: firing-strength traces, rule usage, the eq. 3 check, membership curves;
@@ -27,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 from xfuzzy.explain.jsonable import jsonable  # light, and it shares its module's name: bound here at once
 
 if TYPE_CHECKING:
+    from xfuzzy.explain.captum_metrics import infidelity_scores, sensitivity_scores
     from xfuzzy.explain.chain import (
         ChainExplanation,
         ChainGradient,
@@ -43,8 +45,6 @@ if TYPE_CHECKING:
         FaithfulnessReport,
         deletion_curves,
         evaluate_faithfulness,
-        infidelity_scores,
-        sensitivity_scores,
     )
     from xfuzzy.explain.load import LoadedController, load_controller
     from xfuzzy.explain.rules import (
@@ -90,11 +90,10 @@ _HOMES: dict[str, str] = {
             "FaithfulnessReport",
             "deletion_curves",
             "evaluate_faithfulness",
-            "infidelity_scores",
-            "sensitivity_scores",
         ),
         "faithfulness",
     ),
+    **dict.fromkeys(("infidelity_scores", "sensitivity_scores"), "captum_metrics"),
     "LoadedController": "load",
     "load_controller": "load",
     **dict.fromkeys(

@@ -61,7 +61,7 @@ from xfuzzy.explain.maps import (
     smoothgrad_forward,
 )
 from xfuzzy.explain.saliency import CNNOcclusion, CNNSmoothGrad
-from xfuzzy.fuzzy.tsk import default_input_names
+from xfuzzy.fuzzy.names import default_input_names
 from xfuzzy.vision.models import DistanceCNN
 
 #: Integrated Gradients: points of the path integral.

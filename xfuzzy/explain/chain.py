@@ -45,7 +45,8 @@ from xfuzzy.explain.saliency import (
     resolve_excluded_rows,
     saliency_maps,
 )
-from xfuzzy.fuzzy.tsk import SENTINEL_UNIVERSE, TSK
+from xfuzzy.fuzzy.names import SENTINEL_UNIVERSE
+from xfuzzy.fuzzy.tsk import TSK
 from xfuzzy.vision.models import DistanceCNN, combine_eq9
 
 FloatArray = NDArray[np.float64]

@@ -306,6 +306,7 @@ def stages(
     return out, a
 
 
+# long: the signature and the docstring give each of its 8 parameters a line (26 lines); the body is 39
 def patched_changes(
     convs: Sequence[nn.Conv2d],
     tail: Sequence[nn.Module],

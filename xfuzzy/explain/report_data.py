@@ -44,7 +44,8 @@ from xfuzzy.explain.trust import TRUTH_FRAMES, truth_data
 from xfuzzy.explain.why import decision
 from xfuzzy.fuzzy.interpretability import COVERAGE_LEVELS, measure
 from xfuzzy.fuzzy.labels import LABEL_NAMES, default_scale, rule_table
-from xfuzzy.fuzzy.tsk import LEFT_SECTORS, TSK, input_universe
+from xfuzzy.fuzzy.names import LEFT_SECTORS
+from xfuzzy.fuzzy.tsk import TSK, input_universe
 from xfuzzy.vision.models import DistanceCNN
 
 #: Grid step of the timeline's flip search, m.

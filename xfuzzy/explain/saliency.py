@@ -88,7 +88,7 @@ from xfuzzy.explain.maps import (
     smoothgrad_forward,
     top_rows_mask,
 )
-from xfuzzy.fuzzy.tsk import default_input_names
+from xfuzzy.fuzzy.names import default_input_names
 
 __all__ = [
     "FORWARD_BATCH",
@@ -345,6 +345,7 @@ class CNNSmoothGrad(CNNExplainer):
     ((1, 1, 32, 32), True)
     """
 
+    # long: the signature and the docstring give each of its 9 parameters a line (26 lines); the body is 39
     def attribute(
         self,
         images: Any,

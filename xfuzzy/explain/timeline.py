@@ -238,6 +238,7 @@ class DecisionTimeline(RuleDecisions):
         return data
 
 
+# long: the signature and the docstring give each of its 12 parameters a line (38 lines); the body is 35
 def decision_timeline(
     model: DistanceCNN,
     tsk: TSK,

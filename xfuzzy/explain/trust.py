@@ -137,6 +137,7 @@ def _figure(
     }
 
 
+# long: the signature and the docstring give each of its 10 parameters a line (33 lines); the body is 39
 def truth_data(
     nets: Mapping[str, DistanceCNN],
     images: np.ndarray,

@@ -2,8 +2,10 @@
 
 - :mod:`~xfuzzy.fuzzy.tsk`: :class:`TSK` (eqs. 1-3; its maths in :mod:`~xfuzzy.fuzzy.kernels`, the particle
   layout in :mod:`~xfuzzy.fuzzy.particles`);
+- :mod:`~xfuzzy.fuzzy.names`: the variables' names (S1..Sn, steer) and the unclamped universe, once;
 - :mod:`~xfuzzy.fuzzy.labels`: linguistic labels and the rule table;
-- :mod:`~xfuzzy.fuzzy.export`: FuzzyLite ``.fll`` (both ways) and MATLAB ``.fis``;
+- :mod:`~xfuzzy.fuzzy.export`: FuzzyLite ``.fll`` and MATLAB ``.fis`` written;
+- :mod:`~xfuzzy.fuzzy.fll_read`: ``.fll`` read back;
 - :mod:`~xfuzzy.fuzzy.interpretability`: coverage, rules owning decisions, distinguishability, chattering;
 - :mod:`~xfuzzy.fuzzy.simplify`: dead rules dropped, near-identical terms merged, consequents refitted
   (its entry point, :func:`xfuzzy.fuzzy.simplify.simplify`, is reached through its module, whose name it has).
@@ -21,7 +23,8 @@ from typing import TYPE_CHECKING
 from xfuzzy import lazy_exports
 
 if TYPE_CHECKING:
-    from xfuzzy.fuzzy.export import from_fll, to_fis, to_fll
+    from xfuzzy.fuzzy.export import to_fis, to_fll
+    from xfuzzy.fuzzy.fll_read import from_fll
     from xfuzzy.fuzzy.interpretability import (
         InterpretabilityReport,
         chattering,
@@ -31,16 +34,19 @@ if TYPE_CHECKING:
         rules_used,
     )
     from xfuzzy.fuzzy.labels import LabelScale, RuleTable, default_scale, rule_table, rules_text
+    from xfuzzy.fuzzy.names import LEFT_SECTORS, SENTINEL_UNIVERSE
     from xfuzzy.fuzzy.particles import ParticleBounds, particle_length
     from xfuzzy.fuzzy.simplify import MERGE_JACCARD, Simplification, merge_terms, refit_consequents
-    from xfuzzy.fuzzy.tsk import LEFT_SECTORS, SENTINEL_UNIVERSE, TSK, Inference, input_universe
+    from xfuzzy.fuzzy.tsk import TSK, Inference, input_universe
 
 #: Where each public name lives (tests/test_structure.py checks it against the imports above).
 _EXPORTS: dict[str, tuple[str, ...]] = {
-    "tsk": ("LEFT_SECTORS", "SENTINEL_UNIVERSE", "TSK", "Inference", "input_universe"),
+    "names": ("LEFT_SECTORS", "SENTINEL_UNIVERSE"),
+    "tsk": ("TSK", "Inference", "input_universe"),
     "particles": ("ParticleBounds", "particle_length"),
     "labels": ("LabelScale", "RuleTable", "default_scale", "rule_table", "rules_text"),
-    "export": ("from_fll", "to_fis", "to_fll"),
+    "export": ("to_fis", "to_fll"),
+    "fll_read": ("from_fll",),
     "interpretability": (
         "InterpretabilityReport",
         "chattering",

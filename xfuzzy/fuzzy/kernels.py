@@ -7,6 +7,7 @@ explained in :mod:`xfuzzy.fuzzy.tsk` ("Numerics"). :class:`xfuzzy.fuzzy.tsk.TSK`
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any
 
 import numpy as np
@@ -73,3 +74,64 @@ def shoulder_masks(centres: ArrayLike) -> tuple[BoolArray, BoolArray]:
     first_min = np.argmin(m, axis=-1)  # (..., R)
     j = np.arange(n)
     return j == last_max[..., None], j == first_min[..., None]
+
+
+def broadcast_inputs(
+    inputs: Any,
+    centres: NDArray[np.float64],
+    widths: NDArray[np.float64],
+    consequents: NDArray[np.float64],
+    above: BoolArray | None,
+    below: BoolArray | None,
+    input_range: tuple[float, float] | None,
+) -> tuple[Any, Any, Any, Any, Any, Any, Any]:
+    """Check a controller's inputs and broadcast its parameters against them (numpy or torch).
+
+    Args:
+        inputs: (n,) or (B, n) for one controller, (P, n) or (P, B, n) for a swarm; a torch tensor
+            keeps torch (and autograd), anything else is read as float64 numpy.
+        centres: (R, n) or (P, R, n).
+        widths: the same shape as ``centres``.
+        consequents: (R,) or (P, R).
+        above: the upper shoulder masks, the centres' shape (``None``: no shoulders).
+        below: the lower shoulder masks.
+        input_range: the clamp of FuzzyLite's lock-range (``None``: none).
+
+    Returns:
+        (xp, x, m, s, a, above, below): the array module, the (clamped) inputs and the parameters
+        reshaped to lead + (1,) * batch axes + their own axes.
+
+    Raises:
+        ValueError: inputs of the wrong shape, or NaN or inf in them (the index named).
+    """
+    torch = sys.modules.get("torch")
+    if torch is not None and isinstance(inputs, torch.Tensor):
+        xp: Any = torch
+        x = inputs if inputs.is_floating_point() else inputs.to(torch.float64)
+        finite = bool(torch.isfinite(x.detach()).all())
+    else:
+        xp = np
+        x = np.asarray(inputs, dtype=np.float64)
+        finite = bool(np.isfinite(x).all())
+    lead, n_inputs = centres.shape[:-2], centres.shape[-1]  # lead: () or (P,)
+    if x.ndim < 1 + len(lead) or x.shape[-1] != n_inputs or tuple(x.shape[: len(lead)]) != lead:
+        expected = "(P, n) or (P, B, n)" if lead else "(n,) or (B, n)"
+        swarm = lead[0] if lead else None
+        raise ValueError(f"inputs must be {expected} with P={swarm}, n={n_inputs}; got shape {tuple(x.shape)}")
+    if not finite:
+        bad = np.argwhere(~np.isfinite(x.detach().cpu().numpy() if xp is not np else x))
+        raise ValueError(
+            f"inputs must be finite: NaN or inf at index {tuple(int(i) for i in bad[0])} ({len(bad)} value(s) in all)"
+        )
+    if input_range is not None:  # FuzzyLite's lock-range: the rules read the clamped value
+        x = xp.clip(x, *input_range)
+    shape = lead + (1,) * (x.ndim - 1 - len(lead))  # lead + one 1 per batch axis
+    m = centres.reshape(shape + centres.shape[-2:])  # lead + (1,)*k + (R, n)
+    s = widths.reshape(shape + widths.shape[-2:])
+    a = consequents.reshape(shape + consequents.shape[-1:])  # lead + (1,)*k + (R,)
+    up, down = (None, None) if above is None or below is None else (above.reshape(m.shape), below.reshape(m.shape))
+    if xp is not np:  # copies: torch refuses to share the read-only parameter arrays
+        m, s, a = (xp.from_numpy(t.copy()).to(dtype=x.dtype, device=x.device) for t in (m, s, a))
+        if up is not None and down is not None:
+            up, down = (xp.from_numpy(t.copy()).to(device=x.device) for t in (up, down))
+    return xp, x, m, s, a, up, down

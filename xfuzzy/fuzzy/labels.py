@@ -29,7 +29,8 @@ from typing import Any, Final
 
 import numpy as np
 
-from xfuzzy.fuzzy.tsk import TSK, shoulder_masks
+from xfuzzy.fuzzy.kernels import shoulder_masks
+from xfuzzy.fuzzy.tsk import TSK
 
 #: Short label -> full name.
 LABEL_NAMES: Final[Mapping[str, str]] = {"VS": "VeryShort", "S": "Short", "M": "Medium", "H": "High"}

@@ -51,7 +51,6 @@ n = 4); for each rule in turn: its n centres, then its n widths, then its conseq
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -59,38 +58,20 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sim2d.config import SENTINEL
-from xfuzzy.fuzzy.kernels import _gradient, _log_firing, _normalised, _standardised_distances, _z_cap
-from xfuzzy.fuzzy.kernels import shoulder_masks as shoulder_masks
-
-# the particle layout lives in xfuzzy.fuzzy.particles; importing it from here keeps working
-from xfuzzy.fuzzy.particles import ParticleBounds as ParticleBounds
-from xfuzzy.fuzzy.particles import parameters_to_particles as parameters_to_particles
-from xfuzzy.fuzzy.particles import particle_length as particle_length
-from xfuzzy.fuzzy.particles import particles_to_parameters as particles_to_parameters
+from xfuzzy.fuzzy.kernels import (
+    _gradient,
+    _log_firing,
+    _normalised,
+    _standardised_distances,
+    _z_cap,
+    broadcast_inputs,
+    shoulder_masks,
+)
+from xfuzzy.fuzzy.names import DEFAULT_OUTPUT_NAME, SENTINEL_UNIVERSE, default_input_names
+from xfuzzy.fuzzy.particles import ParticleBounds, parameters_to_particles, particles_to_parameters
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-
-#: Input names when none are given: lidar sectors S1..Sn (S1 the side-most).
-INPUT_PREFIX = "S"
-#: Name of the single output: the steering (yaw-rate) command, positive turns left.
-DEFAULT_OUTPUT_NAME = "steer"
-#: The universe of an unclamped controller (the paper's form): 0 m up to the out-of-range sentinel.
-SENTINEL_UNIVERSE: tuple[float, float] = (0.0, SENTINEL)
-
-
-def default_input_names(n_inputs: int) -> tuple[str, ...]:
-    """Return the default input names S1..Sn.
-
-    >>> default_input_names(4)
-    ('S1', 'S2', 'S3', 'S4')
-    """
-    return tuple(f"{INPUT_PREFIX}{j + 1}" for j in range(n_inputs))
-
-
-#: The four left lidar sectors the controllers read, S1 (side-most) to S4.
-LEFT_SECTORS: tuple[str, ...] = default_input_names(4)
 
 
 def input_universe(tsk: TSK) -> tuple[float, float]:
@@ -443,43 +424,8 @@ class TSK:
 
     def _prepare(self, inputs: Any) -> tuple[Any, Any, Any, Any, Any, Any, Any]:
         """Check the inputs; return (xp, x, m, s, a, above, below) broadcast to lead + batch."""
-        torch = sys.modules.get("torch")
-        if torch is not None and isinstance(inputs, torch.Tensor):
-            xp: Any = torch
-            x = inputs if inputs.is_floating_point() else inputs.to(torch.float64)
-            finite = bool(torch.isfinite(x.detach()).all())
-        else:
-            xp = np
-            x = np.asarray(inputs, dtype=np.float64)
-            finite = bool(np.isfinite(x).all())
-        lead = self.centres.shape[:-2]  # () or (P,)
-        if x.ndim < 1 + len(lead) or x.shape[-1] != self.n_inputs or tuple(x.shape[: len(lead)]) != lead:
-            expected = "(P, n) or (P, B, n)" if lead else "(n,) or (B, n)"
-            raise ValueError(
-                f"inputs must be {expected} with P={self.swarm_size}, n={self.n_inputs}; got shape {tuple(x.shape)}"
-            )
-        if not finite:
-            bad = np.argwhere(~np.isfinite(x.detach().cpu().numpy() if xp is not np else x))
-            raise ValueError(
-                f"inputs must be finite: NaN or inf at index {tuple(int(i) for i in bad[0])} "
-                f"({len(bad)} value(s) in all)"
-            )
-        if self.input_range is not None:  # FuzzyLite's lock-range: the rules read the clamped value
-            x = xp.clip(x, *self.input_range)
-        k = x.ndim - 1 - len(lead)  # number of batch axes
-        shape = lead + (1,) * k
-        m = self.centres.reshape(shape + self.centres.shape[-2:])  # lead + (1,)*k + (R, n)
-        s = self.widths.reshape(shape + self.widths.shape[-2:])
-        a = self.consequents.reshape(shape + self.consequents.shape[-1:])  # lead + (1,)*k + (R,)
-        above = self._above.reshape(m.shape) if self.shoulders else None
-        below = self._below.reshape(m.shape) if self.shoulders else None
-        if xp is not np:
-            # copies: torch refuses to share the read-only parameter arrays
-            m, s, a = (xp.from_numpy(t.copy()).to(dtype=x.dtype, device=x.device) for t in (m, s, a))
-            if above is not None and below is not None:
-                above = xp.from_numpy(above.copy()).to(device=x.device)
-                below = xp.from_numpy(below.copy()).to(device=x.device)
-        return xp, x, m, s, a, above, below
+        above, below = (self._above, self._below) if self.shoulders else (None, None)
+        return broadcast_inputs(inputs, self.centres, self.widths, self.consequents, above, below, self.input_range)
 
 
 def _readonly(values: ArrayLike, name: str) -> FloatArray:

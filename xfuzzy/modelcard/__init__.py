@@ -38,8 +38,6 @@ from xfuzzy.modelcard.sections import (
     _intended_use,
     _report_section,
     _sources,
-    _training,
-    _training_data,
 )
 from xfuzzy.modelcard.sources import (
     CARD,
@@ -53,6 +51,7 @@ from xfuzzy.modelcard.sources import (
     run_evaluations,
 )
 from xfuzzy.modelcard.text import card_tables, md
+from xfuzzy.modelcard.training import _training, _training_data
 
 __all__ = [
     "CARD",
@@ -73,15 +72,9 @@ __all__ = [
 ]
 
 
-def render_model_card(
-    bundle_folder: str | Path,
-    evaluations: Sequence[dict[str, Any]] = (),
-    *,
-    report: str | Path | None = None,
-) -> str:
-    """The model card of the bundle at ``bundle_folder`` as Markdown (see the module docstring)."""
-    folder = Path(bundle_folder)
-    model = read_model_json(folder)
+def _card_sources(folder: Path, model: Mapping[str, Any]) -> tuple[dict[str, Any], list[Path]]:
+    """What a card reads beside ``model.json``: the FNN's model, training.json and history.json, the CNN's
+    metrics, camera, test figures and data set manifest (``None`` where absent), and the files read."""
     kind = model.get("kind")
     run = _run_root(folder)
     used = [folder / "model.json"]
@@ -108,6 +101,23 @@ def render_model_card(
         camera = (cnn_model.get("input") or {}).get("camera")
         test_only = cmeta.get("test")
         dataset = _find_dataset((cnn or {}).get("dataset") or cmeta.get("dataset"), folder)
+    found = {"fnn": fnn, "training": training, "history": history, "cnn": cnn, "test_only": test_only}
+    return {**found, "dataset": dataset, "camera": camera}, used
+
+
+def render_model_card(
+    bundle_folder: str | Path,
+    evaluations: Sequence[dict[str, Any]] = (),
+    *,
+    report: str | Path | None = None,
+) -> str:
+    """The model card of the bundle at ``bundle_folder`` as Markdown (see the module docstring)."""
+    folder = Path(bundle_folder)
+    model = read_model_json(folder)
+    kind = model.get("kind")
+    found, used = _card_sources(folder, model)
+    fnn, training, history, cnn = found["fnn"], found["training"], found["history"], found["cnn"]
+    test_only, dataset, camera = found["test_only"], found["dataset"], found["camera"]
     label = bundle_label(folder, model)
     evals = list(evaluations)
     lines = [

@@ -67,7 +67,22 @@ def _world(name: Any) -> Any:
 
 
 def _limitations(evals: list[dict[str, Any]], cnn: Any, test_only: Any) -> list[str]:
-    lines = ["## Known limitations (measured)", ""]
+    lines = ["## Known limitations (measured)", "", *_failure_lines(evals)]
+    lines += _rule_and_cnn_lines(evals, cnn, test_only)
+    if not evals:
+        lines.append("- No evaluation recorded yet, so no measured limitation; see Evaluation.")
+    lines.append(
+        "- Only simulated worlds (those under Training data), one robot model and one camera; a world with "
+        "corner types the training worlds lack, or an appearance outside the training ranges, should be "
+        "evaluated before use."
+    )
+    return [*lines, ""]
+
+
+def _failure_lines(evals: list[dict[str, Any]]) -> list[str]:
+    """One line per evaluation (survived every start, or where and why each failed), then where the
+    failures cluster (the nearest wall corner's kind)."""
+    lines: list[str] = []
     counts: dict[str, int] = {}
     worlds: dict[str, Any] = {}
     for e in evals:
@@ -105,6 +120,12 @@ def _limitations(evals: list[dict[str, Any]], cnn: Any, test_only: Any) -> list[
             + ", ".join(f"{k}: {v}" for k, v in sorted(counts.items()))
             + ". An inner corner is one the robot drives into (a wall ahead), an outer one it drives round."
         )
+    return lines
+
+
+def _rule_and_cnn_lines(evals: list[dict[str, Any]], cnn: Any, test_only: Any) -> list[str]:
+    """Overlapping memberships, the CNN's on-policy disagreement with the lidar and its weakest sector."""
+    lines: list[str] = []
     for e in evals:
         i = e.get("interpretability") or {}
         d = (i.get("distinguishability") or {}).get("max")
@@ -127,14 +148,7 @@ def _limitations(evals: list[dict[str, Any]], cnn: Any, test_only: Any) -> list[
     if acc:
         worst = min(SECTORS, key=lambda s: acc.get(s, 1.0))
         lines.append(f"- The CNN's weakest sector on the test split is {worst} (accuracy {acc.get(worst, 1.0):.4f}).")
-    if not evals:
-        lines.append("- No evaluation recorded yet, so no measured limitation; see Evaluation.")
-    lines.append(
-        "- Only simulated worlds (those under Training data), one robot model and one camera; a world with "
-        "corner types the training worlds lack, or an appearance outside the training ranges, should be "
-        "evaluated before use."
-    )
-    return [*lines, ""]
+    return lines
 
 
 def _deviations(model: Mapping[str, Any], training: Any, cnn: Any, camera: Any = None) -> list[str]:

@@ -10,7 +10,9 @@ from pathlib import Path
 from typing import Any, Final
 from urllib.parse import quote
 
-SECTORS: Final = ("S1", "S2", "S3", "S4")
+from xfuzzy.fuzzy.names import LEFT_SECTORS
+
+SECTORS: Final = LEFT_SECTORS
 
 
 _BACKSLASH = re.compile(r"([\\`*_{}\[\]()#|])")

@@ -14,66 +14,26 @@ The presets (their sizes) are in :mod:`xfuzzy.pipeline.presets`, the run folder'
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from reports.tables import evaluation_markdown, generalisation_markdown, on_policy_markdown
+from reports.tables import generalisation_markdown
 from reports.training import training_figures
-from sim2d import SimConfig, World, load_world
-from sim2d.plots import trajectory_figure
-from xfuzzy.bundle import load_bundle, read_model_json, write_json_atomic
-from xfuzzy.control.evaluate import (
-    HELD_OUT_SEED_OFFSET,
-    EvalConfig,
-    EvaluationSummary,
-    evaluate,
-    replay_on_policy,
-    write_evaluation,
-)
+from sim2d import load_world
+from xfuzzy.bundle import load_bundle, write_json_atomic
 from xfuzzy.control.hybrid import HybridController
-from xfuzzy.control.rollout import LidarInput, RolloutConfig
+from xfuzzy.control.rollout import LidarInput
 from xfuzzy.control.selection import SELECTION_RULE, unverified_warning
 from xfuzzy.control.train import OBJECTIVE_NAMES, train_fnn
-from xfuzzy.pipeline.layout import RunLayout
+from xfuzzy.pipeline.context import DemoRun
+from xfuzzy.pipeline.evaluation import evaluate_all, evaluate_generated, simplify_all
 from xfuzzy.pipeline.presets import TRAIN_WORLDS, UNSEEN, Preset
 from xfuzzy.progress import Progress
 
 #: Seed offset of the aggregated data set's collection (other episodes than the scripted set's).
 AGGREGATE_SEED_OFFSET = 7919
-
-
-def _stage(log: Callable[[str], None], timings: dict[str, float], name: str) -> Callable[[], None]:
-    t0 = time.perf_counter()
-    log(f"[{name}] ...")
-
-    def done() -> None:
-        timings[name] = round(time.perf_counter() - t0, 1)
-        log(f"[{name}] done in {timings[name]:.1f} s")
-
-    return done
-
-
-@dataclass
-class _Run:
-    """What the stages of one demo share."""
-
-    out: Path
-    preset: Preset
-    seed: int
-    worlds: tuple[World, ...]
-    progress: Progress[Any]
-    log: Callable[[str], None]
-    timings: dict[str, float] = field(default_factory=dict)
-
-    @property
-    def layout(self) -> RunLayout:
-        return RunLayout(self.out)
-
-    def stage(self, name: str) -> Callable[[], None]:
-        return _stage(self.log, self.timings, name)
 
 
 def run_demo(
@@ -92,7 +52,7 @@ def run_demo(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     names = (world,) if world else preset.training_worlds(seed)
-    run = _Run(out, preset, seed, tuple(load_world(w) for w in names), progress, log)
+    run = DemoRun(out, preset, seed, tuple(load_world(w) for w in names), progress, log)
     write_json_atomic(run.layout.config, {"preset": asdict(preset), "seed": seed, "worlds": list(names)})
     cnns0 = _collect_and_train_cnns(run)
     done = run.stage("train-fnn lidar")
@@ -103,9 +63,9 @@ def run_demo(
     done()
     cnns = _aggregate(run, baseline, cnns0)
     controllers = _train_hybrids(run, baseline, cnns)
-    evaluations, figures, rolls = _evaluate_all(run, controllers, cnns, cnns0)
-    evaluations += _simplify_all(run, controllers, rolls)
-    generated = _evaluate_generated(run, controllers)
+    evaluations, figures, rolls = evaluate_all(run, controllers, cnns, cnns0)
+    evaluations += simplify_all(run, controllers, rolls)
+    generated = evaluate_generated(run, controllers)
     curves, budgets = _generalisation(run, controllers)
     report = _explain(run, _report_world(names), curves, budgets, figures)
     from xfuzzy.modelcard import write_run_cards
@@ -135,7 +95,7 @@ def _report_world(trained: tuple[str, ...]) -> str:
 
 
 def _explain(
-    run: _Run, world: str, curves: dict[str, list[float]], budgets: dict[str, str], figures: list[tuple[str, str]]
+    run: DemoRun, world: str, curves: dict[str, list[float]], budgets: dict[str, str], figures: list[tuple[str, str]]
 ) -> Path:
     """The run's report (``RUN/report/index.html``) in ``world``, with the Fig. 5 curves and the comparison figures."""
     from xfuzzy.explain.run import explain as explain_run
@@ -158,7 +118,7 @@ def _explain(
     return report
 
 
-def _collect_and_train_cnns(run: _Run) -> dict[str, Any]:
+def _collect_and_train_cnns(run: DemoRun) -> dict[str, Any]:
     """The scripted data set (in every training world, a share in random looks) and a CNN of each kind."""
     from xfuzzy.vision.dataset import collect_dataset
     from xfuzzy.vision.driving import CollectSettings
@@ -190,7 +150,7 @@ def _collect_and_train_cnns(run: _Run) -> dict[str, Any]:
     return cnns
 
 
-def _aggregate(run: _Run, baseline: Any, cnns0: dict[str, Any]) -> dict[str, Any]:
+def _aggregate(run: DemoRun, baseline: Any, cnns0: dict[str, Any]) -> dict[str, Any]:
     """Data aggregation: frames along the baseline's own trajectories (DAgger's first round with the
     expert-like lidar controller driving), then each CNN fine-tuned on the scripted + aggregated data."""
     if not run.preset.aggregate_images:
@@ -239,7 +199,7 @@ def _aggregate(run: _Run, baseline: Any, cnns0: dict[str, Any]) -> dict[str, Any
     return cnns
 
 
-def _train_hybrids(run: _Run, baseline: Any, cnns: dict[str, Any]) -> dict[str, tuple[Any, Any]]:
+def _train_hybrids(run: DemoRun, baseline: Any, cnns: dict[str, Any]) -> dict[str, tuple[Any, Any]]:
     """The hybrid FNNs, from scratch with each CNN in the loop (or seeded with the baseline)."""
     p = run.preset
     controllers: dict[str, tuple[Any, Any]] = {"lidar FNN": (baseline, LidarInput())}
@@ -269,134 +229,8 @@ def _train_hybrids(run: _Run, baseline: Any, cnns: dict[str, Any]) -> dict[str, 
     return controllers
 
 
-#: Which training folder holds each controller the demo trains, by its label.
-def _stage_of(label: str) -> str:
-    return "baseline" if label == "lidar FNN" else "hybrid_" + label.removeprefix("hybrid FNN (").rstrip(")")
-
-
-def _eval_config(run: _Run, camera: Any) -> EvalConfig:
-    p = run.preset
-    return EvalConfig(
-        max_steps=p.eval_steps,
-        held_out=p.held_out_starts,
-        held_out_seed=run.seed + HELD_OUT_SEED_OFFSET,
-        rollout=RolloutConfig(sim=SimConfig(camera=camera)),
-    )
-
-
-Rolls = dict[str, dict[str, tuple[World, EvaluationSummary, Any]]]
-
-
-def _evaluate_all(
-    run: _Run, controllers: dict[str, tuple[Any, Any]], cnns: dict[str, Any], cnns0: dict[str, Any]
-) -> tuple[list[EvaluationSummary], list[tuple[str, str]], Rolls]:
-    """Every controller in every training and unseen world, from the file's and held-out starts; the
-    hybrids' CNNs also measured on their own frames, beside the CNN before data aggregation."""
-    from xfuzzy.vision.inference import estimator_for
-
-    p = run.preset
-    done = run.stage("evaluate")
-    offline = {f"hybrid FNN ({k})": offline_accuracy(t.metrics) for k, t in cnns.items()}
-    aggregated = cnns is not cnns0  # _aggregate returns the first CNNs themselves when it does nothing
-    offline_before = {f"hybrid FNN ({k})": offline_accuracy(t.metrics) for k, t in cnns0.items() if aggregated}
-    before = {f"hybrid FNN ({k})": estimator_for(t.model) for k, t in cnns0.items() if aggregated}
-    cameras = {f"hybrid FNN ({k})": t.model.camera for k, t in cnns.items()}
-    seeded = "the lidar FNN" if p.hybrid_from_baseline else None
-    evaluations: list[EvaluationSummary] = []
-    figures: list[tuple[str, str]] = []
-    rolls: Rolls = {label: {} for label in controllers}
-    trained_in = [w.name for w in run.worlds]
-    for wname in (*trained_in, *(u for u in (*TRAIN_WORLDS, *UNSEEN) if u not in trained_in)):
-        w = load_world(wname)
-        first_runs = {}
-        for label, (tsk, source) in controllers.items():
-            summary, roll = evaluate(tsk, w, source, _eval_config(run, cameras.get(label, p.camera)))
-            rolls[label][wname] = (w, summary, roll)
-            summary["label"] = label
-            summary["trained_in"] = trained_in
-            summary["initialised_from"] = seeded if label != "lidar FNN" else None
-            summary["identical_rules_to"] = [o for o, (t, _) in controllers.items() if o != label and t == tsk]
-            if label in offline:
-                summary["offline"] = offline[label]
-            if label in before:
-                summary["offline_before_aggregation"] = offline_before[label]
-                replay = replay_on_policy({"before_aggregation": before[label]}, w, cameras[label], roll)
-                summary["on_policy_replay"] = replay
-            write_evaluation(summary, roll, w, run.layout.eval_run(label, wname), label)
-            evaluations.append(summary)
-            assert roll.poses is not None
-            first_runs[label] = roll.poses[: int(roll.steps[0, 0]) + 1, 0]
-        png = run.layout.comparison_figure(wname)
-        trajectory_figure(w, first_runs, png, title=f"three controllers in '{wname}' (first start pose)")
-        figures.append((str(png), f"lidar baseline vs hybrid controllers in '{wname}' (the paper's Figs. 4 and 6)"))
-    write_json_atomic(run.layout.eval_table, evaluations)
-    run.layout.eval_markdown.write_text(evaluation_markdown(evaluations) + "\n" + on_policy_markdown(evaluations))
-    done()
-    return evaluations, figures, rolls
-
-
-def _evaluate_generated(run: _Run, controllers: dict[str, tuple[Any, Any]]) -> dict[str, Any]:
-    """Each trained controller in the generated evaluation worlds (``xfuzzy.control.generated``), one
-    row per controller, written to ``eval/generated.json``."""
-    from xfuzzy.control.generated import evaluate_generated, evaluation_worlds
-
-    if not run.preset.generated_worlds:
-        return {}
-    done = run.stage("evaluate generated worlds")
-    worlds = evaluation_worlds(run.preset.generated_worlds)
-    rows = {}
-    for label, (tsk, source) in controllers.items():
-        camera = getattr(load_bundle(run.layout.stage(_stage_of(label)).bundle), "camera", run.preset.camera)
-        rows[label] = evaluate_generated(tsk, source, _eval_config(run, camera), worlds)
-        r = rows[label]
-        run.log(
-            f"  {label}: survived {r['survived']}/{r['starts']} starts in {r['worlds']} generated worlds, "
-            f"followed {r['followed']}, block coverage {r['block_coverage']:.2f}"
-        )
-    write_json_atomic(run.layout.eval_generated, rows)
-    done()
-    return rows
-
-
-def _simplify_all(run: _Run, controllers: dict[str, tuple[Any, Any]], rolls: Rolls) -> list[EvaluationSummary]:
-    """Each controller simplified on its evaluation steps in the training worlds (``xfuzzy simplify``),
-    written to its stage's ``simplified/`` and evaluated in every world from the same starts (rows
-    labelled "<label>, simplified" in the evaluation table)."""
-    from xfuzzy.control.simplify import check_simplified, save_simplified
-
-    done = run.stage("simplify")
-    trained_in = [w.name for w in run.worlds]
-    rows: list[EvaluationSummary] = []
-    for label, (tsk, source) in controllers.items():
-        stage = run.layout.stage(_stage_of(label))
-        camera = getattr(load_bundle(stage.bundle), "camera", run.preset.camera)
-        check = check_simplified(tsk, source, rolls[label], trained_in, _eval_config(run, camera))
-        original = load_bundle(stage.bundle)
-        metadata = (read_model_json(stage.bundle / "fnn" if label != "lidar FNN" else stage.bundle)).get("metadata", {})
-        save_simplified(check, original, stage.simplified, metadata, str(stage.bundle.relative_to(run.out)))
-        for wname, (summary, roll) in check.evaluations.items():
-            summary["label"] = f"{label}, simplified"
-            summary["trained_in"] = trained_in
-            w = rolls[label][wname][0]
-            write_evaluation(summary, roll, w, run.layout.eval_run(summary["label"], wname), summary["label"])
-            rows.append(summary)
-        s = check.simplification
-        run.log(
-            f"  {label}: {len(s.kept_rules)} of {tsk.n_rules} rules kept; "
-            + (
-                "drives as well in every world"
-                if check.drives_as_well
-                else "loses starts: the report explains the full one"
-            )
-        )
-    table = json.loads(run.layout.eval_table.read_text())
-    write_json_atomic(run.layout.eval_table, table + rows)
-    done()
-    return rows
-
-
 def _generalisation(
-    run: _Run, controllers: dict[str, tuple[Any, Any]]
+    run: DemoRun, controllers: dict[str, tuple[Any, Any]]
 ) -> tuple[dict[str, list[float]], dict[str, str]]:
     """The paper's Fig. 5: baseline and multi-task hybrid each trained on in an unseen world from its
     own pretrained rules, over several optimiser seeds with the same starts and budget."""
@@ -440,18 +274,4 @@ def warn_unverified(training: dict[str, Any], label: str, log: Callable[[str], N
         log(text)
 
 
-def offline_accuracy(metrics: dict[str, Any]) -> dict[str, list[float | None]]:
-    """A CNN's test-split figures in the shape of the on-policy ones (label accuracy, eq. 9 in-range MAE)."""
-    test = metrics["test"]
-    names = ("S1", "S2", "S3", "S4")
-
-    def num(v: Any) -> float | None:
-        return None if v is None else float(v)
-
-    return {
-        "agreement": [num(test["label_accuracy"][k]) for k in names],
-        "in_range_mae": [num(test["eq9_mae_both_in_range"][k]) for k in names],
-    }
-
-
-__all__ = ["AGGREGATE_SEED_OFFSET", "offline_accuracy", "run_demo", "warn_unverified"]
+__all__ = ["AGGREGATE_SEED_OFFSET", "run_demo", "warn_unverified"]

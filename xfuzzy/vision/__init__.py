@@ -1,6 +1,7 @@
 """Seeing distances: the camera data set, the Table I CNN, its training and its inference.
 
-- :mod:`~xfuzzy.vision.dataset`: the data set folder (:func:`collect_dataset`, :func:`load_dataset`);
+- :mod:`~xfuzzy.vision.dataset`: the data set folder (:func:`collect_dataset`, :func:`load_dataset`; its
+  format in :mod:`~xfuzzy.vision.dataset_format`);
   :mod:`~xfuzzy.vision.driving`: how robots are driven while it is recorded; :mod:`~xfuzzy.vision.aggregate`:
   data sets merged for data aggregation;
 - :mod:`~xfuzzy.vision.models`: :class:`DistanceCNN`; :mod:`~xfuzzy.vision.io`: its bundle kind;

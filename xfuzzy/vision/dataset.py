@@ -46,7 +46,7 @@ import shutil
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -57,6 +57,23 @@ from sim2d.world import World, load_world
 from xfuzzy.bundle import BundleError, load_tensors, save_tensors_atomic, write_json_atomic
 from xfuzzy.fsio import FieldError, camera_from_dict
 from xfuzzy.progress import Progress, notify, shows_bar
+from xfuzzy.vision.dataset_format import (
+    ARRAYS,
+    DATA,
+    EXTRA_ARRAYS,
+    FORMAT,
+    FORMAT_VERSION,
+    MANIFEST,
+    MASKS,
+    PARTS,
+    READABLE_VERSIONS,
+    SAMPLES,
+    SPLITS,
+    assign_splits,
+    content_sha256,
+    sample_grid,
+    summary,
+)
 from xfuzzy.vision.driving import MODES, CollectSettings, Driver, as_worlds, collect_part
 
 __all__ = [
@@ -70,33 +87,6 @@ __all__ = [
     "collect_dataset",
     "load_dataset",
 ]
-
-FORMAT: Final = "xfuzzy-cnn-dataset"
-FORMAT_VERSION: Final = 2
-READABLE_VERSIONS: Final = (1, 2)
-MANIFEST: Final = "manifest.json"
-DATA: Final = "data.safetensors"
-SAMPLES: Final = "samples.png"
-MASKS: Final = "masks.safetensors"  # evidence masks, on request (xfuzzy.explain.groundtruth.write_masks)
-PARTS: Final = "parts"
-SPLITS: Final = ("train", "val", "test")
-SECTORS: Final = ("S1", "S2", "S3", "S4")
-ARRAYS: Final[Mapping[str, tuple[str, str]]] = {
-    "images": ("uint8", "camera frames (N, H, W, 3), RGB"),
-    "distances": ("float32", "S1..S4 (N, 4), m; the sentinel where out of range"),
-    "in_range": ("bool", "S1..S4 (N, 4): a wall within the lidar's max_range"),
-    "poses": ("float64", "robot pose (N, 3): x, y (m), heading (rad)"),
-    "episode": ("int64", "episode id (N,)"),
-    "step": ("int32", "control step within the episode (N,)"),
-    "mode": ("uint8", "driving policy (N,): index into manifest.modes"),
-    "split": ("uint8", "(N,) index into manifest.splits"),
-}
-#: Arrays of format 2 (a format 1 data set reads as: its world's own look, world 0, no driver).
-EXTRA_ARRAYS: Final[Mapping[str, tuple[str, str]]] = {
-    "look": ("float32", "look of each frame (N, 15): sim2d.appearance.LOOK_FIELDS"),
-    "world_index": ("uint8", "(N,) index into manifest.worlds"),
-    "driver": ("int16", "(N,) index into manifest.drivers; -1 a scripted policy"),
-}
 
 PartCallback = Callable[[int, int], None]
 
@@ -146,86 +136,6 @@ def _world_sha256(world: World) -> str:
     return hashlib.sha256(json.dumps(world.to_dict(), sort_keys=True).encode()).hexdigest()
 
 
-def content_sha256(arrays: Mapping[str, np.ndarray]) -> str:
-    h = hashlib.sha256()
-    for key in (*ARRAYS, *(k for k in EXTRA_ARRAYS if k in arrays)):
-        h.update(key.encode())
-        h.update(np.ascontiguousarray(arrays[key]).tobytes())
-    return h.hexdigest()
-
-
-def _assign_splits(episode: np.ndarray, shares: tuple[float, float, float], seed: int) -> np.ndarray:
-    """Split (N,) uint8 of frames by episode: test first, then val, the rest train, in a seeded order."""
-    ids, counts = np.unique(episode, return_counts=True)
-    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,)))
-    order = rng.permutation(len(ids))
-    n = len(episode)
-    label = np.zeros(len(ids), dtype=np.uint8)
-    k = 0
-    for split, share in ((2, shares[2]), (1, shares[1])):
-        goal, got = share * n, 0
-        while share > 0 and got < goal and k < len(ids) - 1:
-            label[order[k]] = split
-            got += counts[order[k]]
-            k += 1
-    for split in (1, 2):
-        if shares[split] > 0 and not (label == split).any():
-            raise ValueError(f"n: too few episodes ({len(ids)}) to fill train, val and test; collect more frames")
-    return label[np.searchsorted(ids, episode)]
-
-
-def _balance(in_range: np.ndarray) -> dict[str, float]:
-    frac = in_range.mean(axis=0) if len(in_range) else np.zeros(4)
-    return {name: round(float(v), 4) for name, v in zip(SECTORS, frac, strict=True)}
-
-
-def summary(arrays: Mapping[str, np.ndarray]) -> dict[str, Any]:
-    split, mode = arrays["split"], arrays["mode"]
-    by_split = {}
-    for i, name in enumerate(SPLITS):
-        m = split == i
-        by_split[name] = {"frames": int(m.sum()), "episodes": len(np.unique(arrays["episode"][m]))}
-    dist = arrays["distances"]
-    inr = arrays["in_range"]
-    stats = {}
-    for j, name in enumerate(SECTORS):
-        d = dist[inr[:, j], j]
-        stats[name] = {
-            "mean": round(float(d.mean()), 4) if len(d) else None,
-            "min": round(float(d.min()), 4) if len(d) else None,
-            "max": round(float(d.max()), 4) if len(d) else None,
-        }
-    return {
-        "counts": {
-            "frames": len(split),
-            "episodes": len(np.unique(arrays["episode"])),
-            "by_split": by_split,
-            "by_mode": {name: int((mode == i).sum()) for i, name in enumerate(MODES)},
-        },
-        "label_balance": {
-            "meaning": "fraction of frames whose sector is in range",
-            "all": _balance(inr),
-            **{name: _balance(inr[split == i]) for i, name in enumerate(SPLITS)},
-            "by_mode": {name: _balance(inr[mode == i]) for i, name in enumerate(MODES)},
-        },
-        "in_range_distances": stats,
-    }
-
-
-def sample_grid(arrays: Mapping[str, np.ndarray], path: Path, seed: int, count: int = 32) -> None:
-    from sim2d.plots import frame_grid  # matplotlib only when a picture is drawn
-
-    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2,)))
-    pick = np.sort(rng.choice(len(arrays["images"]), size=min(count, len(arrays["images"])), replace=False))
-    captions = []
-    for i in pick:
-        vals = ["out" if not arrays["in_range"][i, j] else f"{arrays['distances'][i, j]:.2f}" for j in range(4)]
-        captions.append(f"{MODES[arrays['mode'][i]]}\nS1-4: {' '.join(vals)}")
-    frame_grid(
-        arrays["images"][pick], path, captions, columns=8, title="data set samples (S1..S4, m; out = out of range)"
-    )
-
-
 def _identity(
     worlds: tuple[World, ...], seed: int, s: CollectSettings, camera: CameraConfig, drivers: tuple[Driver, ...]
 ) -> dict[str, Any]:
@@ -242,6 +152,7 @@ def _identity(
     }
 
 
+# long: the signature and the docstring give each of its 12 parameters a line (33 lines); the body is 30
 def collect_dataset(
     world: World | str | Sequence[World | str],
     n: int,
@@ -297,7 +208,7 @@ def collect_dataset(
 
     chunks = _collect_parts(worlds, n, parts_dir, int(seed), s, cam, drivers, resume, progress, on_part)
     arrays = {k: np.concatenate([c[k] for c in chunks])[:n] for k in chunks[0]}
-    arrays["split"] = _assign_splits(arrays["episode"], s.split, int(seed))
+    arrays["split"] = assign_splits(arrays["episode"], s.split, int(seed))
     save_tensors_atomic(out / DATA, arrays)
     sample_grid(arrays, out / SAMPLES, int(seed))
     manifest = _manifest(worlds, identity, s, cam, arrays)
@@ -429,17 +340,8 @@ def load_dataset(folder: Path | str) -> Dataset:
     """
     folder = Path(folder)
     mpath = folder / MANIFEST
-    if not mpath.is_file():
-        raise DatasetError(f"{mpath}: file missing (not a data set folder, or its collection did not finish)")
-    try:
-        manifest = json.loads(mpath.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DatasetError(f"{mpath}: not valid JSON ({exc})") from exc
-    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
-        raise DatasetError(f"{mpath}: field 'format': expected {FORMAT!r}")
-    version = manifest.get("format_version")
-    if version not in READABLE_VERSIONS:
-        raise DatasetError(f"{mpath}: field 'format_version': expected one of {list(READABLE_VERSIONS)}")
+    manifest = _read_manifest(mpath)
+    version = manifest["format_version"]
     try:
         arrays = load_tensors(folder / DATA)
     except BundleError as exc:
@@ -469,16 +371,7 @@ def load_dataset(folder: Path | str) -> Dataset:
     except FieldError as exc:
         raise DatasetError(str(exc)) from None
     if version >= 2:
-        if arrays["look"].shape[1:] != (len(LOOK_FIELDS),):
-            shape = arrays["look"].shape
-            raise DatasetError(f"{folder / DATA}: array 'look': expected (N, {len(LOOK_FIELDS)}), got {shape}")
-        worlds, drivers = manifest.get("worlds"), manifest.get("drivers")
-        if not isinstance(worlds, list) or not worlds:
-            raise DatasetError(f"{mpath}: field 'worlds': expected a non-empty list")
-        if not isinstance(drivers, list):
-            raise DatasetError(f"{mpath}: field 'drivers': expected a list")
-        if n and (int(arrays["world_index"].max()) >= len(worlds) or int(arrays["driver"].max()) >= len(drivers)):
-            raise DatasetError(f"{folder / DATA}: arrays 'world_index'/'driver': index past the manifest's lists")
+        _check_format2(folder, manifest, arrays, n)
         extra = {k: arrays[k] for k in EXTRA_ARRAYS}
     else:
         own = _v1_look(manifest)
@@ -488,6 +381,35 @@ def load_dataset(folder: Path | str) -> Dataset:
             "driver": np.full(n, -1, np.int16),
         }
     return Dataset(**{k: arrays[k] for k in ARRAYS}, **extra, manifest=manifest)
+
+
+def _read_manifest(mpath: Path) -> dict[str, Any]:
+    """A data set's ``manifest.json``, its format and a readable version checked."""
+    if not mpath.is_file():
+        raise DatasetError(f"{mpath}: file missing (not a data set folder, or its collection did not finish)")
+    try:
+        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DatasetError(f"{mpath}: not valid JSON ({exc})") from exc
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        raise DatasetError(f"{mpath}: field 'format': expected {FORMAT!r}")
+    if manifest.get("format_version") not in READABLE_VERSIONS:
+        raise DatasetError(f"{mpath}: field 'format_version': expected one of {list(READABLE_VERSIONS)}")
+    return manifest
+
+
+def _check_format2(folder: Path, manifest: Mapping[str, Any], arrays: Mapping[str, np.ndarray], n: int) -> None:
+    """The arrays and lists format 2 adds: each frame's look, and world and driver indices into the manifest."""
+    if arrays["look"].shape[1:] != (len(LOOK_FIELDS),):
+        shape = arrays["look"].shape
+        raise DatasetError(f"{folder / DATA}: array 'look': expected (N, {len(LOOK_FIELDS)}), got {shape}")
+    worlds, drivers = manifest.get("worlds"), manifest.get("drivers")
+    if not isinstance(worlds, list) or not worlds:
+        raise DatasetError(f"{folder / MANIFEST}: field 'worlds': expected a non-empty list")
+    if not isinstance(drivers, list):
+        raise DatasetError(f"{folder / MANIFEST}: field 'drivers': expected a list")
+    if n and (int(arrays["world_index"].max()) >= len(worlds) or int(arrays["driver"].max()) >= len(drivers)):
+        raise DatasetError(f"{folder / DATA}: arrays 'world_index'/'driver': index past the manifest's lists")
 
 
 def _v1_look(manifest: dict[str, Any]) -> np.ndarray:

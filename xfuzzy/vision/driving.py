@@ -231,6 +231,7 @@ class _Renderer:
         return out
 
 
+# long: one episode loop over the part's random stream, its draws in the order a resume replays
 def collect_part(
     world: World,
     part: int,
@@ -245,15 +246,10 @@ def collect_part(
     shares = np.array([s.follow, s.restart, s.drift, s.controller], dtype=float)
     modes = rng.choice(len(MODES), size=r, p=shares / shares.sum()).astype(np.uint8)
     poses = _start_poses(world, modes, rng, s)
-    targets = rng.uniform(*s.target_range, r)  # (R,) m
-    drift_start = rng.integers(0, max(s.episode_steps // 2, 1), r)  # (R,) step
-    drift_bias = np.where(rng.random(r) < 0.5, rng.uniform(-0.6, -0.15, r), rng.uniform(-0.05, 0.05, r))
-    controlled = modes == MODES.index("controller")
-    noise_scale = np.where(modes == MODES.index("restart"), 1.5, 1.0) * s.steer_noise
-    noise_scale = np.where(controlled, s.controller_noise, noise_scale)
+    targets, drift_start, drift_bias, noise_scale, wander_bias = _policy_draws(rng, s, modes)
     drifting = modes == MODES.index("drift")
     wandering = modes == MODES.index("restart")
-    wander_bias = rng.uniform(-0.8, 0.8, r)  # (R,) rad/s
+    controlled = modes == MODES.index("controller")
     driver = np.where(controlled, np.arange(r) % max(len(drivers), 1), -1).astype(np.int16)
     # looks come from their own stream, so a share of 0 leaves every other draw as it was
     look_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(3, part)))
@@ -300,10 +296,20 @@ def collect_part(
     robot = np.concatenate(frames.pop("robot"))
     out = {k: np.concatenate(v) for k, v in frames.items()}
     order = np.lexsort((out["step"], robot))  # episode-major order
-    out = {k: v[order] for k, v in out.items()}
     robot = robot[order]
-    out["episode"] = (part * r + robot).astype(np.int64)
-    out["mode"] = modes[robot]
-    out["look"] = renderer.arrays[robot].astype(np.float32)
-    out["driver"] = driver[robot]
-    return out
+    per_robot: dict[str, np.ndarray] = {"mode": modes, "look": renderer.arrays.astype(np.float32), "driver": driver}
+    out = {k: v[order] for k, v in out.items()} | {k: v[robot] for k, v in per_robot.items()}
+    return {**out, "episode": (part * r + robot).astype(np.int64)}
+
+
+def _policy_draws(rng: np.random.Generator, s: CollectSettings, modes: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Each robot's policy parameters, drawn in this order from the part's stream: target wall
+    distance (m), drift start (step) and bias (rad/s), steering-noise scale and wander bias (rad/s)."""
+    r = len(modes)
+    targets = rng.uniform(*s.target_range, r)  # (R,) m
+    drift_start = rng.integers(0, max(s.episode_steps // 2, 1), r)  # (R,) step
+    drift_bias = np.where(rng.random(r) < 0.5, rng.uniform(-0.6, -0.15, r), rng.uniform(-0.05, 0.05, r))
+    noise_scale = np.where(modes == MODES.index("restart"), 1.5, 1.0) * s.steer_noise
+    noise_scale = np.where(modes == MODES.index("controller"), s.controller_noise, noise_scale)
+    wander_bias = rng.uniform(-0.8, 0.8, r)  # (R,) rad/s
+    return targets, drift_start, drift_bias, noise_scale, wander_bias

@@ -50,10 +50,11 @@ from xfuzzy.bundle import (
     save_tensors_atomic,
 )
 from xfuzzy.fsio import camera_from_dict
+from xfuzzy.fuzzy.names import LEFT_SECTORS
 from xfuzzy.vision.models import CNNConfig, DistanceCNN
 
 KIND: Final = "cnn"
-SECTOR_NAMES: Final = ("S1", "S2", "S3", "S4")
+SECTOR_NAMES: Final = LEFT_SECTORS
 ARCHITECTURE: Final = (
     "Table I: 4 x Conv2D(filters, 4x4, stride 2, same padding, ReLU) -> Flatten -> Dense(hidden, ReLU) -> "
     "regression Dense(outputs, linear) [+ classifier Dense(outputs, sigmoid) if multitask]"
@@ -67,6 +68,43 @@ _INT_LIMITS: Final = {"image_size": 1024, "channels": 4, "filters": 1024, "hidde
 def _camera_dict(camera: CameraConfig | None) -> dict[str, Any]:
     cam = camera if camera is not None else CameraConfig()
     return {"recorded": camera is not None, **dataclasses.asdict(cam)}
+
+
+def _outputs(cfg: CNNConfig) -> dict[str, Any]:
+    """model.json's ``outputs``: the regression head, the classifier (multi-task only) and how eq. 9 combines them."""
+    s = cfg.sentinel
+    classifier = (
+        {
+            "names": list(SECTOR_NAMES[: cfg.outputs]),
+            "meaning": "probability that the sector's nearest wall is within max_range (sigmoid of the logit)",
+            "unit": "probability",
+            "threshold": 0.5,
+        }
+        if cfg.multitask
+        else None
+    )
+    rule = (
+        f"eq. 9: sentinel {s:g} where the in-range probability < 0.5, else the regression value clipped to "
+        f"[0, max_range]"
+        if cfg.multitask
+        else f"sentinel {s:g} where the regression value > {cfg.regression_threshold:g} (midway from max_range to "
+        f"the sentinel), else the value clipped to [0, max_range]"
+    )
+    return {
+        "regression": {
+            "names": list(SECTOR_NAMES[: cfg.outputs]),
+            "meaning": "left lidar sectors S1 (side-most) .. S4: distance to the nearest wall",
+            "unit": "m",
+        },
+        "classifier": classifier,
+        "combined": {
+            "rule": rule,
+            "sentinel": s,
+            "max_range": cfg.max_range,
+            "regression_threshold": None if cfg.multitask else cfg.regression_threshold,
+            "unit": "m",
+        },
+    }
 
 
 def _write_cnn(
@@ -93,24 +131,6 @@ def _write_cnn(
             raise ValueError(f"attachments: {name!r} must be a plain file name other than {MODEL_JSON}/{WEIGHTS}")
         (folder / name).write_bytes(data)
         files[Path(name).stem] = name
-    s = cfg.sentinel
-    classifier = (
-        {
-            "names": list(SECTOR_NAMES[: cfg.outputs]),
-            "meaning": "probability that the sector's nearest wall is within max_range (sigmoid of the logit)",
-            "unit": "probability",
-            "threshold": 0.5,
-        }
-        if cfg.multitask
-        else None
-    )
-    rule = (
-        f"eq. 9: sentinel {s:g} where the in-range probability < 0.5, else the regression value clipped to "
-        f"[0, max_range]"
-        if cfg.multitask
-        else f"sentinel {s:g} where the regression value > {cfg.regression_threshold:g} (midway from max_range to "
-        f"the sentinel), else the value clipped to [0, max_range]"
-    )
     return {
         "created_by": f"xfuzzy {xfuzzy.__version__}",
         "config": {**dataclasses.asdict(cfg), "kind": cfg.kind},
@@ -124,21 +144,7 @@ def _write_cnn(
         },
         # the arithmetic of the forward pass every command uses (xfuzzy.vision.inference.estimator_for)
         "inference": {"precision": net.inference},
-        "outputs": {
-            "regression": {
-                "names": list(SECTOR_NAMES[: cfg.outputs]),
-                "meaning": "left lidar sectors S1 (side-most) .. S4: distance to the nearest wall",
-                "unit": "m",
-            },
-            "classifier": classifier,
-            "combined": {
-                "rule": rule,
-                "sentinel": s,
-                "max_range": cfg.max_range,
-                "regression_threshold": None if cfg.multitask else cfg.regression_threshold,
-                "unit": "m",
-            },
-        },
+        "outputs": _outputs(cfg),
         "weights": {
             "file": WEIGHTS,
             "tensors": {k: {"dtype": "float32", "shape": list(v.shape)} for k, v in tensors.items()},

@@ -10,9 +10,62 @@ from typing import Any
 import numpy as np
 import torch
 
-from xfuzzy.vision.dataset import SECTORS, Dataset
+from xfuzzy.vision.dataset import Dataset
+from xfuzzy.vision.dataset_format import SECTORS
 from xfuzzy.vision.losses import batch_images, eq8_loss
 from xfuzzy.vision.models import DistanceCNN, combine_eq9
+
+
+def _forward(
+    net: DistanceCNN,
+    data: Dataset,
+    indices: np.ndarray,
+    alpha: float,
+    masked: bool,
+    batch_size: int,
+    channels_last: bool,
+) -> tuple[torch.Tensor, torch.Tensor | None, np.ndarray]:
+    """Both heads' outputs on the frames, in batches, and eq. 8's summed terms ``totals[1:]`` (regression
+    weighted by each batch's in-range count where masked, else by its frames; classification by frames)."""
+    regs, logs = [], []
+    totals = np.zeros(3)
+    net.eval()
+    with torch.inference_mode():
+        for s in range(0, len(indices), batch_size):
+            idx = indices[s : s + batch_size]
+            reg, logits = net(batch_images(data.images[idx], channels_last))
+            d = torch.from_numpy(data.distances[idx])
+            r = torch.from_numpy(data.in_range[idx])
+            parts = eq8_loss(reg, logits, d, r, alpha=alpha, masked=masked)
+            totals[1] += parts.regression.item() * (float(r.sum()) if masked else len(idx))
+            totals[2] += parts.classification.item() * len(idx)
+            regs.append(reg)
+            logs.append(logits if logits is not None else torch.zeros(0))
+    return torch.cat(regs), (torch.cat(logs) if net.cfg.multitask else None), totals
+
+
+def _per_sector(
+    truth: np.ndarray, pred_in: np.ndarray, reg: np.ndarray, eq9: np.ndarray, dist: np.ndarray
+) -> dict[str, dict[str, Any]]:
+    """Each sector's scores by name: regression MAE in range, label accuracy, eq. 9's MAE where both are in
+    range, and the counts (in range, false in-range, false out-of-range calls)."""
+    out: dict[str, dict[str, Any]] = {
+        k: {}
+        for k in (
+            "mae_in_range", "label_accuracy", "eq9_mae_both_in_range", "in_range_frames", "false_in_range",
+            "false_out_of_range",
+        )
+    }  # fmt: skip
+    for j, name in enumerate(SECTORS):
+        t, p = truth[:, j], pred_in[:, j]
+        out["mae_in_range"][name] = float(np.abs(reg[t, j] - dist[t, j]).mean()) if t.any() else None
+        out["label_accuracy"][name] = float((t == p).mean()) if len(t) else None
+        both = t & p
+        out["eq9_mae_both_in_range"][name] = float(np.abs(eq9[both, j] - dist[both, j]).mean()) if both.any() else None
+        out["in_range_frames"][name] = int(t.sum())
+        out["false_in_range"][name] = int((~t & p).sum())
+        out["false_out_of_range"][name] = int((t & ~p).sum())
+    return out
 
 
 def evaluate(
@@ -34,26 +87,7 @@ def evaluate(
     sector (eq. 9's output where both truth and prediction are in range); counts.
     """
     cfg = net.cfg
-    regs, logs = [], []
-    totals = np.zeros(3)
-    net.eval()
-    with torch.inference_mode():
-        for s in range(0, len(indices), batch_size):
-            idx = indices[s : s + batch_size]
-            reg, logits = net(batch_images(data.images[idx], channels_last))
-            d = torch.from_numpy(data.distances[idx])
-            r = torch.from_numpy(data.in_range[idx])
-            parts = eq8_loss(reg, logits, d, r, alpha=alpha, masked=masked)
-            if masked:  # re-weight the masked mean by this batch's in-range count
-                w = float(r.sum())
-                totals[1] += parts.regression.item() * w
-            else:
-                totals[1] += parts.regression.item() * len(idx)
-            totals[2] += parts.classification.item() * len(idx)
-            regs.append(reg)
-            logs.append(logits if logits is not None else torch.zeros(0))
-    reg = torch.cat(regs)  # (K, 4)
-    logits = torch.cat(logs) if cfg.multitask else None
+    reg, logits, totals = _forward(net, data, indices, alpha, masked, batch_size, channels_last)
     truth = data.in_range[indices]  # (K, 4)
     dist = data.distances[indices]
     n = len(indices)
@@ -67,22 +101,8 @@ def evaluate(
         "loss": reg_loss + alpha * cls_loss,
         "regression_loss": reg_loss,
         "classification_loss": cls_loss,
-        "mae_in_range": {},
-        "label_accuracy": {},
-        "eq9_mae_both_in_range": {},
-        "in_range_frames": {},
-        "false_in_range": {},
-        "false_out_of_range": {},
+        **_per_sector(truth, pred_in, reg_np, eq9, dist),
     }
-    for j, name in enumerate(SECTORS):
-        t, p = truth[:, j], pred_in[:, j]
-        out["mae_in_range"][name] = float(np.abs(reg_np[t, j] - dist[t, j]).mean()) if t.any() else None
-        out["label_accuracy"][name] = float((t == p).mean()) if n else None
-        both = t & p
-        out["eq9_mae_both_in_range"][name] = float(np.abs(eq9[both, j] - dist[both, j]).mean()) if both.any() else None
-        out["in_range_frames"][name] = int(t.sum())
-        out["false_in_range"][name] = int((~t & p).sum())
-        out["false_out_of_range"][name] = int((t & ~p).sum())
     acc = [v for v in out["label_accuracy"].values() if v is not None]
     mae = [v for v in out["mae_in_range"].values() if v is not None]
     out["label_accuracy_mean"] = float(np.mean(acc)) if acc else None

@@ -136,6 +136,7 @@ def _epoch_generator(seed: int, epoch: int, stream: int = 3) -> torch.Generator:
 # ----------------------------------------------------------------------------------------------
 
 
+# long: the signature and the docstring give each of its 19 parameters a line (50 lines); the body is 38
 def train_cnn(
     dataset_dir: Path | str,
     kind: str = "multitask",

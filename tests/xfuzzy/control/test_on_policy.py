@@ -11,7 +11,7 @@ from sim2d.config import LidarConfig
 from sim2d.sensors import read_lidar
 from sim2d.starts import wall_poses
 from sim2d.world import load_world
-from xfuzzy.control.evaluate import EDGE_BAND_DEG, FAR_WALL_BAND, edge_calls, on_policy_accuracy
+from xfuzzy.control.on_policy import EDGE_BAND_DEG, FAR_WALL_BAND, edge_calls, on_policy_accuracy
 
 SENTINEL = 10.0
 READINGS = st.one_of(st.just(SENTINEL), st.floats(0.0, 2.999, allow_nan=False))
@@ -212,7 +212,7 @@ def test_replay_renders_each_estimators_own_camera_at_the_recorded_poses():
 
     from sim2d.camera import Camera
     from sim2d.config import CameraConfig
-    from xfuzzy.control.evaluate import replay_on_policy
+    from xfuzzy.control.on_policy import replay_on_policy
 
     world = load_world("train")
     res = _recorded_run(world, 24)

@@ -10,7 +10,8 @@ import torch
 
 from sim2d import BatchSim, CameraConfig, SimConfig, load_world, start_poses
 from sim2d.follower import scripted_steer
-from xfuzzy.explain.faithfulness import deletion_curves, evaluate_faithfulness, infidelity_scores
+from xfuzzy.explain.captum_metrics import infidelity_scores
+from xfuzzy.explain.faithfulness import deletion_curves, evaluate_faithfulness
 from xfuzzy.explain.saliency import CNNOcclusion, CNNSmoothGrad, as_image_batch, sky_rows_from_camera
 from xfuzzy.vision.models import CNNConfig, DistanceCNN
 

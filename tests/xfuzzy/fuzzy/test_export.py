@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from xfuzzy.fuzzy import ParticleBounds
-from xfuzzy.fuzzy.export import from_fll, gaussian_sigma, to_fis, to_fll
+from xfuzzy.fuzzy.export import gaussian_sigma, to_fis, to_fll
+from xfuzzy.fuzzy.fll_read import from_fll
 from xfuzzy.fuzzy.tsk import TSK
 
 WIDE = ParticleBounds(centres=(-1.0, 8.0), widths=(0.1, 2.0), consequents=(-3.0, 3.0))

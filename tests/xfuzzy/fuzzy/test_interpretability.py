@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from xfuzzy.fuzzy.export import from_fll, to_fll
+from xfuzzy.fuzzy.export import to_fll
+from xfuzzy.fuzzy.fll_read import from_fll
 from xfuzzy.fuzzy.interpretability import (
     EpisodeMeasures,
     chattering,

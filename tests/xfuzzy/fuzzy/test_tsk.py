@@ -11,7 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from xfuzzy.fuzzy import ParticleBounds, particle_length
-from xfuzzy.fuzzy.tsk import TSK, parameters_to_particles, particles_to_parameters, shoulder_masks
+from xfuzzy.fuzzy.kernels import shoulder_masks
+from xfuzzy.fuzzy.particles import parameters_to_particles, particles_to_parameters
+from xfuzzy.fuzzy.tsk import TSK
 
 
 def two_rule_example(shoulders: bool = False) -> TSK:

@@ -13,7 +13,8 @@ from sim2d.appearance import AppearanceRanges, Look
 from sim2d.camera import Camera
 from sim2d.config import CameraConfig
 from xfuzzy.vision import CollectSettings
-from xfuzzy.vision.dataset import ARRAYS, DatasetError, collect_dataset, load_dataset
+from xfuzzy.vision.dataset import DatasetError, collect_dataset, load_dataset
+from xfuzzy.vision.dataset_format import ARRAYS
 
 SMALL = CollectSettings(robots=8, episode_steps=60, record_every=3)
 CAMERA = CameraConfig(width=32, height=32)
