@@ -1,7 +1,8 @@
 """The house rules that keep the packages readable: short files, short functions, layers pointing one way.
 
-- No package file over 500 lines and no function over 80 lines (docstring and decorators included)
-  in xfuzzy/, sim2d/ and reports/.
+- No package file over 450 lines and no function over 60 lines (docstring and decorators included)
+  in xfuzzy/, sim2d/ and reports/, unless a reason is written next to it: a ``# long: <why>`` comment
+  on the line above the function (above its decorators), or in the file's first lines for a file.
 - reports/ presents plain data and imports nothing from xfuzzy; sim2d imports neither.
 - Only the command line (the package xfuzzy/cli/) imports the command line.
 - xfuzzy/ holds at most four modules of its own; the rest lives in subpackages.
@@ -9,10 +10,8 @@
   ``xfuzzy.lazy_exports``), imports nothing heavy until a name is used, and each of its names has one
   route: the package, or the module that defines it (``from xfuzzy.optim import PSOConfig``).
 
-The allow-lists hold today's offenders, all in files other engineers are changing right now (the
-CLI, the pipeline, the vision package, the saliency explainer, the learning code) or not yet split.
-A new offender fails; take an entry out once its file or function is back under the limit
-(``stale_entries()`` lists them: a test would fail on the other engineers' work in progress).
+A reason says why the length is the design (a signature and docstring that give each of many
+parameters a line, one table of cases read top to bottom), not that nobody split it yet.
 """
 
 from __future__ import annotations
@@ -24,23 +23,11 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("xfuzzy", "sim2d", "reports")
-MAX_FILE_LINES = 500
-MAX_FUNCTION_LINES = 80
-
-#: Files over 500 lines on 2026-12-15 (path -> lines then), to be split by the engineers editing them.
-FILE_ALLOW: dict[str, int] = {
-    # its docstrings name every parameter on a line of its own (mkdocs' warn_unknown_params); the code is
-    # 400 lines: split the infidelity and sensitivity scores off when it grows
-    "xfuzzy/explain/faithfulness.py": 510,
-}
-
-#: Functions over 80 lines on 2026-12-15 ("path:qualified name" -> lines then).
-FUNCTION_ALLOW: dict[str, int] = {
-    # the signature and the docstring give each of its 21 parameters a line of its own (50 lines); the body is 38
-    "xfuzzy/vision/train.py:train_cnn": 88,
-    # the signature and the docstring give each of its parameters a line of its own (34 lines); the body is 48
-    "xfuzzy/explain/faithfulness.py:evaluate_faithfulness": 82,
-}
+MAX_FILE_LINES = 450
+MAX_FUNCTION_LINES = 60
+#: The marker of a written reason, and the fewest words a reason takes.
+REASON = "# long:"
+REASON_WORDS = 6
 
 
 def _sources() -> list[Path]:
@@ -51,47 +38,70 @@ def _rel(path: Path) -> str:
     return path.relative_to(ROOT).as_posix()
 
 
-def function_lengths(path: Path) -> dict[str, int]:
-    """Lines of every function and method of a file (decorators and docstring included), by qualified name."""
-    out: dict[str, int] = {}
+def _reason(line: str) -> bool:
+    text = line.strip()
+    return text.startswith(REASON) and len(text[len(REASON) :].split()) >= REASON_WORDS
+
+
+def function_lengths(path: Path) -> dict[str, tuple[int, bool]]:
+    """Lines of every function and method of a file (decorators and docstring included), by qualified
+    name, and whether a reason for its length is written on the line above it."""
+    lines = path.read_text(encoding="utf-8").splitlines()
+    out: dict[str, tuple[int, bool]] = {}
 
     def visit(node: ast.AST, prefix: str) -> None:
         for child in ast.iter_child_nodes(node):
             if isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef):
                 start = min([child.lineno, *(d.lineno for d in child.decorator_list)])
-                out[prefix + child.name] = (child.end_lineno or child.lineno) - start + 1
+                reasoned = start >= 2 and _reason(lines[start - 2])
+                out[prefix + child.name] = ((child.end_lineno or child.lineno) - start + 1, reasoned)
                 visit(child, f"{prefix}{child.name}.")
             elif isinstance(child, ast.ClassDef):
                 visit(child, f"{prefix}{child.name}.")
 
-    visit(ast.parse(path.read_text(encoding="utf-8")), "")
+    visit(ast.parse("\n".join(lines)), "")
     return out
 
 
 def long_files() -> dict[str, int]:
-    lengths = {_rel(p): len(p.read_text(encoding="utf-8").splitlines()) for p in _sources()}
-    return {name: n for name, n in lengths.items() if n > MAX_FILE_LINES}
+    """Files over the limit without a reason in their first 40 lines."""
+    out = {}
+    for p in _sources():
+        lines = p.read_text(encoding="utf-8").splitlines()
+        if len(lines) > MAX_FILE_LINES and not any(_reason(line) for line in lines[:40]):
+            out[_rel(p)] = len(lines)
+    return out
 
 
 def long_functions() -> dict[str, int]:
+    """Functions over the limit without a reason above them."""
     return {
-        f"{_rel(p)}:{name}": n for p in _sources() for name, n in function_lengths(p).items() if n > MAX_FUNCTION_LINES
+        f"{_rel(p)}:{name}": n
+        for p in _sources()
+        for name, (n, reasoned) in function_lengths(p).items()
+        if n > MAX_FUNCTION_LINES and not reasoned
     }
 
 
-def test_no_new_long_file():
-    new = {k: v for k, v in long_files().items() if k not in FILE_ALLOW}
-    assert not new, f"files over {MAX_FILE_LINES} lines (split them by concept): {new}"
+def test_no_long_file_without_a_reason():
+    found = long_files()
+    assert not found, f"files over {MAX_FILE_LINES} lines (split them by concept, or write why: {REASON} ...): {found}"
 
 
-def test_no_new_long_function():
-    new = {k: v for k, v in long_functions().items() if k not in FUNCTION_ALLOW}
-    assert not new, f"functions over {MAX_FUNCTION_LINES} lines: {new}"
+def test_no_long_function_without_a_reason():
+    found = long_functions()
+    assert not found, f"functions over {MAX_FUNCTION_LINES} lines (split them, or write why: {REASON} ...): {found}"
 
 
-def stale_entries() -> list[str]:
-    """Allow-list entries that are no longer over the limit (to be taken out)."""
-    return sorted((set(FILE_ALLOW) - set(long_files())) | (set(FUNCTION_ALLOW) - set(long_functions())))
+def test_a_reason_is_read_only_where_it_is_written(tmp_path):
+    """The marker counts on the line right above a function, with a reason of some words, and nowhere else."""
+    body = "".join(f"    x{i} = {i}\n" for i in range(70))
+    src = f"# long: the table of cases reads top to bottom\ndef a():\n{body}\n# long: short\ndef b():\n{body}"
+    src += f"\n# long: a reason two lines up is not next to it\n\ndef c():\n{body}"
+    (tmp_path / "m.py").write_text(src)
+    found = function_lengths(tmp_path / "m.py")
+    assert {k: v[1] for k, v in found.items()} == {"a": True, "b": False, "c": False}
+    assert all(n == 71 for n, _ in found.values())
 
 
 def _imported_modules(path: Path) -> set[str]:
