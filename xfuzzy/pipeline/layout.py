@@ -32,8 +32,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final, overload
 
-#: The CNN variants of a run, multi-task first.
-CNN_KINDS: Final = ("multitask", "regression")
+from xfuzzy.vision.config import KINDS
+
+#: The CNN variants of a run, multi-task first (the CNN's own kinds, :data:`xfuzzy.vision.config.KINDS`).
+CNN_KINDS: Final = KINDS
 #: The controller stages of a run with their labels, in training order.
 CONTROLLER_STAGES: Final = (
     ("baseline", "lidar FNN"),

@@ -24,14 +24,15 @@ from sim2d.config import CameraError
 from xfuzzy.control.rollout import RolloutConfig
 from xfuzzy.control.train import FNNTrainConfig
 from xfuzzy.optim import PSOConfig
+from xfuzzy.vision.config import KINDS as CNN_KINDS
 from xfuzzy.vision.config import PRECISIONS, check_cnn_camera
 
 #: The unseen worlds: no CNN and no evaluated controller was trained in them (Fig. 5 trains copies on in unseen_hex).
 UNSEEN = ("unseen_l", "unseen_hex", "unseen_hex_green")
 #: The default training worlds: the paper's (convex corners only) and one with concave corners.
 TRAIN_WORLDS = ("train", "train_cross")
-#: The CNN kinds the demo trains, each giving one hybrid controller.
-KINDS = ("multitask", "regression")
+#: The CNN kinds the demo can train, each giving one hybrid controller (the CNN's own kinds).
+KINDS = CNN_KINDS
 #: A ``train_worlds`` entry that stands for N generated worlds of the run's seed
 #: (:func:`xfuzzy.control.generated.training_world_names`): ``"generated:4"``.
 GENERATED_TOKEN = re.compile(r"generated:(\d{1,3})")
