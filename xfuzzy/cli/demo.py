@@ -65,7 +65,7 @@ def add_demo(sub: Any) -> None:
         "--cnn-precision",
         choices=PRECISIONS,
         help="the CNNs' training arithmetic: auto (bf16 autocast where the CPU has native bf16, else fp32), "
-        "fp32 or bf16 (default: the preset's, auto)",
+        "fp32 or bf16; the hybrids' CNNs then run in it too (default: the preset's, fp32)",
     )
     p.add_argument(
         "--images",

@@ -127,7 +127,11 @@ class Preset:
     # the camera of every data set, and so of the CNNs and hybrids (checked by sim2d.CameraConfig itself
     # and by xfuzzy.vision.config.check_cnn_camera: square, a multiple of 16, S1..S4 in view)
     camera: CameraConfig = field(default_factory=CameraConfig)
-    cnn_precision: str = "auto"  # the CNNs' training arithmetic: bf16 autocast where the CPU has it (CNNTrainConfig)
+    # the CNNs' training arithmetic, and so their bundles' inference (CNNTrainConfig.precision): fp32 on every
+    # machine. "auto" (bf16 autocast where the CPU has it) trains 1.8x faster per step there, but on the
+    # default's seed 0 its hybrid collided in every unseen start (0/30) where the fp32 one survived all 30
+    # (docs/method.md, "CNN training runs in fp32"); --cnn-precision auto or bf16 asks for it
+    cnn_precision: str = "fp32"
     kinds: tuple[str, ...] = KINDS  # the CNN kinds trained, each giving a hybrid (the default: multi-task alone)
     generated_worlds: int = 20  # generated evaluation worlds (xfuzzy.control.generated), 0: none
 
