@@ -292,7 +292,7 @@ def test_demo_flags_resize_the_data_sets(monkeypatch, tmp_path, capsys) -> None:
 
     monkeypatch.setattr(pipeline, "run_demo", fake)
     argv = ["--images", "36000", "--aggregate-images", "0", "--camera-fov", "100", "--camera-yaw", "44"]
-    argv += ["--cnn-precision", "fp32", "--hybrid-init", "scratch"]
+    argv += ["--cnn-precision", "auto", "--hybrid-init", "scratch"]
     assert main(["demo", *argv, "--out", str(tmp_path / "a")]) == 0
     (preset,) = seen
     changed = {k for k, v in asdict(preset).items() if asdict(PRESETS["default"])[k] != v}
@@ -304,7 +304,8 @@ def test_demo_flags_resize_the_data_sets(monkeypatch, tmp_path, capsys) -> None:
         "hybrid_from_baseline",
     }
     assert PRESETS["default"].hybrid_from_baseline and not preset.hybrid_from_baseline
-    assert (preset.images, preset.aggregate_images, preset.cnn_precision) == (36000, 0, "fp32")
+    assert (preset.images, preset.aggregate_images, preset.cnn_precision) == (36000, 0, "auto")
+    assert PRESETS["default"].cnn_precision == "fp32"  # the demo's own arithmetic on every machine
     assert preset.camera.view_deg == (-6.0, 94.0)
     assert preset.camera == replace(PRESETS["default"].camera, fov_deg=100.0, yaw_deg=44.0)
     for flag, value, said in [
