@@ -77,7 +77,8 @@ BATCH = 24
 
 def inputs_at(loaded: Driven, world: World, poses: np.ndarray) -> np.ndarray:
     """The controller's inputs (N, n) at ``poses`` (N, 3) in ``world``: the lidar's S1..S4, or the CNN's
-    eq. 9 reading of the frames the camera renders there (the rollout's source, to the bit).
+    eq. 9 reading of the frames the camera renders there, one frame a pass (a one-robot rollout's
+    source, to the bit).
 
     Args:
         loaded: the controller.
@@ -92,7 +93,10 @@ def inputs_at(loaded: Driven, world: World, poses: np.ndarray) -> np.ndarray:
     if loaded.estimator is None:
         return np.asarray(Sensors(world.segments, sim.lidar, sim.aux).lidar(p).left, dtype=np.float64)
     frames = Camera(world, sim.camera).render(p)
-    return np.asarray(loaded.estimator(frames), dtype=np.float64)
+    # one frame a pass, as a one-robot rollout reads it: a CNN's fp32 kernels round differently with the
+    # batch's size, and the smallest change that flips a decision leaves the steering within 1e-6 of zero
+    read = [np.asarray(loaded.estimator(frames[i : i + 1]), dtype=np.float64) for i in range(len(frames))]
+    return np.concatenate(read) if read else np.empty((0, 4))
 
 
 def _drivable(loaded: Driven, world: World, poses: np.ndarray) -> np.ndarray:
