@@ -23,6 +23,7 @@ def page(browser):
     # bypass_csp: playwright's wait_for_function evaluates strings, which the page's policy forbids (so the
     # escaping test below holds without the policy's help, too)
     page = browser.new_page(viewport={"width": 1400, "height": 1000}, bypass_csp=True)
+    page.set_default_timeout(120_000)  # a hybrid's frame on a loaded 2-core machine: no result waits on time
     errors: list[str] = []
     page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     page.on("pageerror", lambda e: errors.append(str(e)))

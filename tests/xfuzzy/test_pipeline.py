@@ -134,8 +134,8 @@ def test_the_quick_controllers_rules_each_own_decisions(demo):
     from xfuzzy.pipeline import seeds_summary
 
     rules = seeds_summary([out])["rules"]
-    # the lidar baseline's (16 x 16 generations); the quick hybrid (8 particles x 3 generations, its CNN in
-    # the arithmetic the CPU has) decides with one rule on some machines: the default's figures are the seeds table's
+    # the lidar baseline's (16 x 16 generations); the quick hybrid (8 particles x 3 generations) decided with one
+    # rule on some machines (its CNN's fp32 kernels differ between CPUs): the default's figures are the seeds table's
     label = "lidar FNN"
     assert rules[label]["rules_owning"]["min"] >= 2, (label, rules[label])
     assert rules[label]["strongest_fires_0.5"]["min"] >= 0.05, (label, rules[label])
@@ -160,7 +160,7 @@ def test_xfuzzy_evaluate_in_a_fresh_process_drives_the_demos_hybrid_bit_for_bit(
     for a, b in zip(mine, demos, strict=True):
         assert a["inputs"] == b["inputs"] and a["steer"] == b["steer"] and a["poses"] == b["poses"]
     cnn_model = json.loads((out / "hybrid_multitask" / "bundle" / "cnn" / "model.json").read_text())
-    assert cnn_model["inference"]["precision"] in ("fp32", "bf16")
+    assert cnn_model["inference"]["precision"] == quick.cnn_precision == "fp32"  # the demo's on every machine
 
 
 def test_the_readmes_python_example_runs_on_the_demos_hybrid(demo, tmp_path):

@@ -36,7 +36,7 @@ def add_demo(sub: Any) -> None:
     p.add_argument(
         "--preset",
         default="default",
-        help="quick (about 2 min), default (about 20 min on 2 cores), full (the hybrid's budget equal to the "
+        help="quick (about 2 min), default (about 10 min on 2 cores), full (the hybrid's budget equal to the "
         "baseline's, longer) or paper",
     )
     p.add_argument("--quick", dest="preset", action="store_const", const="quick", help="same as --preset quick")
