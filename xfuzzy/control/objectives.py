@@ -158,6 +158,30 @@ class InterpretabilityPressure:
             return np.ones_like(own)
         return np.asarray(np.minimum(1.0, (own + 1.0) / (self.owning_target + 1.0)))
 
+    def missed(
+        self,
+        coverage: np.ndarray,
+        swing_rate: np.ndarray,
+        mean_abs_change: np.ndarray,
+        following: np.ndarray,
+    ) -> dict[str, int]:
+        """How many episodes miss each target :meth:`factor` scales by (its factor below 1), by name;
+        targets every episode meets are left out. Empty when disabled.
+
+        >>> p = InterpretabilityPressure()
+        >>> p.missed(np.array([0.9, 0.3]), np.array([0.0, 0.1]), np.array([0.1, 0.1]), np.array([0.95, 0.5]))
+        {'coverage': 1, 'swings': 1, 'following': 1}
+        """
+        if not self.enabled:
+            return {}
+        misses = {
+            "coverage": np.asarray(coverage) < self.coverage_target,
+            "swings": np.asarray(swing_rate) > self.swing_target,
+            "change": np.asarray(mean_abs_change) > self.change_target,
+            "following": np.asarray(following) < self.following_target,
+        }
+        return {name: int(m.sum()) for name, m in misses.items() if m.any()}
+
     def factor(
         self,
         coverage: np.ndarray,

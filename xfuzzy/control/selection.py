@@ -54,6 +54,26 @@ def verification_starts(world: World, config: FNNTrainConfig) -> np.ndarray:
     return starts
 
 
+def _verification_rollouts(
+    swarm: TSK, world: World | Sequence[World], source: InputSource, config: FNNTrainConfig
+) -> Any:
+    """The candidates driven from every verification start of every world (never an evaluation's
+    held-out starts), merged into one result."""
+    r = config.rollout
+    results = []
+    for w in as_worlds(world):
+        all_starts = verification_starts(w, config)
+        verify = RolloutConfig(
+            max_steps=config.verify_steps,
+            n_starts=len(all_starts),
+            objectives=r.objectives,
+            sim=r.sim,
+            pressure=r.pressure,
+        )
+        results.append(rollout(swarm, w, source, verify, starts=all_starts))
+    return merge_results(results)
+
+
 def select_controller(
     positions: np.ndarray,
     objectives: np.ndarray,
@@ -65,21 +85,14 @@ def select_controller(
     order = rank_archive(objectives)[: config.verify_candidates]
     r = config.rollout
     swarm = TSK.from_particles(positions[order], shoulders=config.shoulders, input_range=config.input_range)
-    results = []
-    for w in as_worlds(world):
-        # never the held-out starts of an evaluation
-        all_starts = verification_starts(w, config)
-        verify = RolloutConfig(
-            max_steps=config.verify_steps,
-            n_starts=len(all_starts),
-            objectives=r.objectives,
-            sim=r.sim,
-            pressure=r.pressure,
-        )
-        results.append(rollout(swarm, w, source, verify, starts=all_starts))
-    res = merge_results(results)
-    r_cfg = config.rollout
+    res = _verification_rollouts(swarm, world, source, config)
+    r_cfg = r
     own = r_cfg.pressure.ownership_factor(res.owning(r_cfg.pressure.owning_share))
+    missed = [
+        r_cfg.pressure.missed(res.coverage[r], res.swing_rate[r], res.mean_abs_change[r], res.following[r])
+        | ({"owning": 1} if own[r] < 1.0 else {})
+        for r in range(len(order))
+    ]
     checks = [
         {
             "archive_index": int(i),
@@ -91,6 +104,8 @@ def select_controller(
             "scaled_survival": (res.steps[r] / config.verify_steps * res.pressure[r] * own[r]).tolist(),
             "swing_rate": res.swing_rate[r].tolist(),
             "mean_abs_change": res.mean_abs_change[r].tolist(),
+            "following": res.following[r].tolist(),
+            "missed": missed[r],  # the targets its episodes missed, by name, with the number of episodes
             "owning_rules": int(res.owning(r_cfg.pressure.owning_share)[r]),
             "normalised": res.mean_normalised[r].tolist(),
         }
@@ -169,9 +184,14 @@ def unverified_warning(training: dict[str, Any], label: str) -> str | None:
     g = training.get("generations") or {}
     if not g.get("cap_hit_unverified"):
         return None
+    kept = (training.get("chosen") or {}).get("archive_index")
+    checks = [c for c in training.get("verification") or [] if c.get("archive_index") == kept]
+    missed = checks[0].get("missed") if checks else None
+    n = len(checks[0].get("steps", [])) if checks else 0
+    said = f"; it missed {', '.join(f'{k} on {v} of {n} episodes' for k, v in missed.items())}" if missed else ""
     return (
         f"warning: {label}: no candidate passed the verification within the cap of {g.get('cap')} generations "
-        f"({g.get('status')}); the controller kept is the best unverified one"
+        f"({g.get('status')}); the controller kept is the best unverified one{said}"
     )
 
 

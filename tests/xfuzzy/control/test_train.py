@@ -160,6 +160,25 @@ def test_no_verified_candidate_trains_on_to_the_cap_and_says_so(tmp_path):
     assert all(len(c["steps"]) == len(world.start_poses) + 1 for c in summary["verification"])
     meta = json.loads((tmp_path / "fnn" / "bundle" / "model.json").read_text())["metadata"]
     assert meta["generations"]["cap_hit_unverified"]
+    # each check names the targets its episodes missed, and meets them exactly when it names none
+    from xfuzzy.control.selection import unverified_warning
+
+    pressure = cfg.rollout.pressure
+    for c in summary["verification"]:
+        assert len(c["following"]) == len(c["steps"])
+        by_hand = {
+            "coverage": sum(v < pressure.coverage_target for v in c["coverage"]),
+            "swings": sum(v > pressure.swing_target for v in c["swing_rate"]),
+            "change": sum(v > pressure.change_target for v in c["mean_abs_change"]),
+            "following": sum(v < pressure.following_target for v in c["following"]),
+        }
+        assert {k: v for k, v in c["missed"].items() if k != "owning"} == {k: v for k, v in by_hand.items() if v}
+        assert c["meets_interpretability"] == (not c["missed"])
+    kept = next(c for c in summary["verification"] if c["archive_index"] == summary["chosen"]["archive_index"])
+    warning = unverified_warning(summary, "lidar FNN")
+    assert warning is not None
+    for name, count in kept["missed"].items():
+        assert f"{name} on {count} of {len(kept['steps'])} episodes" in warning
 
 
 def test_a_verified_candidate_stops_training_at_the_planned_generations(tmp_path):
