@@ -54,6 +54,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_explore.py
 	$(PY) benchmarks/bench_counterfactual.py
 	$(PY) benchmarks/bench_uncertainty.py
+	$(PY) benchmarks/bench_teacher.py
 	$(PY) benchmarks/bench_optimizers_zdt.py
 	$(PY) benchmarks/bench_paper_scale.py
 	@if $(PY) -c "import stable_baselines3" 2>/dev/null; then $(PY) benchmarks/bench_ppo.py; \

@@ -34,9 +34,14 @@ from xfuzzy.explain.load import bundle_kind
 
 def add_evaluate(sub: Any) -> None:
     """Add ``xfuzzy evaluate`` (``sub``: the subparsers of :func:`xfuzzy.cli.build_parser`)."""
-    p = sub.add_parser("evaluate", help="drive a saved controller in a world and measure it")
+    p = sub.add_parser("evaluate", help="drive a saved controller (or the map-aware teacher) in a world and measure it")
     add_run_flags(p, None)
-    p.add_argument("bundle", help="controller bundle (or a training folder with bundle/)")
+    p.add_argument("bundle", nargs="?", help="controller bundle (or a training folder with bundle/)")
+    p.add_argument(
+        "--teacher",
+        action="store_true",
+        help="drive the map-aware teacher (xfuzzy.control.teacher) instead of a bundle: the same metrics.json",
+    )
     p.add_argument("--world", default="train")
     p.add_argument("--steps", type=positive("--steps"), **config_default(EvalConfig, "max_steps", "steps per episode"))
     p.add_argument(
@@ -70,6 +75,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from xfuzzy.control.evaluate import evaluate, write_evaluation
     from xfuzzy.modelcard import refresh_quietly
 
+    if args.teacher or args.bundle is None:
+        return _evaluate_teacher(args)
     world = world_arg(args.world)
     loaded = loaded_controller(args.bundle, args.precision)
     label = loaded.label
@@ -91,10 +98,44 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         f"wall distance {m['wall_distance_mean']:.2f} +- {m['wall_distance_std']:.2f} m, "
         f"{m['distance_along_wall']:.1f} m along the wall, {m['laps']:+.2f} laps"
     )
+    assert summary["interpretability"] is not None  # a rule base's evaluation measures its rules
     print(interpretability_line(summary["interpretability"]))
     print(f"wrote {out / 'metrics.json'}, {out / 'trajectory.json'}, {out / 'trajectory.png'}")
     cards, problem = refresh_quietly(args.bundle, evaluation=out)  # the bundle's README.md gains this evaluation
     print(f"updated the model card {cards[0]}" if cards else f"model card not updated: {problem}")
+    return 0
+
+
+def _evaluate_teacher(args: argparse.Namespace) -> int:
+    """``xfuzzy evaluate --teacher``: the teacher driven from the same starts a bundle would be."""
+    from xfuzzy.control.evaluate import write_evaluation
+    from xfuzzy.control.teacher import Teacher, evaluate_teacher
+
+    if not args.teacher:
+        raise UsageError("evaluate: name a bundle, or --teacher to drive the map-aware teacher")
+    if args.bundle is not None:
+        raise UsageError(f"evaluate --teacher drives the teacher; drop the bundle {args.bundle!r} (or --teacher)")
+    world = world_arg(args.world)
+    config = EvalConfig(
+        max_steps=args.steps,
+        n_starts=args.starts,
+        held_out=args.held_out,
+        held_out_seed=args.seed + HELD_OUT_SEED_OFFSET,
+    )
+    try:
+        teacher = Teacher(world)  # a world the teacher cannot follow is refused before anything is written
+    except ValueError as e:
+        raise UsageError(f"--teacher: {e}") from None
+    out = prepare_out(args.out, args.force)
+    summary, res = evaluate_teacher(teacher, config)
+    write_evaluation(summary, res, world, out, "teacher")
+    m = summary["mean"]
+    print(
+        f"teacher in '{world.name}': survived {summary['survived']}/{summary['starts']} starts, followed the wall "
+        f"on {summary['followed']} (collisions {summary['collisions']}, lost the wall {summary['lost_wall']}); "
+        f"following share {m['following_share']:.2f}, {m['distance_along_wall']:.1f} m along the wall"
+    )
+    print(f"wrote {out / 'metrics.json'}, {out / 'trajectory.json'}, {out / 'trajectory.png'}")
     return 0
 
 

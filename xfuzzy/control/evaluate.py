@@ -108,7 +108,7 @@ class EvaluationSummary(TypedDict):
     mean: dict[str, float]
     f_normalised_mean: list[float]
     runs: list[dict[str, Any]]
-    interpretability: dict[str, Any]
+    interpretability: dict[str, Any] | None  # None for a driver without rules (the teacher)
     input_mae_vs_lidar: NotRequired[list[float] | None]
     on_policy: NotRequired[dict[str, Any]]
     label: NotRequired[str]
@@ -118,13 +118,14 @@ class EvaluationSummary(TypedDict):
     offline: NotRequired[dict[str, list[float | None]]]
     offline_before_aggregation: NotRequired[dict[str, list[float | None]]]
     on_policy_replay: NotRequired[dict[str, Any]]
+    teacher: NotRequired[dict[str, Any]]
 
 
 def _runs(
-    controller: TSK, world: World, starts: np.ndarray, n_file: int, cfg: EvalConfig, res: RolloutResult
+    controller: TSK | None, world: World, starts: np.ndarray, n_file: int, cfg: EvalConfig, res: RolloutResult
 ) -> list[dict[str, Any]]:
     """One record per start pose: where and how it ended, f1..f3, wall distance and progress, following
-    (``control/following``), chattering."""
+    (``control/following``), chattering; the rules' coverage where there are rules (else None)."""
     assert res.poses is not None and res.truth is not None and res.inputs is not None
     runs = []
     for k in range(len(starts)):
@@ -142,7 +143,12 @@ def _runs(
                 **trajectory_metrics(world, res.poses[:, k], steps),
                 "following_share": following_share(res.truth[:steps, k, 0]),
                 "contour_coverage": contour_coverage(world, res.poses[: steps + 1, k, :2]),
-                **{f"coverage_{eps:g}": coverage(controller, res.inputs[:steps, k], eps) for eps in COVERAGE_LEVELS},
+                **{
+                    f"coverage_{eps:g}": (
+                        None if controller is None else coverage(controller, res.inputs[:steps, k], eps)
+                    )
+                    for eps in COVERAGE_LEVELS
+                },
                 "swing_rate": float(res.swing_rate[0, k]),
                 "mean_abs_change": float(res.mean_abs_change[0, k]),
             }
@@ -163,14 +169,37 @@ def evaluate(
     n = len(starts)
     rc = replace(cfg.rollout, max_steps=cfg.max_steps, n_starts=n, random_starts=0)
     res = rollout(controller, world, source, rc, starts=starts, record=True)
+    summary = summarise(world, source.name, controller, starts, n_file, cfg, res)
+    if res.sensor is not None and res.truth is not None and source.name != "lidar":
+        summary["input_mae_vs_lidar"], summary["on_policy"] = _camera_input_scores(res, world, cfg.rollout.sim.lidar)
+    return summary, res
+
+
+def summarise(
+    world: World,
+    inputs: str,
+    controller: TSK | None,
+    starts: np.ndarray,
+    n_file: int,
+    cfg: EvalConfig,
+    res: RolloutResult,
+) -> EvaluationSummary:
+    """The :class:`EvaluationSummary` of a recorded rollout from ``starts`` (the first ``n_file`` the
+    world file's); ``controller`` None for a driver without rules (the teacher: no coverage, no
+    interpretability)."""
     runs = _runs(controller, world, starts, n_file, cfg, res)
     assert res.inputs is not None and res.steer is not None
+    n = len(starts)
     lengths = [int(res.steps[0, k]) for k in range(n)]
-    interpretability = measure(
-        controller,
-        [res.inputs[: lengths[k], k] for k in range(n)],
-        [res.steer[: lengths[k], k] for k in range(n)],
-    ).to_dict()
+    interpretability = (
+        None
+        if controller is None
+        else measure(
+            controller,
+            [res.inputs[: lengths[k], k] for k in range(n)],
+            [res.steer[: lengths[k], k] for k in range(n)],
+        ).to_dict()
+    )
     keys = [
         "steps",
         "wall_distance_mean",
@@ -182,8 +211,8 @@ def evaluate(
     ]
     summary: EvaluationSummary = {
         "world": world.name,
-        "inputs": source.name,
-        "input_range": None if controller.input_range is None else list(controller.input_range),
+        "inputs": inputs,
+        "input_range": None if controller is None or controller.input_range is None else list(controller.input_range),
         "max_steps": cfg.max_steps,
         "starts": n,
         "file_starts": n_file,
@@ -199,9 +228,7 @@ def evaluate(
         "runs": runs,
         "interpretability": interpretability,
     }
-    if res.sensor is not None and res.truth is not None and source.name != "lidar":
-        summary["input_mae_vs_lidar"], summary["on_policy"] = _camera_input_scores(res, world, cfg.rollout.sim.lidar)
-    return summary, res
+    return summary
 
 
 def _camera_input_scores(
