@@ -64,15 +64,16 @@ def serve(
     explorer = Explorer(loaded, w)
     server = ExploreServer(explorer, port)  # binds now: a taken port fails before the warm-up
     explorer.warm()
-    print(f"xfuzzy explore: {loaded.label} in '{w.name}' at {server.url}  (Ctrl-C to stop)", flush=True)
-    if loaded.precision_note:  # after the URL line, which callers read first
-        print(f"note: {loaded.precision_note}", flush=True)
 
     def stop(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
 
+    # The handler first: a caller that reads the URL line may send SIGTERM at once.
     previous = signal.signal(signal.SIGTERM, stop)
     try:
+        print(f"xfuzzy explore: {loaded.label} in '{w.name}' at {server.url}  (Ctrl-C to stop)", flush=True)
+        if loaded.precision_note:  # after the URL line, which callers read first
+            print(f"note: {loaded.precision_note}", flush=True)
         server.serve_forever()
     except KeyboardInterrupt:
         print("xfuzzy explore: stopped", file=sys.stderr, flush=True)
