@@ -202,8 +202,9 @@ def drive(teacher: Teacher, starts: np.ndarray, config: RolloutConfig | None = N
         running = obs.alive
         if not running.any():
             break
-        steer, bad = teacher.label(obs.poses)
-        steer = np.where(running, steer, 0.0)
+        run = np.flatnonzero(running)  # a failed robot has stopped: no label for it
+        steer, bad = np.zeros(k), np.zeros(k, dtype=bool)
+        steer[run], bad[run] = teacher.label(obs.poses[run])
         s1 = obs.lidar.left[:, 0]
         sectors.append(obs.lidar.left.copy())
         obs = sim.step(steer)
@@ -211,7 +212,7 @@ def drive(teacher: Teacher, starts: np.ndarray, config: RolloutConfig | None = N
         measures.add(steer, np.zeros(k), obs.alive, None, (s1 >= lo) & (s1 <= hi))
         poses.append(obs.poses.copy())
         steers.append(steer)
-        doomed.append(bad & running)
+        doomed.append(bad)
     raw = acc.raw()[None]
     nan = np.full((1, k), np.nan)
     res = RolloutResult(
