@@ -6,7 +6,8 @@ A bundle of kind ``"tsk"`` (one fuzzy controller) holds:
   counts, names, ``membership`` = ``"gaussian"`` with its formula, the ``shoulders`` flag, the
   label scale), ``inputs``/``output`` (name, meaning, unit), ``labels`` (the Table II rule table as
   plain data), ``weights`` (the tensor manifest: file, names, dtypes, shapes) and ``files``;
-- ``weights.safetensors``: ``centres`` (R, n), ``widths`` (R, n), ``consequents`` (R,), float64;
+- ``weights.safetensors``: ``centres`` (R, n), ``widths`` (R, n), ``consequents`` (R,) (first order,
+  ``config.order`` 1: (R, n + 1), the constant then one slope per input), float64;
 - ``rules.fll`` (FuzzyLite language, loadable by pyfuzzylite) and ``rules.fis`` (MATLAB).
 
 The weights file is the source of truth; loading checks that ``rules.fll`` says the same.
@@ -344,6 +345,8 @@ def _write_tsk(
             "membership": MEMBERSHIP,
             "membership_formula": MEMBERSHIP_FORMULA,
             "shoulders": tsk.shoulders,
+            # 0: each rule's command a constant (the paper's); 1: a_i0 + sum_j a_ij S_j (consequents (R, n + 1))
+            "order": tsk.order,
             # the universe every input is clamped into before the rules read it (null: unclamped)
             "input_range": None if tsk.input_range is None else list(tsk.input_range),
             "label_scale": scale.to_dict(),
@@ -388,7 +391,11 @@ def _read_tsk(folder: Path, data: Mapping[str, Any]) -> TSK:
     if len(_get(labels, "rows", list, path, "labels")) != n_rules:
         raise BundleError(path, "labels.rows", f"expected {n_rules} rows (config.n_rules)")
 
-    expected = {"centres": [n_rules, n_inputs], "widths": [n_rules, n_inputs], "consequents": [n_rules]}
+    order = config.get("order", 0)  # bundles before first-order rules carry no order: the paper's
+    if order not in (0, 1) or isinstance(order, bool):
+        raise BundleError(path, "config.order", f"expected 0 (constant consequents) or 1 (first order), got {order!r}")
+    consequents = [n_rules] if order == 0 else [n_rules, n_inputs + 1]
+    expected = {"centres": [n_rules, n_inputs], "widths": [n_rules, n_inputs], "consequents": consequents}
     tensors = load_checked_tensors(folder, data, expected, "float64")
     weights_path = folder / WEIGHTS
     if not (tensors["widths"] > 0).all():

@@ -48,7 +48,10 @@ def randomised_consequents(tsk: TSK, seed: int = 0) -> TSK:
         The randomised rule base.
     """
     lo, hi = ParticleBounds().consequents
-    drawn = np.random.default_rng([seed, 7301]).uniform(lo, hi, tsk.n_rules)
+    rng = np.random.default_rng([seed, 7301])
+    drawn = rng.uniform(lo, hi, tsk.n_rules)
+    if tsk.first_order:  # the slopes too, within 1 rad/s per m (the constants within the bounds)
+        drawn = np.c_[drawn, rng.uniform(-1.0, 1.0, (tsk.n_rules, tsk.n_inputs))]
     return TSK(tsk.centres, tsk.widths, drawn, tsk.input_names, tsk.output_name, tsk.shoulders, tsk.input_range)
 
 

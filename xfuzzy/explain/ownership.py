@@ -87,7 +87,7 @@ def rule_ownership(tsk: TSK, inputs: ArrayLike, share: float = OWNING_SHARE) -> 
                 "where": None if med is None else _words(list(tsk.input_names), med, scale, top),
                 "situation": None if med is None else situation(med),
                 "firing_median": float(np.exp(np.median(log_phi[mine, i]))) if n_mine else None,
-                "consequent": float(tsk.consequents[i]),
+                "consequent": float(tsk.centre_commands()[i]),  # first order: the command at its centres
             }
         )
     rules.sort(key=lambda r: (-float(r["share"]), int(r["rule"])))

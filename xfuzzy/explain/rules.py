@@ -37,9 +37,11 @@ class FiringTrace:
         normalised_firing_strengths: (T, R) Phi_i / sum_k Phi_k (sums to 1 at every step).
         outputs: (T,) the steering command (eq. 3), rad/s.
         dominant_rule: (T,) index of the rule with the largest normalised strength.
-        consequents: (R,) each rule's command.
+        consequents: (R,) each rule's command (first order: at its own centres, ``TSK.centre_commands``).
         input_names: n input names.
         rule_names: R rule names (``R1``...).
+        rule_commands: (T, R) each rule's command at each step (the consequents, or for first-order rules
+            ``a_i0 + sum_j a_ij S_j``): eq. 3 weighs these.
     """
 
     inputs: FloatArray
@@ -52,6 +54,7 @@ class FiringTrace:
     consequents: FloatArray
     input_names: tuple[str, ...]
     rule_names: tuple[str, ...]
+    rule_commands: FloatArray
 
     def to_dict(self) -> dict[str, Any]:
         """Return JSON-ready data."""
@@ -82,9 +85,10 @@ def firing_trace(tsk: TSK, inputs: ArrayLike) -> FiringTrace:
         normalised_firing_strengths=w,
         outputs=np.asarray(inf.output),
         dominant_rule=np.argmax(w, axis=1).astype(np.int64),
-        consequents=np.asarray(tsk.consequents, dtype=np.float64).copy(),
+        consequents=np.asarray(tsk.centre_commands(), dtype=np.float64).copy(),
         input_names=tsk.input_names,
         rule_names=tuple(f"R{i + 1}" for i in range(tsk.n_rules)),
+        rule_commands=np.asarray(tsk.rule_outputs(x), dtype=np.float64),
     )
 
 
@@ -124,7 +128,7 @@ def rule_usage(trace: FiringTrace) -> RuleUsage:
     return RuleUsage(
         dominant_share=counts / max(t, 1),
         mean_normalised_strength=w.mean(axis=0),
-        mean_contribution=(w * trace.consequents).mean(axis=0),
+        mean_contribution=(w * trace.rule_commands).mean(axis=0),
         rule_names=trace.rule_names,
         steps=t,
     )
@@ -167,14 +171,14 @@ def check_weighted_sum(tsk: TSK, trace: FiringTrace, tol: float = 1e-9) -> Weigh
     True
     """
     _single(tsk)
-    a = np.asarray(tsk.consequents, dtype=np.float64)  # (R,)
+    a = np.asarray(tsk.rule_outputs(trace.inputs), dtype=np.float64)  # (T, R): a_i, or first order a_i0 + a_i . S
     y = trace.outputs  # (T,)
     w = trace.normalised_firing_strengths  # (T, R)
     phi = trace.firing_strengths  # (T, R)
     err = float(np.max(np.abs(y - (w * a).sum(axis=1)), initial=0.0))
     total = phi.sum(axis=1)
     fine = total > np.finfo(np.float64).tiny
-    raw = (phi[fine] * a).sum(axis=1) / total[fine]
+    raw = (phi[fine] * a[fine]).sum(axis=1) / total[fine]
     err_raw = float(np.max(np.abs(y[fine] - raw), initial=0.0)) if fine.any() else float("nan")
     weight_err = float(np.max(np.abs(w.sum(axis=1) - 1.0), initial=0.0))
     product_err = float(np.max(np.abs(phi - trace.membership_degrees.prod(axis=2)), initial=0.0))

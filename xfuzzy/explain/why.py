@@ -83,8 +83,9 @@ class Decision:
         inputs: (n,) the distances as the rules read them (clamped into the universe), m.
         firing: (R,) raw firing strengths Phi_i (eq. 4).
         normalised: (R,) w_i = Phi_i / sum_k Phi_k (sums to 1).
-        consequents: (R,) a_i, rad/s.
-        contributions: (R,) c_i = w_i a_i, rad/s (sums to ``command``).
+        consequents: (R,) each rule's command at these inputs, rad/s: a_i (zero order), or
+            ``u_i(S) = a_i0 + sum_j a_ij S_j`` (first order).
+        contributions: (R,) c_i = w_i u_i, rad/s (sums to ``command``).
         command: the steering command, rad/s, positive turns left.
         strongest: the rule with the largest raw firing (numbered from 0).
         input_names: the inputs' names.
@@ -170,12 +171,13 @@ def decision(tsk: TSK, inputs: ArrayLike) -> Decision:
         raise ValueError(f"inputs: expected ({tsk.n_inputs},) distances, got shape {x.shape}")
     inf = tsk.infer(x)
     w = np.asarray(inf.normalised_firing_strengths, dtype=np.float64)
-    c = w * tsk.consequents
+    u = np.asarray(tsk.rule_outputs(x), dtype=np.float64)  # each rule's command here: a_i, or a_i0 + a_i . S
+    c = w * u
     return Decision(
         inputs=np.asarray(tsk.clamp_inputs(x), dtype=np.float64),
         firing=np.asarray(inf.firing_strengths, dtype=np.float64),
         normalised=w,
-        consequents=np.asarray(tsk.consequents, dtype=np.float64),
+        consequents=u,
         contributions=c,
         command=float(inf.output),
         strongest=int(np.argmax(np.asarray(inf.log_firing_strengths))),

@@ -129,7 +129,7 @@ class Explorer:
                     "labels": [[a.label for a in row.antecedents] for row in table.rows],
                     "terms": curves.text,
                     "label_names": dict(LABEL_NAMES),
-                    "consequents": tsk.consequents,
+                    "consequents": tsk.centre_commands(),
                     "curves": {"x": curves.x, "mu": curves.mu},
                 },
                 "limits": {"max_play_steps": MAX_PLAY_STEPS, "strides": list(OCCLUSION_STRIDES)},

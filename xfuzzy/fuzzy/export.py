@@ -5,7 +5,8 @@ Both writers are lossless: every number is written with ``repr`` (the shortest t
 as the same float64). The engine they describe is the TSK of ``tsk`` (eqs. 2-4):
 
 - one input variable per input, one term ``r<i>`` per rule; one output variable whose term ``r<i>``
-  is a ``Constant`` holding rule i's consequent; rule i reads
+  is a ``Constant`` holding rule i's consequent (first-order rules: a ``Linear`` term, the slope of
+  each input in order and then the constant; MATLAB's ``linear``); rule i reads
   ``if S1 is r<i> and ... and S4 is r<i> then steer is r<i>``;
 - conjunction ``AlgebraicProduct`` (eq. 4), activation ``General``, aggregation ``none``,
   defuzzifier ``WeightedAverage TakagiSugeno`` (eq. 3); implication is unused by a TSK output.
@@ -91,7 +92,12 @@ def _ranges(tsk: TSK, input_range: tuple[float, float] | None) -> tuple[tuple[fl
             min(0.0, float(np.min(tsk.centres - 3 * tsk.widths))),
             max(SENTINEL, float(np.max(tsk.centres + 3 * tsk.widths))),
         )
-    lo, hi = float(np.min(tsk.consequents)), float(np.max(tsk.consequents))
+    if tsk.first_order:  # each rule's command is linear in the inputs: its extremes lie at the box's corners
+        a = tsk.consequents
+        ends = np.stack([a[:, 1:] * input_range[0], a[:, 1:] * input_range[1]])  # (2, R, n)
+        lo, hi = float(np.min(a[:, 0] + ends.min(0).sum(-1))), float(np.max(a[:, 0] + ends.max(0).sum(-1)))
+    else:
+        lo, hi = float(np.min(tsk.consequents)), float(np.max(tsk.consequents))
     if lo == hi:  # a range must not be empty
         lo, hi = lo - 1.0, hi + 1.0
     return input_range, (lo, hi)
@@ -181,7 +187,13 @@ def _fll_output_and_rules(tsk: TSK, out_lo: float, out_hi: float) -> list[str]:
         "  default: nan",
         "  lock-previous: false",
     ]
-    lines += [f"  term: {_term_name(i)} Constant {_num(a)}" for i, a in enumerate(tsk.consequents)]
+    if tsk.first_order:  # FuzzyLite's Linear: one coefficient per input in order, then the constant
+        lines += [
+            f"  term: {_term_name(i)} Linear {' '.join(_num(k) for k in (*a[1:], a[0]))}"
+            for i, a in enumerate(tsk.consequents)
+        ]
+    else:
+        lines += [f"  term: {_term_name(i)} Constant {_num(a)}" for i, a in enumerate(tsk.consequents)]
     lines += [
         "RuleBlock: rules",
         "  enabled: true",
@@ -248,7 +260,13 @@ def to_fis(tsk: TSK, *, name: str = "xfuzzy_tsk", input_range: tuple[float, floa
     )
     lines += ["", "[Output1]", f"Name='{tsk.output_name}'", f"Range=[{fis_num(out_lo)} {fis_num(out_hi)}]"]
     lines.append(f"NumMFs={tsk.n_rules}")
-    lines += [f"MF{i + 1}='{_term_name(i)}':'constant',[{fis_num(a)}]" for i, a in enumerate(tsk.consequents)]
+    if tsk.first_order:  # MATLAB's linear output: one coefficient per input, then the constant
+        lines += [
+            f"MF{i + 1}='{_term_name(i)}':'linear',[{' '.join(fis_num(k) for k in (*a[1:], a[0]))}]"
+            for i, a in enumerate(tsk.consequents)
+        ]
+    else:
+        lines += [f"MF{i + 1}='{_term_name(i)}':'constant',[{fis_num(a)}]" for i, a in enumerate(tsk.consequents)]
     lines += ["", "[Rules]"]
     lines += [f"{' '.join([str(i + 1)] * tsk.n_inputs)}, {i + 1} (1) : 1" for i in range(tsk.n_rules)]
     return "\n".join(lines) + "\n"

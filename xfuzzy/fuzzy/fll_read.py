@@ -1,7 +1,8 @@
 """Reading FuzzyLite text (.fll) back into a TSK: the inverse of :func:`xfuzzy.fuzzy.export.to_fll`.
 
 Only the engine ``to_fll`` writes is accepted (one rule block of ``and``-only rules over every input,
-Gaussian or shoulder ``GaussianProduct`` input terms, ``Constant`` output terms, eq. 3-4's operators);
+Gaussian or shoulder ``GaussianProduct`` input terms, ``Constant`` (first order: ``Linear``) output terms,
+eq. 3-4's operators);
 anything else is refused with a ``ValueError`` naming the line. The ``# m=... s=...`` comment of a
 term gives its exact centre and width (``from_fll(to_fll(tsk)) == tsk`` bit for bit); without it the
 width is ``sigma * sqrt(2)``.
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -213,6 +215,23 @@ def _parse_fll(text: str) -> _Parsed:
     return parsed
 
 
+def _consequent(term: _Term | None, name: str, n_inputs: int, first_order: bool, line: int) -> Any:
+    """A rule's consequent from its output term: a ``Constant`` value, or (first order, every term of the
+    output a ``Linear`` one) the constant and one slope per input (FuzzyLite writes the constant last)."""
+    if first_order:
+        if term is None or term.kind != "Linear" or len(term.values) != n_inputs + 1:
+            raise _fll_error(
+                line,
+                f"output term {name!r} must be a 'Linear' term with {n_inputs + 1} coefficients (one per input, "
+                f"then the constant), as every term of a first-order output; got "
+                f"{'none' if term is None else f'{term.kind} with {len(term.values)}'}",
+            )
+        return [term.values[-1], *term.values[:-1]]
+    if term is None or term.kind != "Constant" or len(term.values) != 1:
+        raise _fll_error(line, f"output term {name!r} must be a 'Constant value' term")
+    return term.values[0]
+
+
 def from_fll(text: str) -> TSK:
     """Read a controller from FuzzyLite text of the form :func:`to_fll` writes.
 
@@ -238,7 +257,8 @@ def from_fll(text: str) -> TSK:
     names = [v.name for v in inputs]
     centres = np.empty((len(rules), len(inputs)))
     widths = np.empty_like(centres)
-    consequents = np.empty(len(rules))
+    first_order = any(t.kind == "Linear" for t in output.terms.values())
+    consequents = np.empty((len(rules), len(inputs) + 1)) if first_order else np.empty(len(rules))
     shoulder = np.full(centres.shape, "", dtype=object)
     for i, (conditions, out_name, out_term, line) in enumerate(rules):
         if sorted(conditions) != sorted(names) or out_name != output.name:
@@ -248,10 +268,7 @@ def from_fll(text: str) -> TSK:
             if term is None:
                 raise _fll_error(line, f"no term {conditions[var.name]!r} in input {var.name!r}")
             centres[i, j], widths[i, j], shoulder[i, j] = _antecedent(term, var.name)
-        constant = output.terms.get(out_term)
-        if constant is None or constant.kind != "Constant" or len(constant.values) != 1:
-            raise _fll_error(line, f"output term {out_term!r} must be a 'Constant value' term")
-        consequents[i] = constant.values[0]
+        consequents[i] = _consequent(output.terms.get(out_term), out_term, len(inputs), first_order, line)
     shoulders = bool((shoulder != "").any())
     locked = {v.range for v in inputs if v.lock_range}
     if locked and (len(locked) > 1 or not all(v.lock_range for v in inputs) or None in locked):

@@ -48,12 +48,25 @@ def _normalised(xp: Any, log_phi: Any) -> Any:
     return e / e.sum(-1)[..., None]
 
 
-def _gradient(z: Any, s: Any, w: Any, a: Any, y: Any, cap: float) -> Any:
-    """d y / d d_j = sum_i w_i (a_i - y) d log Phi_i / d d_j, with d log Phi_i / d d_j = -2 z_ij / s_ij."""
+def rule_outputs(x: Any, a: Any, first_order: bool) -> Any:
+    """Each rule's command u_i: the constant a_i (zero order: ``a`` lead + (1,)*k + (R,)), or
+    ``a_i0 + sum_j a_ij d_j`` (first order: ``a`` lead + (1,)*k + (R, n + 1)) on the inputs ``x``
+    lead + batch + (n,) as the rules read them: lead + batch + (R,)."""
+    if not first_order:
+        return a
+    return a[..., 0] + (a[..., 1:] * x[..., None, :]).sum(-1)
+
+
+def _gradient(z: Any, s: Any, w: Any, u: Any, y: Any, cap: float, slopes: Any = None) -> Any:
+    """d y / d d_j = sum_i w_i (u_i - y) d log Phi_i / d d_j (+ sum_i w_i a_ij for first-order rules,
+    ``slopes`` the a_ij, lead + (1,)*k + (R, n)), with d log Phi_i / d d_j = -2 z_ij / s_ij."""
     dlog = -2.0 * z / s  # lead + batch + (R, n); 0 where a shoulder holds mu at 1 (z is 0 there)
     dlog = dlog * ((z < cap) & (z > -cap))  # the cap is flat: no slope beyond it
-    coeff = w * (a - y[..., None])  # lead + batch + (R,)
-    return (coeff[..., None] * dlog).sum(-2)  # lead + batch + (n,)
+    coeff = w * (u - y[..., None])  # lead + batch + (R,)
+    grad = (coeff[..., None] * dlog).sum(-2)  # lead + batch + (n,)
+    if slopes is not None:
+        grad = grad + (w[..., None] * slopes).sum(-2)
+    return grad
 
 
 def shoulder_masks(centres: ArrayLike) -> tuple[BoolArray, BoolArray]:
@@ -92,7 +105,7 @@ def broadcast_inputs(
             keeps torch (and autograd), anything else is read as float64 numpy.
         centres: (R, n) or (P, R, n).
         widths: the same shape as ``centres``.
-        consequents: (R,) or (P, R).
+        consequents: (R,) or (P, R); first-order rules (R, n + 1) or (P, R, n + 1).
         above: the upper shoulder masks, the centres' shape (``None``: no shoulders).
         below: the lower shoulder masks.
         input_range: the clamp of FuzzyLite's lock-range (``None``: none).
@@ -128,7 +141,7 @@ def broadcast_inputs(
     shape = lead + (1,) * (x.ndim - 1 - len(lead))  # lead + one 1 per batch axis
     m = centres.reshape(shape + centres.shape[-2:])  # lead + (1,)*k + (R, n)
     s = widths.reshape(shape + widths.shape[-2:])
-    a = consequents.reshape(shape + consequents.shape[-1:])  # lead + (1,)*k + (R,)
+    a = consequents.reshape(shape + consequents.shape[len(lead) :])  # lead + (1,)*k + (R,) or (R, n + 1)
     up, down = (None, None) if above is None or below is None else (above.reshape(m.shape), below.reshape(m.shape))
     if xp is not np:  # copies: torch refuses to share the read-only parameter arrays
         m, s, a = (xp.from_numpy(t.copy()).to(dtype=x.dtype, device=x.device) for t in (m, s, a))

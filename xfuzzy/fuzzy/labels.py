@@ -123,12 +123,23 @@ class RuleRow:
 
     number: int
     antecedents: tuple[Antecedent, ...]
-    consequent: float  # the steering command of the rule
+    consequent: float  # the steering command of the rule (first order: its command at the rule's centres)
+    slopes: tuple[float, ...] | None = None  # first order: rad/s per m of each input away from its centre
+
+    def command_text(self, decimals: int = 2) -> str:
+        """The consequent in words: ``-0.30``, or for a first-order rule ``-0.30 + 0.90 (S1 - 0.60) ...``
+        (each input measured from the rule's centre on it; inputs with a zero slope left out)."""
+        text = _number(self.consequent, decimals)
+        for a, k in zip(self.antecedents, self.slopes or (), strict=False):
+            if k != 0.0:
+                sign = "-" if k < 0 else "+"
+                text += f" {sign} {_number(abs(k), decimals)} ({a.input_name} - {_number(a.centre, decimals)})"
+        return text
 
     def text(self, output_name: str = "steer", decimals: int = 2, full_names: bool = False) -> str:
         """Return the rule as ``IF S1 is S(0.60, 1.20) AND ... THEN steer = -0.30``."""
         conditions = " AND ".join(f"{a.input_name} is {a.text(decimals, full_names)}" for a in self.antecedents)
-        return f"IF {conditions} THEN {output_name} = {_number(self.consequent, decimals)}"
+        return f"IF {conditions} THEN {output_name} = {self.command_text(decimals)}"
 
 
 @dataclass(frozen=True)
@@ -163,7 +174,7 @@ class RuleTable:
             [
                 str(r.number),
                 *(a.text(decimals, full_names) for a in r.antecedents),
-                _number(r.consequent, decimals),
+                r.command_text(decimals),
             ]
             for r in self.rows
         ]
@@ -205,6 +216,7 @@ class RuleTable:
                         for a in r.antecedents
                     ],
                     "consequent": r.consequent,
+                    "slopes": None if r.slopes is None else list(r.slopes),
                 }
                 for r in self.rows
             ],
@@ -222,6 +234,7 @@ class RuleTable:
                     for a in r["antecedents"]
                 ),
                 float(r["consequent"]),
+                None if r.get("slopes") is None else tuple(float(k) for k in r["slopes"]),
             )
             for r in data["rows"]
         )
@@ -312,7 +325,12 @@ def rule_table(tsk: TSK, scale: LabelScale | None = None) -> RuleTable:
             m, s = float(tsk.centres[i, j]), float(tsk.widths[i, j])
             label = label_by_mass(m, s, scale, tsk.input_range, shoulder)
             antecedents.append(Antecedent(name, label, m, s, shoulder))
-        rows.append(RuleRow(i + 1, tuple(antecedents), float(tsk.consequents[i])))
+        if tsk.first_order:  # u_i = a_i0 + sum_j a_ij S_j = u_i(m_i) + sum_j a_ij (S_j - m_ij)
+            a = tsk.consequents[i]
+            at_centre = float(a[0] + a[1:] @ tsk.centres[i])
+            rows.append(RuleRow(i + 1, tuple(antecedents), at_centre, tuple(float(k) for k in a[1:])))
+        else:
+            rows.append(RuleRow(i + 1, tuple(antecedents), float(tsk.consequents[i])))
     return RuleTable(tsk.input_names, tsk.output_name, tuple(rows), scale, tsk.shoulders)
 
 

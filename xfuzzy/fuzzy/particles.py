@@ -1,7 +1,9 @@
 """A TSK controller as an MO-VBPSO particle: the layout of the vector and the box it lives in.
 
 A controller of R rules over n inputs is a vector of length ``R * (2n + 1)`` (90 for R = 10, n = 4);
-for each rule in turn: its n centres, then its n widths, then its consequent.
+for each rule in turn: its n centres, then its n widths, then its consequent. A first-order rule base
+(``order=1``) holds its n + 1 consequent coefficients there instead (the constant, then one slope per
+input): ``R * (3n + 1)``, 130 for R = 10, n = 4.
 """
 
 from __future__ import annotations
@@ -15,41 +17,50 @@ from numpy.typing import ArrayLike, NDArray
 FloatArray = NDArray[np.float64]
 
 
-def particle_length(n_rules: int = 10, n_inputs: int = 4) -> int:
-    """Return the length of one particle: ``n_rules * (2 * n_inputs + 1)``.
+def particle_length(n_rules: int = 10, n_inputs: int = 4, order: int = 0) -> int:
+    """Return the length of one particle: ``n_rules * (2 * n_inputs + 1)`` (first order: ``3n + 1`` a rule).
 
-    >>> particle_length(10, 4)
-    90
+    >>> particle_length(10, 4), particle_length(10, 4, order=1)
+    (90, 130)
     """
-    return n_rules * (2 * n_inputs + 1)
+    return n_rules * _per_rule(n_inputs, order)
 
 
-def particles_to_parameters(particles: ArrayLike, n_inputs: int = 4) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Split particles (..., R*(2n+1)) into centres (..., R, n), widths (..., R, n), consequents (..., R).
+def _per_rule(n_inputs: int, order: int) -> int:
+    if order not in (0, 1):
+        raise ValueError(f"order: expected 0 (constant consequents) or 1 (first order), got {order!r}")
+    return 2 * n_inputs + 1 + order * n_inputs
+
+
+def particles_to_parameters(
+    particles: ArrayLike, n_inputs: int = 4, order: int = 0
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Split particles (..., R*(2n+1)) into centres (..., R, n), widths (..., R, n), consequents (..., R)
+    (first order: particles (..., R*(3n+1)) and consequents (..., R, n + 1)).
 
     For each rule in turn a particle holds its n centres, its n widths, then its consequent.
 
     >>> m, s, a = particles_to_parameters(np.arange(9.0), n_inputs=4)
     >>> m, s, a
     (array([[0., 1., 2., 3.]]), array([[4., 5., 6., 7.]]), array([8.]))
+    >>> particles_to_parameters(np.arange(13.0), n_inputs=4, order=1)[2]
+    array([[ 8.,  9., 10., 11., 12.]])
     """
     x = np.asarray(particles, dtype=np.float64)
-    per_rule = 2 * n_inputs + 1
+    per_rule = _per_rule(n_inputs, order)
     if x.ndim == 0 or x.shape[-1] % per_rule != 0 or x.shape[-1] == 0:
         raise ValueError(
-            f"a particle must have R * (2 * n_inputs + 1) = R * {per_rule} entries for n_inputs="
-            f"{n_inputs}; got shape {x.shape}"
+            f"a particle must have R * {per_rule} entries for n_inputs={n_inputs} and order {order}; "
+            f"got shape {x.shape}"
         )
-    rules = x.reshape(*x.shape[:-1], x.shape[-1] // per_rule, per_rule)  # (..., R, 2n+1)
-    return (
-        rules[..., :n_inputs].copy(),
-        rules[..., n_inputs : 2 * n_inputs].copy(),
-        rules[..., 2 * n_inputs].copy(),
-    )
+    rules = x.reshape(*x.shape[:-1], x.shape[-1] // per_rule, per_rule)  # (..., R, per_rule)
+    consequents = rules[..., 2 * n_inputs] if order == 0 else rules[..., 2 * n_inputs :]
+    return rules[..., :n_inputs].copy(), rules[..., n_inputs : 2 * n_inputs].copy(), consequents.copy()
 
 
 def parameters_to_particles(centres: ArrayLike, widths: ArrayLike, consequents: ArrayLike) -> FloatArray:
-    """Join centres (..., R, n), widths (..., R, n), consequents (..., R) into particles (..., R*(2n+1)).
+    """Join centres (..., R, n), widths (..., R, n), consequents (..., R) or, first order, (..., R, n + 1)
+    into particles (..., R*(2n+1)) or (..., R*(3n+1)).
 
     The inverse of :func:`particles_to_parameters`.
 
@@ -59,11 +70,13 @@ def parameters_to_particles(centres: ArrayLike, widths: ArrayLike, consequents: 
     m = np.asarray(centres, dtype=np.float64)
     s = np.asarray(widths, dtype=np.float64)
     a = np.asarray(consequents, dtype=np.float64)
-    if m.ndim < 2 or s.shape != m.shape or a.shape != m.shape[:-1]:
+    first = a.shape == (*m.shape[:-1], m.shape[-1] + 1) if m.ndim >= 2 else False
+    if m.ndim < 2 or s.shape != m.shape or not (first or a.shape == m.shape[:-1]):
         raise ValueError(
-            f"expected centres and widths (..., R, n) and consequents (..., R); got {m.shape}, {s.shape}, {a.shape}"
+            "expected centres and widths (..., R, n) and consequents (..., R) or (..., R, n + 1); "
+            f"got {m.shape}, {s.shape}, {a.shape}"
         )
-    rules = np.concatenate([m, s, a[..., None]], axis=-1)  # (..., R, 2n+1)
+    rules = np.concatenate([m, s, a if first else a[..., None]], axis=-1)  # (..., R, per_rule)
     return rules.reshape(*m.shape[:-2], -1)
 
 

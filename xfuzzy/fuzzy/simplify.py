@@ -132,9 +132,13 @@ def refit_consequents(
     by bounded least squares: eq. 3 is linear in them given the normalised firing strengths."""
     from scipy.optimize import lsq_linear
 
-    w = np.asarray(tsk.normalised_firing_strengths(np.asarray(inputs, dtype=np.float64)))  # (B, R)
+    x = np.asarray(inputs, dtype=np.float64)
+    w = np.asarray(tsk.normalised_firing_strengths(x))  # (B, R)
+    if tsk.first_order:  # eq. 3 is linear in every coefficient: columns [w_i, w_i S_1, ..., w_i S_n] per rule
+        basis = np.c_[np.ones(len(x)), tsk.clamp_inputs(x)]  # (B, n + 1)
+        w = (w[:, :, None] * basis[:, None, :]).reshape(len(x), -1)  # (B, R (n + 1))
     fit = lsq_linear(w, np.asarray(targets, dtype=np.float64), bounds=bounds, method="bvls")
-    return _with(tsk, tsk.centres, tsk.widths, np.asarray(fit.x))
+    return _with(tsk, tsk.centres, tsk.widths, np.asarray(fit.x).reshape(tsk.consequents.shape))
 
 
 def _rms(tsk: TSK, inputs: np.ndarray, targets: np.ndarray) -> float:

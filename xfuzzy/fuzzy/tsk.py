@@ -1,6 +1,9 @@
-"""The zero-order Takagi-Sugeno (TSK) fuzzy controller of the paper (eqs. 1-4, corrected).
+"""The Takagi-Sugeno (TSK) fuzzy controller of the paper (eqs. 1-4, corrected), zero or first order.
 
-Rule i reads: IF d_1 is mu_i1 AND ... AND d_n is mu_in THEN u = a_i (a constant consequent).
+Rule i reads: IF d_1 is mu_i1 AND ... AND d_n is mu_in THEN u = a_i (a constant consequent: zero
+order, the paper's). A first-order rule base (consequents (R, n + 1)) reads THEN u_i = a_i0 +
+sum_j a_ij d_j, and eq. 3 averages the rules' u_i instead of their constants (a taught controller's
+kind: ``docs/method.md``, "Teach, then search").
 
 - Membership (eq. 2, with the square the paper's print drops): ``mu_ij(d) = exp(-((d - m_ij) / s_ij)^2)``.
 - Firing strength (eq. 4): ``Phi_i = prod_j mu_ij(d_j)``.
@@ -22,7 +25,7 @@ log or the normalised ones where that matters. To keep ``sum_j z_ij^2`` finite, 
 ``sqrt(max_float / (2 n))`` (about 4.7e153 in float64 for n = 4), which changes nothing short of
 absurd inputs (distances beyond about 1e153 m); rules that the capped (or float-rounded) log-firing
 strengths cannot tell apart share the weight equally. The output is never NaN for finite inputs
-(it is always a convex combination of the consequents), and neither is ``input_gradient``; NaN or
+(it is always a convex combination of the rules' commands), and neither is ``input_gradient``; NaN or
 infinite inputs raise ``ValueError``.
 
 Input universe (``input_range``, optional). A controller may carry the closed interval its inputs
@@ -65,6 +68,7 @@ from xfuzzy.fuzzy.kernels import (
     _standardised_distances,
     _z_cap,
     broadcast_inputs,
+    rule_outputs,
     shoulder_masks,
 )
 from xfuzzy.fuzzy.names import DEFAULT_OUTPUT_NAME, SENTINEL_UNIVERSE, default_input_names
@@ -104,12 +108,15 @@ class Inference:
 
 @dataclass(frozen=True, eq=False)
 class TSK:
-    """A zero-order TSK rule base with Gaussian memberships, or a swarm of P of them.
+    """A TSK rule base with Gaussian memberships (zero order, the paper's, or first order), or a swarm of P.
 
     Args:
         centres: m, (R, n) for one controller or (P, R, n) for a swarm; metres.
         widths: s, same shape, strictly positive; metres.
         consequents: a, (R,) or (P, R); the steering command of each rule (rad/s, positive = left).
+            First-order rules (R, n + 1) or (P, R, n + 1): each rule's command is
+            ``a_i0 + sum_j a_ij d_j`` on the inputs as the rules read them (clamped to
+            ``input_range``), column 0 the constant (rad/s), column j the slope on input j (rad/s per m).
         input_names: one name per input (identifiers); default S1..Sn.
         output_name: the output's name (an identifier); default "steer".
         shoulders: whether the per-rule lab-style shoulders are used (module doc); default False.
@@ -149,8 +156,11 @@ class TSK:
             raise ValueError(f"centres must be (R, n) or (P, R, n) with R, n >= 1; got shape {m.shape}")
         if s.shape != m.shape:
             raise ValueError(f"widths must have the shape of centres {m.shape}; got {s.shape}")
-        if a.shape != m.shape[:-1]:
-            raise ValueError(f"consequents must have shape {m.shape[:-1]}; got {a.shape}")
+        if a.shape not in (m.shape[:-1], (*m.shape[:-1], m.shape[-1] + 1)):
+            raise ValueError(
+                f"consequents must have shape {m.shape[:-1]} (zero order) or {(*m.shape[:-1], m.shape[-1] + 1)} "
+                f"(first order: a constant and one slope per input); got {a.shape}"
+            )
         if not np.all(s > 0):
             raise ValueError(f"widths must be strictly positive; smallest is {s.min()!r}")
         if not isinstance(self.shoulders, bool):
@@ -197,6 +207,32 @@ class TSK:
         return int(self.centres.shape[-1])
 
     @property
+    def order(self) -> int:
+        """0: each rule's command is a constant (the paper's); 1: ``a_i0 + sum_j a_ij d_j`` (first order)."""
+        return int(self.consequents.ndim == self.centres.ndim)
+
+    @property
+    def first_order(self) -> bool:
+        """Whether the rules' commands are linear in the inputs (:attr:`order` 1)."""
+        return self.order == 1
+
+    def rule_outputs(self, inputs: Any) -> Any:
+        """Each rule's command u_i at ``inputs`` (as the rules read them, clamped), lead + batch + (R,):
+        the constant a_i, or ``a_i0 + sum_j a_ij d_j`` for first-order rules; ``output`` is their
+        mean weighted by the normalised firing strengths."""
+        xp, x, _, _, a, _, _ = self._prepare(inputs)
+        u = rule_outputs(x, a, self.first_order)
+        return u if self.first_order else xp.broadcast_to(u, (*x.shape[:-1], self.n_rules))
+
+    def centre_commands(self) -> FloatArray:
+        """Each rule's command at its own centres, (R,) or (P, R): the consequent a_i (zero order), or
+        ``a_i0 + sum_j a_ij m_ij`` (first order: what the rule says where it fires fully)."""
+        if not self.first_order:
+            return self.consequents
+        a = self.consequents
+        return np.asarray(a[..., 0] + (a[..., 1:] * self.centres).sum(-1))
+
+    @property
     def swarm_size(self) -> int | None:
         """P for a swarm, None for one controller."""
         return int(self.centres.shape[0]) if self.centres.ndim == 3 else None
@@ -238,8 +274,10 @@ class TSK:
         output_name: str = DEFAULT_OUTPUT_NAME,
         shoulders: bool = False,
         input_range: tuple[float, float] | None = None,
+        order: int = 0,
     ) -> TSK:
-        """Build one controller from a particle (D,) or a swarm from a particle matrix (P, D).
+        """Build one controller from a particle (D,) or a swarm from a particle matrix (P, D)
+        (``order=1``: first-order rules, the layout of :mod:`xfuzzy.fuzzy.particles`).
 
         >>> swarm = TSK.from_particles(np.random.default_rng(0).uniform(0.3, 1.0, (50, 90)))
         >>> swarm.swarm_size, swarm.n_rules, swarm.n_inputs
@@ -248,7 +286,7 @@ class TSK:
         x = np.asarray(particles, dtype=np.float64)
         if x.ndim not in (1, 2):
             raise ValueError(f"particles must be (D,) or (P, D); got shape {x.shape}")
-        m, s, a = particles_to_parameters(x, n_inputs)
+        m, s, a = particles_to_parameters(x, n_inputs, order)
         return cls(m, s, a, tuple(input_names), output_name, shoulders, input_range)
 
     def to_particles(self) -> FloatArray:
@@ -351,7 +389,7 @@ class TSK:
         """Return the steering command y = sum_i Phi_i a_i / sum_i Phi_i (eq. 3), shape lead + batch."""
         xp, x, m, s, a, above, below = self._prepare(inputs)
         w = _normalised(xp, _log_firing(_standardised_distances(xp, x, m, s, above, below)))
-        return (w * a).sum(-1)
+        return (w * rule_outputs(x, a, self.first_order)).sum(-1)
 
     __call__ = output
 
@@ -363,7 +401,7 @@ class TSK:
         xp, x, m, s, a, above, below = self._prepare(inputs)
         log_phi = _log_firing(_standardised_distances(xp, x, m, s, above, below))
         w = _normalised(xp, log_phi)
-        return (w * a).sum(-1), xp.amax(log_phi, -1)
+        return (w * rule_outputs(x, a, self.first_order)).sum(-1), xp.amax(log_phi, -1)
 
     def decide(self, inputs: Any) -> tuple[Any, Any, Any]:
         """Return (output, ``max_i log Phi_i``, the index of the strongest rule), shapes lead + batch.
@@ -374,7 +412,8 @@ class TSK:
         xp, x, m, s, a, above, below = self._prepare(inputs)
         log_phi = _log_firing(_standardised_distances(xp, x, m, s, above, below))
         w = _normalised(xp, log_phi)
-        return (w * a).sum(-1), xp.amax(log_phi, -1), xp.argmax(log_phi, -1)
+        u = rule_outputs(x, a, self.first_order)
+        return (w * u).sum(-1), xp.amax(log_phi, -1), xp.argmax(log_phi, -1)
 
     def infer(self, inputs: Any) -> Inference:
         """Evaluate once and return memberships, firing strengths (raw and normalised) and output."""
@@ -387,7 +426,7 @@ class TSK:
             log_firing_strengths=log_phi,
             firing_strengths=xp.exp(log_phi),
             normalised_firing_strengths=w,
-            output=(w * a).sum(-1),
+            output=(w * rule_outputs(x, a, self.first_order)).sum(-1),
         )
 
     def input_gradient(self, inputs: Any) -> Any:
@@ -403,8 +442,9 @@ class TSK:
         xp, x, m, s, a, above, below = self._prepare(inputs)
         z = _standardised_distances(xp, x, m, s, above, below)
         w = _normalised(xp, _log_firing(z))
-        y = (w * a).sum(-1)
-        grad = _gradient(z, s, w, a, y, _z_cap(xp, x, self.n_inputs))
+        u = rule_outputs(x, a, self.first_order)
+        y = (w * u).sum(-1)
+        grad = _gradient(z, s, w, u, y, _z_cap(xp, x, self.n_inputs), a[..., 1:] if self.first_order else None)
         if self.input_range is not None:
             raw = inputs if xp is not np else np.asarray(inputs, dtype=np.float64)
             lo, hi = self.input_range

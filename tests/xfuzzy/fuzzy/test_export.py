@@ -133,7 +133,7 @@ def test_fll_without_width_comments_reads_sigma_times_sqrt2() -> None:
         ("if S1 is r1 and S2 is r1", "if S1 is r1 or S2 is r1", "antecedent"),
         ("if S1 is r1 and S2 is r1", "if S1 is r1 and S1 is r1", "antecedent"),
         ("term: r1 Gaussian 0.5", "term: r1 Triangle 0.5", "Gaussian"),
-        ("term: r1 Constant -0.3", "term: r1 Linear -0.3", "Constant"),
+        ("term: r1 Constant -0.3", "term: r1 Linear -0.3", "Linear. term with 3 coefficients"),  # first order: n + 1
     ],
 )
 def test_fll_reader_refuses_what_is_not_this_tsk(old: str, new: str, message: str) -> None:
