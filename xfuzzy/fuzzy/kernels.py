@@ -69,6 +69,47 @@ def _gradient(z: Any, s: Any, w: Any, u: Any, y: Any, cap: float, slopes: Any = 
     return grad
 
 
+def check_shapes(m: NDArray[np.float64], s: NDArray[np.float64], a: NDArray[np.float64]) -> None:
+    """Centres (R, n) or (P, R, n), widths of their shape and strictly positive, consequents (R,) or
+    (P, R) (zero order) or with n + 1 coefficients a rule (first order); a ``ValueError`` otherwise."""
+    if m.ndim not in (2, 3) or m.shape[-1] == 0 or m.shape[-2] == 0:
+        raise ValueError(f"centres must be (R, n) or (P, R, n) with R, n >= 1; got shape {m.shape}")
+    if s.shape != m.shape:
+        raise ValueError(f"widths must have the shape of centres {m.shape}; got {s.shape}")
+    if a.shape not in (m.shape[:-1], (*m.shape[:-1], m.shape[-1] + 1)):
+        raise ValueError(
+            f"consequents must have shape {m.shape[:-1]} (zero order) or {(*m.shape[:-1], m.shape[-1] + 1)} "
+            f"(first order: a constant and one slope per input); got {a.shape}"
+        )
+    if not np.all(s > 0):
+        raise ValueError(f"widths must be strictly positive; smallest is {s.min()!r}")
+
+
+def check_names(names: tuple[str, ...], output_name: str, n_inputs: int) -> tuple[str, ...]:
+    """The input names checked against the output's: ``n_inputs`` distinct ASCII identifiers."""
+    if len(names) != n_inputs:
+        raise ValueError(f"expected {n_inputs} input names; got {len(names)}: {names}")
+    for name in (*names, output_name):
+        if not (isinstance(name, str) and name.isascii() and name.isidentifier()):
+            raise ValueError(f"names must be ASCII identifiers (letters, digits, _); got {name!r}")
+    if len(set(names)) != len(names) or output_name in names:
+        raise ValueError(f"input and output names must be distinct; got {names} and {output_name!r}")
+    return names
+
+
+def check_input_range(input_range: Any) -> tuple[float, float] | None:
+    """An input universe ``(lo, hi)`` as floats, finite with lo < hi (``None`` passes)."""
+    if input_range is None:
+        return None
+    try:
+        lo, hi = (float(v) for v in input_range)
+    except (TypeError, ValueError):
+        raise ValueError(f"input_range must be (lo, hi) numbers; got {input_range!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise ValueError(f"input_range must be finite with lo < hi; got {input_range!r}")
+    return lo, hi
+
+
 def shoulder_masks(centres: ArrayLike) -> tuple[BoolArray, BoolArray]:
     """Return (above, below) masks (..., R, n): which input of each rule gets each shoulder.
 

@@ -1,9 +1,7 @@
 """The Takagi-Sugeno (TSK) fuzzy controller of the paper (eqs. 1-4, corrected), zero or first order.
 
 Rule i reads: IF d_1 is mu_i1 AND ... AND d_n is mu_in THEN u = a_i (a constant consequent: zero
-order, the paper's). A first-order rule base (consequents (R, n + 1)) reads THEN u_i = a_i0 +
-sum_j a_ij d_j, and eq. 3 averages the rules' u_i instead of their constants (a taught controller's
-kind: ``docs/method.md``, "Teach, then search").
+order, the paper's); first order (consequents (R, n + 1)): THEN u_i = a_i0 + sum_j a_ij d_j, eq. 3 over the u_i.
 
 - Membership (eq. 2, with the square the paper's print drops): ``mu_ij(d) = exp(-((d - m_ij) / s_ij)^2)``.
 - Firing strength (eq. 4): ``Phi_i = prod_j mu_ij(d_j)``.
@@ -53,7 +51,6 @@ n = 4); for each rule in turn: its n centres, then its n widths, then its conseq
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -68,6 +65,9 @@ from xfuzzy.fuzzy.kernels import (
     _standardised_distances,
     _z_cap,
     broadcast_inputs,
+    check_input_range,
+    check_names,
+    check_shapes,
     rule_outputs,
     shoulder_masks,
 )
@@ -152,36 +152,11 @@ class TSK:
         m = _readonly(self.centres, "centres")
         s = _readonly(self.widths, "widths")
         a = _readonly(self.consequents, "consequents")
-        if m.ndim not in (2, 3) or m.shape[-1] == 0 or m.shape[-2] == 0:
-            raise ValueError(f"centres must be (R, n) or (P, R, n) with R, n >= 1; got shape {m.shape}")
-        if s.shape != m.shape:
-            raise ValueError(f"widths must have the shape of centres {m.shape}; got {s.shape}")
-        if a.shape not in (m.shape[:-1], (*m.shape[:-1], m.shape[-1] + 1)):
-            raise ValueError(
-                f"consequents must have shape {m.shape[:-1]} (zero order) or {(*m.shape[:-1], m.shape[-1] + 1)} "
-                f"(first order: a constant and one slope per input); got {a.shape}"
-            )
-        if not np.all(s > 0):
-            raise ValueError(f"widths must be strictly positive; smallest is {s.min()!r}")
+        check_shapes(m, s, a)
         if not isinstance(self.shoulders, bool):
             raise ValueError(f"shoulders must be a bool; got {self.shoulders!r}")
-        names = tuple(self.input_names) or default_input_names(m.shape[-1])
-        if len(names) != m.shape[-1]:
-            raise ValueError(f"expected {m.shape[-1]} input names; got {len(names)}: {names}")
-        for name in (*names, self.output_name):
-            if not (isinstance(name, str) and name.isascii() and name.isidentifier()):
-                raise ValueError(f"names must be ASCII identifiers (letters, digits, _); got {name!r}")
-        if len(set(names)) != len(names) or self.output_name in names:
-            raise ValueError(f"input and output names must be distinct; got {names} and {self.output_name!r}")
-        universe = None
-        if self.input_range is not None:
-            try:
-                lo, hi = (float(v) for v in self.input_range)
-            except (TypeError, ValueError):
-                raise ValueError(f"input_range must be (lo, hi) numbers; got {self.input_range!r}") from None
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise ValueError(f"input_range must be finite with lo < hi; got {self.input_range!r}")
-            universe = (lo, hi)
+        names = check_names(tuple(self.input_names) or default_input_names(m.shape[-1]), self.output_name, m.shape[-1])
+        universe = check_input_range(self.input_range)
         above, below = shoulder_masks(m)
         for attr, value in (
             ("input_range", universe),
@@ -217,9 +192,7 @@ class TSK:
         return self.order == 1
 
     def rule_outputs(self, inputs: Any) -> Any:
-        """Each rule's command u_i at ``inputs`` (as the rules read them, clamped), lead + batch + (R,):
-        the constant a_i, or ``a_i0 + sum_j a_ij d_j`` for first-order rules; ``output`` is their
-        mean weighted by the normalised firing strengths."""
+        """Each rule's command u_i at ``inputs`` (clamped), lead + batch + (R,): a_i, or ``a_i0 + sum_j a_ij d_j``."""
         xp, x, _, _, a, _, _ = self._prepare(inputs)
         u = rule_outputs(x, a, self.first_order)
         return u if self.first_order else xp.broadcast_to(u, (*x.shape[:-1], self.n_rules))
