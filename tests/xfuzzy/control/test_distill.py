@@ -1,0 +1,49 @@
+"""Teaching a rule base by DAgger from the map-aware teacher."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim2d import load_world
+from xfuzzy.control.distill import DistillConfig, distill, fit_rules
+from xfuzzy.control.evaluate import EvalConfig, evaluate
+from xfuzzy.control.rollout import LidarInput
+
+SMALL = DistillConfig(rules=10, iterations=2, starts=6, steps=600)
+
+
+def test_first_order_rules_fit_a_linear_teacher_exactly_and_constants_a_constant_one() -> None:
+    """The normalised firing strengths sum to 1, so first-order rules can say any linear law exactly,
+    and constant rules any constant: least squares must find it, whatever the clusters."""
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0.0, 3.0, (3000, 4))
+    linear = 0.4 - 0.9 * (x[:, 0] - 0.8) + 0.2 * x[:, 3]
+    tsk = fit_rules(x, linear, DistillConfig(rules=8, ridge=1e-9))
+    assert tsk.order == 1
+    np.testing.assert_allclose(tsk.output(x), linear, atol=1e-5)
+    zero = fit_rules(x, np.full(len(x), -0.7), DistillConfig(rules=5, order=0, ridge=1e-12))
+    assert zero.order == 0
+    np.testing.assert_allclose(zero.output(x), -0.7, atol=1e-6)
+    with pytest.raises(ValueError, match="cannot place 8 rules"):
+        fit_rules(x[:5], linear[:5], DistillConfig(rules=8))
+
+
+def test_a_taught_controller_takes_the_concave_corners_and_the_teaching_is_deterministic() -> None:
+    world = load_world("train_cross")
+    taught = distill([world], config=SMALL)
+    again = distill([world], config=SMALL)
+    assert taught.tsk == again.tsk
+    assert [r["driver"] for r in taught.rounds] == ["teacher", "student", "student"]
+    assert taught.rounds[-1]["labelled"] > 1000 and len(taught.labels) == len(taught.inputs)
+    assert taught.rounds[-1]["rms"] < 0.3
+    for name in ("train_cross", "unseen_l"):  # unseen_l was never trained in
+        summary, _ = evaluate(taught.tsk, load_world(name), LidarInput(), EvalConfig(max_steps=1200, held_out=2))
+        assert summary["followed"] >= summary["starts"] - 1, (name, summary["followed"], summary["starts"])
+
+
+def test_bad_settings_are_refused() -> None:
+    with pytest.raises(ValueError, match=r"DistillConfig\.order"):
+        DistillConfig(order=2)
+    with pytest.raises(ValueError, match=r"DistillConfig\.widths"):
+        DistillConfig(widths=(0.5, 0.1))
