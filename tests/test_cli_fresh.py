@@ -59,10 +59,14 @@ def bundles(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (root / "short.json").write_text(json.dumps(world))
     tsk = TSK.uniform(np.random.default_rng(0))
     save_bundle(tsk, root / "tsk")
+    slopes = np.random.default_rng(1).uniform(-0.5, 0.5, (tsk.n_rules, tsk.n_inputs))
+    first = TSK(tsk.centres, tsk.widths, np.c_[tsk.consequents, slopes])  # first-order rules
+    save_bundle(first, root / "tsk1")
     for suffix, camera in (("", CameraConfig()), ("16", CameraConfig(width=16, height=16))):
         net = _tiny_net(camera)
         save_bundle(net, root / f"cnn{suffix}")
         save_bundle(HybridController(cnn=net, fnn=tsk, camera=camera), root / f"hybrid{suffix}")
+    save_bundle(HybridController(cnn=_tiny_net(CameraConfig()), fnn=first, camera=CameraConfig()), root / "hybrid1")
     from xfuzzy.vision import CollectSettings
     from xfuzzy.vision.dataset import collect_dataset
 
@@ -260,6 +264,27 @@ def test_verb_on_kind_in_a_fresh_process(bundles: Path, tmp_path: Path, verb: st
         assert lines[0].startswith(f"xfuzzy {command}: error: ") and str(bundle) in lines[0], lines[0]
         assert f"a '{kind}' bundle" in lines[0], lines[0]
         assert not out.exists()  # refused before writing anything
+
+
+#: First-order rule bases, in a bundle of their own and in a hybrid: each verb that takes the kind.
+FIRST_ORDER = {"tsk1": "tsk", "hybrid1": "hybrid"}
+
+
+@pytest.mark.parametrize(
+    ("verb", "variant"), [(v, k) for v in VERBS for k, kind in FIRST_ORDER.items() if kind in VERBS[v].kinds]
+)
+def test_verb_on_a_first_order_bundle_in_a_fresh_process(
+    bundles: Path, tmp_path: Path, verb: str, variant: str
+) -> None:
+    spec, bundle, out = VERBS[verb], bundles / variant, tmp_path / "out"
+    res = xfuzzy(*spec.argv(bundle, out), cwd=tmp_path)
+    if "--init" in verb:  # the swarm searches constant consequents: refused in one line, nothing written
+        lines = res.stderr.strip().splitlines()
+        assert res.returncode == 2 and len(lines) == 1 and "first order" in lines[0], res.stderr
+        assert not out.exists()
+        return
+    assert res.returncode == 0 and "Traceback" not in res.stderr, res.stderr
+    spec.check(FIRST_ORDER[variant], bundle, out, res.stdout)
 
 
 @pytest.mark.parametrize("kind", KINDS)

@@ -43,10 +43,10 @@ STEER_LIMIT = 2.5
 class DistillConfig:
     """How a rule base is taught (module doc)."""
 
-    rules: int = 10  # R
+    rules: int = 20  # R (10, the paper's, takes fewer generated worlds' corners: docs/method.md)
     order: int = 1  # 0: constant consequents (the paper's); 1: first order
-    iterations: int = 3  # DAgger rounds after the teacher's own drive
-    starts: int = 12  # random start poses per world and round, beside the walls
+    iterations: int = 4  # DAgger rounds after the teacher's own drive
+    starts: int = 8  # random start poses per world and round, beside the walls
     steps: int = 800  # control steps of each drive
     width_factor: float = 2.0  # a rule's width: this x its cluster's spread of each input
     widths: tuple[float, float] = (0.15, 1.5)  # m, the widths' bounds

@@ -1,7 +1,8 @@
 """Each decision in words, with the exact share of every rule.
 
-A zero-order TSK's command is ``u = sum_i w_i a_i`` with ``w_i = Phi_i / sum_k Phi_k`` (eq. 3), so
-each rule's **contribution** ``c_i = w_i a_i`` (rad/s) is its exact part of the command: the
+A TSK's command is ``u = sum_i w_i u_i`` with ``w_i = Phi_i / sum_k Phi_k`` (eq. 3) and u_i the rule's
+command (its constant a_i, or ``a_i0 + sum_j a_ij S_j`` for first-order rules), so each rule's
+**contribution** ``c_i = w_i u_i`` (rad/s) is its exact part of the command: the
 contributions sum to the command. Rules can pull both ways; a rule's **share of the pull** is
 ``|c_i| / sum_k |c_k|``, which is what the sentence gives in percent. The **strongest** rule (the
 largest raw firing ``Phi_i``) is the one the ownership figures count as deciding.

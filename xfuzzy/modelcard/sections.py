@@ -66,7 +66,8 @@ def _details(folder: Path, model: Mapping[str, Any], fnn: Mapping[str, Any] | No
         cfg = fnn.get("config", {})
         rng = cfg.get("input_range")
         lines.append(
-            f"- **Fuzzy controller**: a zero-order TSK of {md(cfg.get('n_rules'))} rules over "
+            f"- **Fuzzy controller**: a {'first' if cfg.get('order', 0) == 1 else 'zero'}-order TSK of "
+            f"{md(cfg.get('n_rules'))} rules over "
             f"{md(', '.join(cfg.get('input_names', [])))} (m) to {md(cfg.get('output_name', 'steer'))} (rad/s, "
             f"positive turns left); membership {md(cfg.get('membership_formula', cfg.get('membership', '')))}; "
             + (f"inputs clamped to [{_num(rng[0], 'g')}, {_num(rng[1], 'g')}] m." if rng else "inputs unclamped.")

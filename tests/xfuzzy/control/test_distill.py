@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
 from sim2d import load_world
+from xfuzzy.bundle import load_bundle
 from xfuzzy.control.distill import DistillConfig, distill, fit_rules
 from xfuzzy.control.evaluate import EvalConfig, evaluate
 from xfuzzy.control.rollout import LidarInput
@@ -47,3 +52,22 @@ def test_bad_settings_are_refused() -> None:
         DistillConfig(order=2)
     with pytest.raises(ValueError, match=r"DistillConfig\.widths"):
         DistillConfig(widths=(0.5, 0.1))
+
+
+def _xfuzzy(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "xfuzzy.cli", *args], capture_output=True, text=True, timeout=600)
+
+
+def test_train_fnn_teach_in_a_fresh_process(tmp_path) -> None:
+    out = tmp_path / "taught"
+    r = _xfuzzy(
+        "train-fnn", "--teach", "--world", "train_cross", "--iterations", "0", "--rules", "6", "--out", str(out)
+    )
+    assert r.returncode == 0, r.stderr
+    tsk = load_bundle(out / "bundle")
+    assert tsk.first_order and tsk.n_rules == 6
+    record = json.loads((out / "teaching.json").read_text())
+    assert record["config"]["rules"] == 6 and [x["driver"] for x in record["rounds"]] == ["teacher"]
+    assert "first-order TSK" in (out / "bundle" / "README.md").read_text()
+    loose = _xfuzzy("train-fnn", "--rules", "6", "--out", str(tmp_path / "no"))
+    assert loose.returncode == 2 and "--teach" in loose.stderr and not (tmp_path / "no").exists()
