@@ -25,6 +25,7 @@ from xfuzzy.cli.common import (
     share,
     world_arg,
 )
+from xfuzzy.cli.teach import add_teach_flags, teach
 from xfuzzy.control.rollout import RolloutConfig
 from xfuzzy.control.train import INPUT_MODES, FNNTrainConfig
 from xfuzzy.explain.load import bundle_folder, bundle_kind, controller_tsk, refuse_pickle
@@ -279,15 +280,7 @@ def add_train_fnn(sub: Any) -> None:
     )
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
     add_cluster_flags(p)
-    teach = p.add_argument_group("teaching (--teach: DAgger from the map-aware teacher instead of the swarm)")
-    teach.add_argument(
-        "--teach",
-        action="store_true",
-        help="teach the rules (xfuzzy.control.distill): the teacher drives, then the student, the teacher labels",
-    )
-    teach.add_argument("--rules", type=positive("--rules"), help="rules of the taught base (default DistillConfig's)")
-    teach.add_argument("--order", type=int, choices=(0, 1), help="0: constant consequents; 1: first order (default)")
-    teach.add_argument("--iterations", type=count("--iterations"), help="DAgger rounds (default DistillConfig's)")
+    add_teach_flags(p)
     p.set_defaults(func=cmd_train_fnn)
 
 
@@ -411,7 +404,7 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
 
     worlds = [world_arg(w) for w in (args.world or ["train"])]
     if args.teach:
-        return _teach(args, worlds)
+        return teach(args, worlds, input_source(args))
     if any(getattr(args, f) is not None for f in ("rules", "order", "iterations")):
         raise UsageError("--rules, --order and --iterations shape a taught rule base: add --teach")
     if len(worlds) > 1 and (args.scheduler or args.workers):
@@ -447,43 +440,4 @@ def cmd_train_fnn(args: argparse.Namespace) -> int:
         print(warning)
     training_figures(out, OBJECTIVE_NAMES)
     print(f"wrote {out / 'bundle'} and {out / 'training.json'}; model card {write_model_card(out / 'bundle')}")
-    return 0
-
-
-def _teach(args: argparse.Namespace, worlds: list[Any]) -> int:
-    """``xfuzzy train-fnn --teach``: the rule base taught by DAgger, written as a bundle with ``teaching.json``."""
-    from dataclasses import asdict, replace
-
-    from sim2d import SimConfig
-    from xfuzzy.bundle import save_bundle, write_json_atomic
-    from xfuzzy.control.distill import DistillConfig, distill
-    from xfuzzy.modelcard import write_model_card
-
-    if args.init or args.resume:
-        raise UsageError("--teach starts from the teacher: drop --init and --resume")
-    source, package, camera = input_source(args)
-    settings = {k: getattr(args, k) for k in ("rules", "order", "iterations") if getattr(args, k) is not None}
-    try:
-        cfg = replace(DistillConfig(seed=args.seed), **settings)
-    except ValueError as e:
-        raise UsageError(str(e)) from None
-    out = prepare_out(args.out, args.force)
-    taught = distill(worlds, source, cfg, SimConfig(camera=camera))
-    record = {
-        "method": "DAgger from the map-aware teacher (xfuzzy.control.distill)",
-        "worlds": [w.name for w in worlds],
-        "inputs": source.name,
-        "config": asdict(cfg),
-        "rounds": taught.rounds,
-    }
-    write_json_atomic(out / "teaching.json", record)
-    meta = {"taught": {k: record[k] for k in ("method", "worlds", "inputs")} | {"order": cfg.order, "rules": cfg.rules}}
-    save_bundle(taught.tsk if package is None else package(taught.tsk), out / "bundle", metadata=meta)
-    last = taught.rounds[-1]
-    print(
-        f"taught {source.name} FNN ({cfg.rules} rules, order {cfg.order}) in '{'+'.join(w.name for w in worlds)}': "
-        f"{len(taught.labels)} labelled states over {len(taught.rounds)} rounds, rms {last['rms']:.3f} rad/s "
-        f"({last['rms_hard_turns']:.3f} on the hard turns)"
-    )
-    print(f"wrote {out / 'bundle'} and {out / 'teaching.json'}; model card {write_model_card(out / 'bundle')}")
     return 0
