@@ -6,7 +6,10 @@ Ross, Gordon and Bagnell 2011), so the student learns what to do in the situatio
 lead to. Each state is the four inputs as the student reads them, from its input source (the lidar, or
 a CNN in the loop: the rules then learn to act on what the CNN reports), and the teacher's command
 from the true pose; a state the teacher calls doomed (every arc collides) carries no label and is
-dropped. After each round the rules are fitted again on every state gathered so far:
+dropped. A world where the teacher's own drive loses a start (a pocket it cannot turn in:
+``docs/experiments.md``, "The map-aware teacher") keeps only the episodes the teacher followed through
+and is left out of the later rounds: the teacher cannot teach there. After each round the rules are
+fitted again on every state gathered so far:
 
 - **antecedents** from k-means on (S1..S4, label) (clustering in input-output space, Setnes 2000, so
   that situations the teacher answers differently fall to different rules): each rule's centres are
@@ -125,12 +128,13 @@ def _drive(
     source: InputSource,
     steps: int,
     sim_config: SimConfig,
-) -> tuple[np.ndarray, np.ndarray, int]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray]:
     """One drive from ``starts``: the student steers (the teacher where ``student`` is None), the teacher
-    labels each running robot's state; returns the states, their labels and the doomed ones dropped."""
+    labels each running robot's state; returns the states, their labels, the robot of each, the doomed
+    ones dropped and (N,) which robots failed."""
     sim = BatchSim(world, starts, sim_config)
     obs = sim.last
-    xs, ys, dropped = [], [], 0
+    xs, ys, who, dropped = [], [], [], 0
     lo, hi = student.input_range if student is not None and student.input_range else (-np.inf, np.inf)
     for _ in range(steps):
         run = np.flatnonzero(obs.alive)
@@ -141,6 +145,7 @@ def _drive(
         keep = ~doomed
         xs.append(x[keep])
         ys.append(label[keep])
+        who.append(run[keep])
         dropped += int(doomed.sum())
         steer = np.zeros(len(obs.alive))
         if student is None:
@@ -149,7 +154,8 @@ def _drive(
             steer[run] = np.clip(np.asarray(student.output(np.clip(x, lo, hi))), -STEER_LIMIT, STEER_LIMIT)
         obs = sim.step(steer)
     x_all = np.concatenate(xs) if xs else np.zeros((0, 4))
-    return x_all, np.concatenate(ys) if ys else np.zeros(0), dropped
+    robot = np.concatenate(who) if who else np.zeros(0, dtype=np.int64)
+    return x_all, np.concatenate(ys) if ys else np.zeros(0), robot, dropped, ~obs.alive
 
 
 def distill(
@@ -175,11 +181,18 @@ def distill(
     ys: list[np.ndarray] = []
     rounds: list[dict[str, float | str]] = []
     student: TSK | None = None
+    untaught: list[str] = []  # worlds where the teacher itself lost a start: it cannot teach there
     for r in range(cfg.iterations + 1):
         labelled = dropped = 0
         for k, (world, teacher) in enumerate(zip(train, teachers, strict=True)):
+            if world.name in untaught:
+                continue
             starts = wall_poses(world, cfg.starts, seed=START_SEED + 10_000 * cfg.seed + 100 * r + k, config=sim_config)
-            x, y, d = _drive(world, starts, teacher, student, source, cfg.steps, sim_config)
+            x, y, robot, d, failed = _drive(world, starts, teacher, student, source, cfg.steps, sim_config)
+            if student is None and failed.any():
+                untaught.append(world.name)
+                keep = ~failed[robot]  # its episodes that the teacher did follow through
+                x, y = x[keep], y[keep]
             xs.append(np.clip(x, *cfg.input_range))
             ys.append(y)
             labelled, dropped = labelled + len(y), dropped + d
@@ -196,6 +209,7 @@ def distill(
                 "rms": float(np.sqrt(np.mean(err**2))),
                 "rms_hard_turns": float(np.sqrt(np.mean(err[hard] ** 2))) if hard.any() else float("nan"),
                 "hard_turn_share": float(hard.mean()),
+                "worlds_left_out": ", ".join(untaught),
             }
         )
     assert student is not None
