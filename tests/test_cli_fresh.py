@@ -266,12 +266,20 @@ def test_verb_on_kind_in_a_fresh_process(bundles: Path, tmp_path: Path, verb: st
         assert not out.exists()  # refused before writing anything
 
 
-#: First-order rule bases, in a bundle of their own and in a hybrid: each verb that takes the kind.
+#: First-order rule bases, in a bundle of their own (every verb that takes a tsk bundle) and in a hybrid
+#: (the verbs that read its rules apart from its CNN: the others share the tsk's path and cost a CNN each).
 FIRST_ORDER = {"tsk1": "tsk", "hybrid1": "hybrid"}
+HYBRID_RULE_VERBS = ("evaluate", "explain", "why")
 
 
 @pytest.mark.parametrize(
-    ("verb", "variant"), [(v, k) for v in VERBS for k, kind in FIRST_ORDER.items() if kind in VERBS[v].kinds]
+    ("verb", "variant"),
+    [
+        (v, k)
+        for v in VERBS
+        for k, kind in FIRST_ORDER.items()
+        if kind in VERBS[v].kinds and (k == "tsk1" or v in HYBRID_RULE_VERBS)
+    ],
 )
 def test_verb_on_a_first_order_bundle_in_a_fresh_process(
     bundles: Path, tmp_path: Path, verb: str, variant: str
