@@ -62,10 +62,12 @@ def sample(f: np.ndarray, x0: float, y0: float, inv: float, x: float, y: float) 
 
 @_jit_inline
 def march(
-    f: np.ndarray, x0: float, y0: float, inv: float, x: float, y: float, c: float, s: float, reach: float
+    f: np.ndarray, x0: float, y0: float, inv: float, x: float, y: float, c: float, s: float, reach: float, start: float
 ) -> float:
-    """The range (m) of a beam from (x, y) along the unit vector (c, s); ``inf`` beyond ``reach``."""
-    t = 0.0
+    """The range (m) of a beam from (x, y) along the unit vector (c, s); ``inf`` beyond ``reach``.
+
+    ``start``: a distance the beam is known to travel freely (the clearance at (x, y), or 0)."""
+    t = start
     for _ in range(MAX_MARCH):
         d = sample(f, x0, y0, inv, x + t * c, y + t * s)
         if d < HIT:
@@ -78,15 +80,30 @@ def march(
 
 @_jit_inline
 def side_range(
-    f: np.ndarray, x0: float, y0: float, inv: float, x: float, y: float, th: float, beams: np.ndarray, reach: float
+    f: np.ndarray,
+    x0: float,
+    y0: float,
+    inv: float,
+    x: float,
+    y: float,
+    th: float,
+    beams: np.ndarray,
+    reach: float,
+    clear: float,
 ) -> float:
-    """S1 at pose (x, y, th): the shortest range over the beams at angles ``beams`` (rad, left positive)."""
+    """S1 at pose (x, y, th): the shortest range over the beams at angles ``beams`` (rad, left positive).
+
+    ``clear``: the clearance at the pose. No beam is shorter, so every march starts there, and a beam
+    that reads it (within a march's stop) is the shortest."""
     best = math.inf
+    start = max(clear - HIT, 0.0)
     for b in range(len(beams)):
         a = th + beams[b]
-        r = march(f, x0, y0, inv, x, y, math.cos(a), math.sin(a), reach)
+        r = march(f, x0, y0, inv, x, y, math.cos(a), math.sin(a), reach, start)
         if r < best:
             best = r
+            if best <= clear + HIT:
+                break
     return best
 
 
@@ -125,7 +142,9 @@ def drive_arc(
         py = y + s * rel[k, 0] + c * rel[k, 1]
         pth = th + rel[k, 2]
         out[4], out[5], out[6] = px, py, pth
-        if safe > 0:
+        read = (offset + k + 1) % every == 0
+        d = -1.0
+        if safe > 0 and not read:
             safe -= 1
         else:
             d = sample(f, x0, y0, inv, px, py)
@@ -133,8 +152,8 @@ def drive_arc(
                 out[2] = offset + k
                 return
             safe = int((d - margin) / bound)
-        if (offset + k + 1) % every == 0:
-            s1 = side_range(f, x0, y0, inv, px, py, pth, beams, reach)
+        if read:
+            s1 = side_range(f, x0, y0, inv, px, py, pth, beams, reach, d)
             e = min(s1, reach) - target
             out[0] += e * e
             out[1] += 1.0

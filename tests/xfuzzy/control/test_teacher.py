@@ -43,10 +43,17 @@ def test_a_marched_beam_reads_what_the_lidar_reads() -> None:
         for a, r in zip(angles, row, strict=True):
             got = kernels.march(
                 field.values, field.x0, field.y0, field.inv_resolution, pose[0], pose[1],
-                np.cos(pose[2] + a), np.sin(pose[2] + a), 3.0,
+                np.cos(pose[2] + a), np.sin(pose[2] + a), 3.0, 0.0,
             )  # fmt: skip
             if np.isfinite(r) and r < 2.9:
                 assert abs(got - r) <= 0.03, (pose, a, got, r)
+        # starting each march at the pose's clearance (no wall is nearer) reads the same S1
+        clear = float(field(pose[None, :2])[0])
+        s1 = kernels.side_range(
+            field.values, field.x0, field.y0, field.inv_resolution, *pose, angles, 3.0, clear
+        )  # fmt: skip
+        if np.isfinite(row.min()) and row.min() < 2.9:
+            assert abs(s1 - row.min()) <= 0.03, (pose, s1, row.min())
 
 
 def test_the_arcs_are_the_simulators_free_motion() -> None:
