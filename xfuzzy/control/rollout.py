@@ -375,8 +375,10 @@ class WallFollowProblem:
         config: RolloutConfig | None = None,
         shoulders: bool = False,
         input_range: tuple[float, float] | None = None,
+        order: int = 0,
     ) -> None:
         self.worlds = as_worlds(world)
+        self.order = order  # 1: the particles hold first-order rules (xfuzzy.fuzzy.particles)
         self.world = self.worlds[0]
         self.source = source or LidarInput()
         self.config = config or RolloutConfig()
@@ -385,7 +387,9 @@ class WallFollowProblem:
         self.evaluations = 0
 
     def __call__(self, particles: np.ndarray) -> np.ndarray:
-        swarm = TSK.from_particles(np.atleast_2d(particles), shoulders=self.shoulders, input_range=self.input_range)
+        swarm = TSK.from_particles(
+            np.atleast_2d(particles), shoulders=self.shoulders, input_range=self.input_range, order=self.order
+        )
         res = merge_results([rollout(swarm, w, self.source, self.config) for w in self.worlds])
         self.evaluations += len(particles) * (self.config.n_starts + self.config.random_starts) * len(self.worlds)
         return res.scaled(self.config.pressure)

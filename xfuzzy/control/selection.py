@@ -84,7 +84,9 @@ def select_controller(
     """Pick the archive member to keep (see the module docstring); returns its index and the checks."""
     order = rank_archive(objectives)[: config.verify_candidates]
     r = config.rollout
-    swarm = TSK.from_particles(positions[order], shoulders=config.shoulders, input_range=config.input_range)
+    swarm = TSK.from_particles(
+        positions[order], shoulders=config.shoulders, input_range=config.input_range, order=config.order
+    )
     res = _verification_rollouts(swarm, world, source, config)
     r_cfg = r
     own = r_cfg.pressure.ownership_factor(res.owning(r_cfg.pressure.owning_share))
@@ -217,7 +219,7 @@ def choose(
     for c in checks:
         c["candidate"] = "archive" if c["archive_index"] < len(result.archive.positions) else "personal best"
     controller = TSK.from_particles(
-        pool_x[chosen : chosen + 1], shoulders=cfg.shoulders, input_range=cfg.input_range
+        pool_x[chosen : chosen + 1], shoulders=cfg.shoulders, input_range=cfg.input_range, order=cfg.order
     ).controller(0)
     return controller, chosen, pool_f[chosen], checks
 

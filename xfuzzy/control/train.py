@@ -51,7 +51,7 @@ from xfuzzy.control.selection import (
     Rounds,
 )
 from xfuzzy.fuzzy.names import SENTINEL_UNIVERSE
-from xfuzzy.fuzzy.particles import ParticleBounds
+from xfuzzy.fuzzy.particles import ParticleBounds, SearchBox, box_around
 from xfuzzy.fuzzy.tsk import TSK
 from xfuzzy.optim.config import PSOConfig
 from xfuzzy.optim.indicators import Normalization
@@ -86,6 +86,8 @@ class FNNTrainConfig:
     validation_starts: int = 0  # random start poses per training world used only by the verification
     max_generations: int | None = None  # train on past pso.n_generations until a candidate is verified, up to this
     extend_by: int = 4  # generations per extension (the verification runs after each)
+    order: int = 0  # 1: first-order rules (searched only around a given one: search_box)
+    search_box: SearchBox | None = None  # search within this box around ``initial`` instead of the bounds
 
     def __post_init__(self) -> None:
         if self.input_mode not in INPUT_MODES:
@@ -99,6 +101,10 @@ class FNNTrainConfig:
             )
         if self.extend_by < 1:
             raise ValueError(f"extend_by: expected at least 1 generation, got {self.extend_by}")
+        if self.order not in (0, 1):
+            raise ValueError(f"order: expected 0 (constant consequents) or 1 (first order), got {self.order!r}")
+        if self.order == 1 and self.search_box is None:
+            raise ValueError("order 1: first-order rules are searched around a given rule base (search_box)")
 
     @property
     def generation_cap(self) -> int:
@@ -196,7 +202,7 @@ def train_fnn(
     worlds = as_worlds(world)
     names = [w.name for w in worlds]
     problem = problem or WallFollowProblem(
-        worlds, source, cfg.rollout, shoulders=cfg.shoulders, input_range=cfg.input_range
+        worlds, source, cfg.rollout, shoulders=cfg.shoulders, input_range=cfg.input_range, order=cfg.order
     )
     opt = _optimiser(problem, cfg, seed, initial)
     t0 = time.perf_counter()
@@ -216,8 +222,25 @@ def train_fnn(
         "objectives": chosen_f.tolist(),
     }
     summary.update(verification=checks, selection_rule=SELECTION_RULE, generations=generations)
+    if cfg.search_box is not None and initial is not None:
+        summary["search"] = search_record(initial, controller, cfg.search_box)
     write_json_atomic(out / "training.json", summary)
     return summary
+
+
+def search_record(initial: TSK, chosen: TSK, box: SearchBox) -> dict[str, Any]:
+    """What a search around ``initial`` kept: ``kept`` "given" (the search found nothing that ranked
+    and verified better) or "searched", and how far it moved, as the largest share of the box's
+    half-span any parameter moved (0: unchanged, 1: to the box's edge)."""
+    lower, upper = box_around(initial.centres, initial.widths, initial.consequents, box)
+    start, end = initial.to_particles(), chosen.to_particles()
+    moved = np.abs(end - start) / np.maximum((upper - lower) / 2, 1e-12)
+    return {
+        "box": {k: getattr(box, k) for k in ("centres", "widths", "consequents", "slopes")},
+        "kept": "given" if np.array_equal(start, end) else "searched",
+        "moved_max": float(moved.max()),
+        "moved_mean": float(moved.mean()),
+    }
 
 
 def _summary(
@@ -248,8 +271,14 @@ def _summary(
 
 
 def _optimiser(problem: Any, cfg: FNNTrainConfig, seed: int, initial: TSK | None) -> MOVBPSO:
-    """MO-VBPSO over the particle bounds, ``initial`` (clipped into them) given to the first particle."""
-    lower, upper = cfg.particle_bounds.arrays()
+    """MO-VBPSO over the particle bounds (or ``cfg.search_box`` around ``initial``), ``initial`` (clipped
+    into them) given to the first particle."""
+    if cfg.search_box is not None:
+        if initial is None or initial.order != cfg.order:
+            raise ValueError(f"search_box: a search around a given rule base of order {cfg.order} needs one")
+        lower, upper = box_around(initial.centres, initial.widths, initial.consequents, cfg.search_box)
+    else:
+        lower, upper = cfg.particle_bounds.arrays()
     init = None if initial is None else np.clip(initial.to_particles().reshape(1, -1), lower, upper)
     return MOVBPSO(problem, lower, upper, cfg.pso, seed=seed, normalization=UNIT_NORMALIZATION, initial_positions=init)
 

@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     )
     from xfuzzy.fuzzy.labels import LabelScale, RuleTable, default_scale, rule_table, rules_text
     from xfuzzy.fuzzy.names import LEFT_SECTORS, SENTINEL_UNIVERSE
-    from xfuzzy.fuzzy.particles import ParticleBounds, particle_length
+    from xfuzzy.fuzzy.particles import ParticleBounds, SearchBox, box_around, particle_length
     from xfuzzy.fuzzy.simplify import MERGE_JACCARD, Simplification, merge_terms, refit_consequents
     from xfuzzy.fuzzy.tsk import TSK, Inference, input_universe
 
@@ -43,7 +43,7 @@ if TYPE_CHECKING:
 _EXPORTS: dict[str, tuple[str, ...]] = {
     "names": ("LEFT_SECTORS", "SENTINEL_UNIVERSE"),
     "tsk": ("TSK", "Inference", "input_universe"),
-    "particles": ("ParticleBounds", "particle_length"),
+    "particles": ("ParticleBounds", "SearchBox", "box_around", "particle_length"),
     "labels": ("LabelScale", "RuleTable", "default_scale", "rule_table", "rules_text"),
     "export": ("to_fis", "to_fll"),
     "fll_read": ("from_fll",),

@@ -81,6 +81,41 @@ def parameters_to_particles(centres: ArrayLike, widths: ArrayLike, consequents: 
 
 
 @dataclass(frozen=True)
+class SearchBox:
+    """How far a search from a given rule base may move each of its parameters (a box around it).
+
+    >>> lo, hi = box_around([[1.0]], [[0.5]], [[0.2, -0.4]], SearchBox())
+    >>> lo.round(3).tolist(), hi.round(3).tolist()
+    ([0.7, 0.333, -0.3, -0.7], [1.3, 0.75, 0.7, -0.1])
+    """
+
+    centres: float = 0.3  # m either side of each centre
+    widths: float = 1.5  # each width may shrink or grow by this factor
+    consequents: float = 0.5  # rad/s either side of each constant
+    slopes: float = 0.3  # rad/s per m either side of each first-order slope
+
+    def __post_init__(self) -> None:
+        for name in ("centres", "consequents", "slopes"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"SearchBox.{name} must be a positive number; got {getattr(self, name)!r}")
+        if not (math.isfinite(self.widths) and self.widths > 1):
+            raise ValueError(f"SearchBox.widths must be a factor above 1; got {self.widths!r}")
+
+
+def box_around(
+    centres: ArrayLike, widths: ArrayLike, consequents: ArrayLike, box: SearchBox
+) -> tuple[FloatArray, FloatArray]:
+    """The lower and upper bounds (D,) of a search around one rule base, in the particle layout."""
+    m, s, a = (np.asarray(v, dtype=np.float64) for v in (centres, widths, consequents))
+    span = np.full(a.shape, box.consequents)
+    if a.ndim == m.ndim:  # first order: the constant, then the slopes
+        span[..., 1:] = box.slopes
+    lower = parameters_to_particles(m - box.centres, s / box.widths, a - span)
+    upper = parameters_to_particles(m + box.centres, s * box.widths, a + span)
+    return lower, upper
+
+
+@dataclass(frozen=True)
 class ParticleBounds:
     """Box bounds of the trainable TSK parameters: the lab's (docs/method.md, "Input universe").
 
